@@ -1,0 +1,43 @@
+# tyre_wave_ros: the two commands a newcomer needs are `make run` and `make test`.
+# Both set everything up first (tools/setup_env.sh: .venv with pinned ROS 2 Jazzy
+# wheels, the interface package built into it, this package installed); set-up is
+# skipped while nothing it depends on has changed.
+
+VENV   := .venv
+PY     := $(VENV)/bin/python
+CONFIG ?= config/default_tyre.yaml
+PYTEST_ARGS ?=
+
+.PHONY: setup run test test-fast lint bench figures clean help
+
+help:
+	@echo "make run    - set up, then start tyre_wave_node with $(CONFIG)"
+	@echo "make test   - set up, then run the whole test suite"
+	@echo "make lint   - ruff (flake8 + pep257 rules)"
+	@echo "make bench  - benchmarks in bench/ (not tests)"
+	@echo "make figures - the paper's figures from the model into figures/"
+	@echo "make clean  - remove .venv and build outputs"
+
+setup:
+	@bash tools/setup_env.sh
+
+run: setup
+	$(VENV)/bin/tyre_wave_node --ros-args --params-file $(CONFIG)
+
+test: setup
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+test-fast: setup
+	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+
+lint: setup
+	$(VENV)/bin/ruff check .
+
+bench: setup
+	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+figures: setup
+	$(VENV)/bin/tyre-wave figures --config $(CONFIG) --out figures
+
+clean:
+	rm -rf $(VENV) build install log .pytest_cache .ruff_cache

@@ -1,0 +1,32 @@
+"""ament_python set-up of tyre_wave_ros (colcon on a Jazzy install, or pip into a venv)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'tyre_wave_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.py')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='tyre_wave_ros maintainers',
+    maintainer_email='tyre-wave@example.com',
+    description="Pinnington's wave model of a pneumatic tyre as a library and a ROS 2 node.",
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'tyre_wave_node = tyre_wave_ros.node:main',
+            'tyre-wave = tyre_wave_ros.cli:main',
+        ],
+    },
+)

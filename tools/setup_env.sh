@@ -1,0 +1,126 @@
+#!/usr/bin/env bash
+# Set up the project's virtual environment in .venv: pinned ROS 2 Jazzy wheels and
+# Python dependencies, the tyre_wave_interfaces package built with CMake into the
+# venv, and tyre_wave_ros installed in editable mode.
+#
+# Idempotent: each step keeps a stamp in .venv/.stamps and is skipped while its
+# inputs are unchanged, so a second run is a no-op of about a second.
+# Usage: tools/setup_env.sh            (called by `make run` and `make test`)
+#        FORCE=1 tools/setup_env.sh    (redo every step)
+set -euo pipefail
+
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$root"
+venv="$root/.venv"
+stamps="$venv/.stamps"
+py="$venv/bin/python"
+
+say() { printf '[setup] %s\n' "$*"; }
+die() { printf '[setup] ERROR: %s\n' "$*" >&2; exit 1; }
+
+# --- 1. system prerequisites -------------------------------------------------
+# The ROS wheels on PyPI are built for CPython 3.11 only.
+base_python=${PYTHON:-}
+if [ -z "$base_python" ]; then
+  for candidate in python3.11 python3; do
+    if command -v "$candidate" >/dev/null 2>&1 \
+       && "$candidate" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
+      base_python=$(command -v "$candidate"); break
+    fi
+  done
+fi
+[ -n "$base_python" ] || die "CPython 3.11 not found (the ROS 2 Jazzy wheels on PyPI are cp311 only). Install it, e.g. 'apt-get install python3.11 python3.11-venv python3.11-dev', or set PYTHON=/path/to/python3.11."
+missing=()
+command -v cmake >/dev/null 2>&1 || missing+=("cmake (apt-get install cmake)")
+if ! command -v c++ >/dev/null 2>&1 && ! command -v g++ >/dev/null 2>&1; then
+  missing+=("a C++ compiler (apt-get install g++)")
+fi
+command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 || missing+=("a C compiler (apt-get install gcc)")
+"$base_python" - <<'PY' || missing+=("the Python 3.11 headers, Python.h (apt-get install python3.11-dev)")
+import os, sys, sysconfig
+sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()['include'], 'Python.h')))
+PY
+"$base_python" -c 'import venv, ensurepip' 2>/dev/null || missing+=("the venv module with ensurepip (apt-get install python3.11-venv)")
+if [ ${#missing[@]} -gt 0 ]; then
+  printf '[setup] ERROR: missing system prerequisites:\n' >&2
+  printf '[setup]   - %s\n' "${missing[@]}" >&2
+  printf '[setup] Install them (as root: apt-get update && apt-get install ...) and run make again.\n' >&2
+  exit 1
+fi
+if [ -n "${FORCE:-}" ]; then rm -rf "$stamps"; fi
+
+# A stamp is current when it exists and is newer than every input file named.
+current() {
+  local stamp="$stamps/$1"; shift
+  [ -f "$stamp" ] || return 1
+  local f
+  for f in "$@"; do
+    [ "$f" -nt "$stamp" ] && return 1
+  done
+  return 0
+}
+touch_stamp() { mkdir -p "$stamps"; touch "$stamps/$1"; }
+
+# --- 2. the virtual environment ------------------------------------------------
+if [ ! -x "$py" ]; then
+  say "creating $venv with $base_python"
+  "$base_python" -m venv "$venv"
+  rm -rf "$stamps"
+fi
+
+# --- 3. pinned requirements ------------------------------------------------------
+if ! current requirements requirements.txt; then
+  say "installing pinned requirements (about 30 s from nothing)"
+  "$py" -m pip install --quiet --disable-pip-version-check -r requirements.txt 2>&1 \
+    | grep -v "is ignored: it is neither a file nor a directory" || true
+  [ "${PIPESTATUS[0]}" -eq 0 ] || die "pip install -r requirements.txt failed"
+  rm -f "$stamps/cmake-paths" "$stamps/interfaces"
+  touch_stamp requirements
+fi
+
+# --- 4. the wheels' baked /opt/python CMake paths ---------------------------------
+# The message wheels export *__rosidl_generator_py CMake targets whose include
+# directories name the build machine's /opt/python/cp311-cp311/... folders; CMake
+# refuses non-existent include paths. Rewrite them to this interpreter's include
+# directory and numpy's, inside the venv only (never create folders under /opt).
+if ! current cmake-paths "$stamps/requirements"; then
+  say "rewriting the wheels' /opt/python include paths in $venv/share/*/cmake"
+  "$py" "$root/tools/fix_cmake_paths.py" "$venv"
+  touch_stamp cmake-paths
+fi
+
+# --- 5. the interface package, built with CMake into the venv ----------------------
+iface_inputs=(tyre_wave_interfaces/CMakeLists.txt tyre_wave_interfaces/package.xml
+              tyre_wave_interfaces/msg/*.msg tyre_wave_interfaces/srv/*.srv)
+if ! current interfaces "${iface_inputs[@]}" "$stamps/cmake-paths"; then
+  say "building tyre_wave_interfaces into the venv (about 15 s)"
+  build="$venv/build/tyre_wave_interfaces"
+  log="$venv/build/tyre_wave_interfaces.log"
+  mkdir -p "$build"
+  if ! { cmake -S tyre_wave_interfaces -B "$build" \
+           -DCMAKE_PREFIX_PATH="$venv" -DCMAKE_INSTALL_PREFIX="$venv" \
+           -DPython3_EXECUTABLE="$py" -DPython3_FIND_VIRTUALENV=ONLY -DBUILD_TESTING=OFF \
+         && cmake --build "$build" -j "$(nproc 2>/dev/null || echo 2)" \
+         && cmake --install "$build"; } >"$log" 2>&1; then
+    tail -n 30 "$log" >&2
+    die "building tyre_wave_interfaces failed; full log in $log"
+  fi
+  touch_stamp interfaces
+fi
+
+# --- 6. this package, editable ---------------------------------------------------------
+if ! current package setup.py setup.cfg pyproject.toml package.xml; then
+  say "installing tyre_wave_ros (editable) into the venv"
+  "$py" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e . 2>&1 \
+    | grep -v "is ignored: it is neither a file nor a directory" || true
+  [ "${PIPESTATUS[0]}" -eq 0 ] || die "pip install -e . failed"
+  touch_stamp package
+fi
+
+# --- 7. a check that the result imports ---------------------------------------------------
+if ! current verified "$stamps/requirements" "$stamps/interfaces" "$stamps/package"; then
+  "$py" -c 'import rclpy, tyre_wave_interfaces.msg, tyre_wave_interfaces.srv, tyre_wave_ros.model' \
+    || die "the venv does not import rclpy, tyre_wave_interfaces and tyre_wave_ros; try FORCE=1 make test"
+  touch_stamp verified
+fi
+say "ready: $venv (activate with '. .venv/bin/activate')"

@@ -1,0 +1,10 @@
+# Radial belt displacement at the centre of the contact patch, positive into the tyre.
+#
+# header.stamp: time the spectrum refers to (for example the end of the analysis window).
+# header.frame_id: the wheel, for example "front_left".
+# frequencies_hz: analysis frequencies in Hz, finite and >= 0, any order.
+# displacement_m: complex displacement amplitude in metres at each frequency
+#   (same length as frequencies_hz), time convention exp(+j*omega*t).
+std_msgs/Header header
+float64[] frequencies_hz
+ComplexSpectrum displacement_m

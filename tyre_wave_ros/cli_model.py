@@ -1,0 +1,155 @@
+"""Model subcommands of ``tyre-wave``: ``stiffness``, ``figures`` and ``params`` (no ROS needed)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from .cli import CliError
+from .model import quantities
+from .model.parameters import PARAMETER_SPECS, ParameterError, TyreParameters, load_tyre_yaml
+
+__all__ = ['format_values', 'frequencies_from_args', 'load_config', 'register']
+
+DEFAULT_CONFIG = 'config/default_tyre.yaml'
+
+
+def load_config(path: str | None) -> TyreParameters:
+    """Load ``--config``; without one, the embedded default tyre (the schema defaults)."""
+    if path is None:
+        return TyreParameters.from_flat({})
+    try:
+        return load_tyre_yaml(path)
+    except ParameterError as exc:
+        raise CliError(str(exc)) from None
+
+
+def frequencies_from_args(args: argparse.Namespace) -> np.ndarray:
+    """Return the frequencies of ``--frequencies-hz`` or ``--log-range``, validated."""
+    if args.log_range is not None:
+        start, stop, count = args.log_range
+        if not (start > 0 and stop > start):
+            raise CliError(f'--log-range START STOP COUNT needs 0 < START < STOP, got {start:g} {stop:g}')
+        if not float(count).is_integer() or not 1 <= count <= 1_000_000:
+            raise CliError(f'--log-range COUNT must be a whole number from 1 to 1000000, got {count:g}')
+        f = np.geomspace(start, stop, int(count))
+    else:
+        f = np.asarray(args.frequencies_hz, dtype=float)
+    try:
+        return quantities.validate_frequencies(f)
+    except quantities.QuantityError as exc:
+        raise CliError(str(exc)) from None
+
+
+def format_values(frequency_hz: np.ndarray, values: np.ndarray, unit: str, fmt: str, out: TextIO) -> None:
+    """Write ``values(frequency_hz)`` as a table, CSV or JSON to ``out``."""
+    if fmt == 'json':
+        json.dump({'frequencies_hz': frequency_hz.tolist(), 'real': values.real.tolist(),
+                   'imag': values.imag.tolist(), 'unit': unit}, out)
+        out.write('\n')
+        return
+    if fmt == 'csv':
+        out.write('frequency_hz,real,imag,modulus,phase_rad,unit\n')
+        for f, v in zip(frequency_hz, values, strict=True):
+            out.write(f'{f:.10g},{v.real:.10g},{v.imag:.10g},{abs(v):.10g},{np.angle(v):.10g},{unit}\n')
+        return
+    out.write(f'{"frequency_hz":>14} {"real":>14} {"imag":>14} {"modulus":>14} {"phase_deg":>10}   [{unit}]\n')
+    for f, v in zip(frequency_hz, values, strict=True):
+        out.write(f'{f:14.6g} {v.real:14.6g} {v.imag:14.6g} {abs(v):14.6g} {np.degrees(np.angle(v)):10.2f}\n')
+
+
+def _quantity_help() -> str:
+    rows = []
+    for name in quantities.names():
+        q = quantities.get(name)
+        rows.append(f'  {name} [{q.unit}]: {q.description}')
+    return 'quantities:\n' + '\n'.join(rows)
+
+
+def _cmd_stiffness(args: argparse.Namespace) -> int:
+    tyre = load_config(args.config)
+    f = frequencies_from_args(args)
+    try:
+        values, unit = quantities.evaluate(args.quantity, tyre, f)
+    except quantities.QuantityError as exc:
+        raise CliError(str(exc)) from None
+    format_values(f, values, unit, args.format, sys.stdout)
+    return 0
+
+
+def _cmd_figures(args: argparse.Namespace) -> int:
+    tyre = load_config(args.config)
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f'cannot create output folder {out}: {exc.strerror}') from None
+    from .plotting import figure_makers
+
+    makers = figure_makers(args.only)
+    if not makers:
+        raise CliError('no figure makers are installed')
+
+    def progress(message: str) -> None:
+        if not args.quiet:
+            print(message, file=sys.stderr, flush=True)
+
+    written: list[Path] = []
+    for maker in makers:
+        written.extend(maker(tyre, out, progress=progress))
+    for path in written:
+        print(path)
+    return 0
+
+
+def _cmd_params(args: argparse.Namespace) -> int:
+    tyre = load_config(args.config)
+    values = tyre.to_flat()
+    for spec in PARAMETER_SPECS:
+        value = values[spec.name]
+        print(f'{spec.name} = {value!r}  [{spec.unit}]  ({spec.range_text()})')
+        if args.verbose:
+            print(f'    {spec.description}')
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the model subcommands to ``tyre-wave``."""
+    config_help = ('tyre parameter file (ROS 2 parameter YAML, "tyre_wave_node: ros__parameters:"); '
+                   f'default: the embedded default tyre, as in {DEFAULT_CONFIG}')
+
+    p = sub.add_parser(
+        'stiffness', help='evaluate a model quantity (dynamic stiffness, hub force, mobility) over frequency',
+        description='Evaluate one named model quantity at the given frequencies and print it. The names are '
+                    'shared with the ROS service get_dynamic_stiffness.',
+        epilog=_quantity_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--config', metavar='FILE', help=config_help)
+    p.add_argument('--quantity', required=True, metavar='NAME', help='quantity name (listed below)')
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument('--frequencies-hz', nargs='+', type=float, metavar='F', help='frequencies in Hz (>= 0)')
+    g.add_argument('--log-range', nargs=3, type=float, metavar=('START', 'STOP', 'COUNT'),
+                   help='COUNT log-spaced frequencies from START to STOP Hz')
+    p.add_argument('--format', choices=('table', 'csv', 'json'), default='table',
+                   help='output format (default: table); json has keys frequencies_hz, real, imag, unit')
+    p.set_defaults(handler=_cmd_stiffness)
+
+    p = sub.add_parser(
+        'figures', help="reproduce the paper's figures from the model (PNG + CSV)",
+        description="Write PNG plots reproducing the paper's figures from this model, with a CSV of every curve.")
+    p.add_argument('--config', metavar='FILE', help=config_help)
+    p.add_argument('--out', required=True, metavar='DIR', help='output folder (created if needed)')
+    p.add_argument('--only', nargs='+', metavar='GROUP', choices=('sidewall', 'tyre'),
+                   help='only these figure groups: sidewall (Figs. 2-12), tyre (Figs. 15-21)')
+    p.add_argument('--quiet', action='store_true', help='no progress messages')
+    p.set_defaults(handler=_cmd_figures)
+
+    p = sub.add_parser('params', help='list the tyre parameters with values, units and allowed ranges',
+                       description='Print every tyre parameter of the schema with its value in --config.')
+    p.add_argument('--config', metavar='FILE', help=config_help)
+    p.add_argument('-v', '--verbose', action='store_true', help='also print each description')
+    p.set_defaults(handler=_cmd_params)

@@ -1,0 +1,21 @@
+"""The ROS-free numpy/scipy model of Pinnington's wave model of a tyre.
+
+No module below this package imports ROS.  Importing the package registers
+every model quantity with :mod:`tyre_wave_ros.model.quantities`.
+"""
+
+from .parameters import (  # noqa: F401
+    NODE_NAME,
+    PARAMETER_SPECS,
+    BeltParameters,
+    CavityParameters,
+    ContactParameters,
+    CouplingParameters,
+    ParameterError,
+    ParameterSpec,
+    SidewallParameters,
+    TyreParameters,
+    default_tyre,
+    load_tyre_yaml,
+)
+from .quantities import QuantityError, evaluate  # noqa: F401

@@ -1,0 +1,609 @@
+"""Tyre parameter sets: schema, validation and ROS 2 parameter-YAML loading.
+
+One declarative schema (:data:`PARAMETER_SPECS`) serves three users:
+
+* the library and the ``tyre-wave`` CLI, which load a ROS 2 parameter YAML file
+  (``tyre_wave_node: ros__parameters: ...``) with :func:`load_tyre_yaml`;
+* the ROS node, which declares one ROS parameter per spec (description with
+  the unit, ``FloatingPointRange`` from the bounds) and rebuilds a
+  :class:`TyreParameters` from the flat name/value mapping on every update;
+* the documentation (``docs/parameters.md`` is checked against it by a test).
+
+Every name carries its SI unit.  Every value is validated once, at
+construction, and a bad value raises :class:`ParameterError` naming the
+parameter, the value and the allowed range.  Values missing from a file take
+the defaults of the schema, which are the measured tyre of the paper's
+Section 5 (Tables 2 and 3); a key the schema does not know is an error, so a
+typo never passes silently.
+
+Derived quantities (side-wall radius, tension, shear and bending stiffness,
+rotational inertia) are properties of the dataclasses, with the paper's
+equation beside each.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    'NODE_NAME',
+    'PARAMETER_SPECS',
+    'BeltParameters',
+    'CavityParameters',
+    'ContactParameters',
+    'CouplingParameters',
+    'ParameterError',
+    'ParameterSpec',
+    'SidewallParameters',
+    'TyreParameters',
+    'flatten_parameters',
+    'load_tyre_yaml',
+    'spec_by_name',
+]
+
+#: Node name under which the parameter YAML files store their parameters.
+NODE_NAME = 'tyre_wave_node'
+
+#: Choices of side-wall stiffness model seen by the belt or the hub.
+SIDEWALL_STIFFNESS_MODELS = ('plain', 'belt_wavenumber', 'belt_wavenumber_averaged')
+
+
+class ParameterError(ValueError):
+    """A tyre parameter is missing, of the wrong type, out of range or inconsistent."""
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One tyre parameter: its name, type, default, unit, bounds and meaning.
+
+    Bounds are inclusive.  ``choices`` restricts a string parameter.
+    """
+
+    name: str
+    kind: type
+    default: Any
+    unit: str
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple[str, ...] = ()
+
+    def range_text(self) -> str:
+        """Return the allowed values as text, for error messages and help."""
+        if self.choices:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        if self.kind is bool:
+            return 'true or false'
+        lo = '-inf' if self.minimum is None else f'{self.minimum:g}'
+        hi = 'inf' if self.maximum is None else f'{self.maximum:g}'
+        kind = 'an integer' if self.kind is int else 'a finite number'
+        return f'{kind} in [{lo}, {hi}]' + (f' {self.unit}' if self.unit and self.unit != '-' else '')
+
+    def check(self, value: Any) -> Any:
+        """Return ``value`` converted to the spec's type, or raise :class:`ParameterError`."""
+        bad = ParameterError(
+            f'parameter {self.name!r}: value {value!r} is not allowed; expected {self.range_text()}')
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise bad
+            return value
+        if self.kind is str:
+            if not isinstance(value, str) or (self.choices and value not in self.choices):
+                raise bad
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad
+        if self.kind is int:
+            if isinstance(value, float) and not value.is_integer():
+                raise bad
+            value = int(value)
+        else:
+            value = float(value)
+            if not math.isfinite(value):
+                raise bad
+        if self.minimum is not None and value < self.minimum:
+            raise bad
+        if self.maximum is not None and value > self.maximum:
+            raise bad
+        return value
+
+
+def _f(name: str, default: float, unit: str, description: str,
+       minimum: float | None = None, maximum: float | None = None) -> ParameterSpec:
+    return ParameterSpec(name, float, default, unit, description, minimum, maximum)
+
+
+def _s(name: str, default: str, description: str, choices: tuple[str, ...]) -> ParameterSpec:
+    return ParameterSpec(name, str, default, '-', description, choices=choices)
+
+
+def _i(name: str, default: int, description: str, minimum: int, maximum: int) -> ParameterSpec:
+    return ParameterSpec(name, int, default, '-', description, minimum, maximum)
+
+
+_HALF_PI = math.pi / 2
+
+#: The schema.  Defaults are the measured tyre of the paper's Section 5
+#: (Table 2: side-wall, Table 3: belt, as reconstructed in docs/parameters.md).
+PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
+    ParameterSpec('tyre_name', str, 'Pinnington (2006) measured tyre, Tables 2 and 3', '-',
+                  'Free text naming the tyre; logged by the node and printed in reports.'),
+    _f('pressure_pa', 2.0e5, 'Pa',
+       'Inflation pressure P above ambient (gauge). Sets the side-wall tension N_s = P a_s '
+       '(Table 1) and the belt tension.', 1.0e3, 2.0e6),
+    # --- side-wall (paper Section 2, Tables 1 and 2) ---
+    _f('sidewall.thickness_m', 0.85e-2, 'm', 'Side-wall thickness t_s.', 1.0e-4, 0.1),
+    _f('sidewall.length_m', 0.1, 'm', 'Side-wall arc length l_s between belt and hub.', 1.0e-3, 1.0),
+    _f('sidewall.half_angle_rad', 0.68, 'rad',
+       'Half the angle phi_s subtended by the side-wall arc; radius a_s = l_s/(2 phi_s), Eq. (1). '
+       'Table 1 calls it the side-wall angle theta_s.', 1.0e-3, _HALF_PI),
+    _f('sidewall.contact_angle_rad', 0.36, 'rad',
+       'Angle phi_1 of the side-wall normal from the vertical at the belt (Eq. 13); the hub angle '
+       'is phi_2 = pi - phi_1 - 2 phi_s (Eq. 1), which must be >= 0.', 0.0, math.pi),
+    _f('sidewall.shear_modulus_pa', 2.5e6, 'Pa',
+       'Shear modulus G_s; shear stiffness S_s = G_s t_s, bending stiffness B_s = G_s t_s^3/4.',
+       1.0e3, 1.0e11),
+    _f('sidewall.axial_stiffness_n_per_m', 4.5e6, 'N/m', 'Axial (membrane) stiffness per width A_s.',
+       1.0e2, 1.0e11),
+    _f('sidewall.mass_per_area_kg_per_m2', 9.35, 'kg/m^2',
+       'Mass per area mu_s; rotational inertia I_s = mu_s t_s^2/12.', 1.0e-3, 1.0e3),
+    _f('sidewall.loss_factor_shear', 0.1, '-', 'Loss factor of the shear stiffness S_s.', 0.0, 2.0),
+    _f('sidewall.loss_factor_bending', 0.1, '-', 'Loss factor of the bending stiffness B_s.', 0.0, 2.0),
+    _f('sidewall.loss_factor_axial', 0.2, '-',
+       'Loss factor of the axial stiffness A_s (Table 2: in-plane shear loss factor).', 0.0, 2.0),
+    _f('sidewall.loss_factor_tension', 0.04, '-', 'Loss factor of the tension N_s.', 0.0, 2.0),
+    _s('sidewall.belt_end_condition', 'free',
+       'Rotational condition at the belt end s = 0: zero moment (paper), clamped, or an elastic '
+       'rotational spring of stiffness sidewall.belt_end_rotational_stiffness_n_per_rad.',
+       ('free', 'clamped', 'elastic')),
+    _f('sidewall.belt_end_rotational_stiffness_n_per_rad', 0.0, 'N/rad',
+       'Rotational stiffness per width at the belt end (moment per width per radian); used when '
+       'sidewall.belt_end_condition is elastic.', 0.0, 1.0e9),
+    _s('sidewall.hub_end_condition', 'clamped',
+       'Rotational condition at the hub end s = l_s: clamped (paper), pinned (zero moment), or an '
+       'elastic rotational spring of stiffness sidewall.hub_end_rotational_stiffness_n_per_rad.',
+       ('clamped', 'pinned', 'elastic')),
+    _f('sidewall.hub_end_rotational_stiffness_n_per_rad', 0.0, 'N/rad',
+       'Rotational stiffness per width at the hub end; used when sidewall.hub_end_condition is '
+       'elastic.', 0.0, 1.0e9),
+    _f('sidewall.width_fluctuation_relative_std', 0.003, '-',
+       'Relative standard deviation of the side-wall length l_s around the circumference '
+       '(Section 3.3: 0.3 %); 0 disables the averaging.', 0.0, 0.2),
+    _i('sidewall.width_fluctuation_samples', 9,
+       'Number of Gauss-Hermite nodes of the width-fluctuation average (Section 3.3: nine).', 1, 64),
+    # --- belt (paper Part 1 via Section 5, Table 3) ---
+    _f('belt.radius_m', 0.3, 'm', 'Belt radius a (Table 3: belt outer radius).', 0.05, 2.0),
+    _f('belt.thickness_m', 1.6e-2, 'm', 'Belt thickness t.', 1.0e-4, 0.2),
+    _f('belt.width_m', 0.18, 'm', 'Belt width b.', 1.0e-3, 1.0),
+    _f('belt.mass_per_area_kg_per_m2', 20.0, 'kg/m^2',
+       'Belt mass per area mu; rotational inertia I_c = mu t^2/3 (Table 3).', 1.0e-3, 1.0e3),
+    _f('belt.shear_modulus_circumferential_pa', 3.0e7, 'Pa',
+       'Shear modulus G_c; shear stiffness S_c = G_c t.', 1.0e3, 1.0e11),
+    _f('belt.shear_modulus_transverse_pa', 2.0e7, 'Pa',
+       'Cross-belt shear modulus G_z; S_z = G_z t.', 1.0e3, 1.0e11),
+    _f('belt.bending_stiffness_circumferential_n_m', 90.0, 'N m', 'Bending stiffness per width B_c.',
+       1.0e-3, 1.0e7),
+    _f('belt.bending_stiffness_transverse_n_m', 90.0, 'N m', 'Cross-belt bending stiffness B_z.',
+       1.0e-3, 1.0e7),
+    _f('belt.axial_stiffness_circumferential_n_per_m', 1.8e6, 'N/m',
+       'Circumferential axial stiffness per width A_c.', 1.0e2, 1.0e12),
+    _f('belt.loss_factor_bending_shear', 0.1, '-', 'Loss factor of belt bending and shear (eta_c).',
+       0.0, 2.0),
+    _f('belt.loss_factor_axial', 0.2, '-', 'Loss factor of the belt axial stiffness.', 0.0, 2.0),
+    _f('belt.loss_factor_tension', 0.04, '-', 'Loss factor of the belt tension (eta_tc).', 0.0, 2.0),
+    _s('belt.tension_model', 'radial_balance',
+       'How the static circumferential belt tension N_c follows from the pressure (the paper cites '
+       "Part 1's Eq. A.4, which we do not have): 'pressure_radius' N_c = P a; 'radial_balance' "
+       'a static radial balance of the pressure on the belt against belt and side-wall tension '
+       "(docs/belt.md); 'explicit' uses belt.tension_n_per_m.",
+       ('pressure_radius', 'radial_balance', 'explicit')),
+    _f('belt.tension_n_per_m', 0.0, 'N/m',
+       'Static circumferential belt tension per width N_c when belt.tension_model is explicit.',
+       0.0, 1.0e8),
+    # --- contact patch (Section 4) ---
+    _f('contact.length_m', 0.1, 'm',
+       'Contact patch length l_ct = 2 theta_ct a (Fig. 21 uses 0.1 m).', 0.0, 1.0),
+    _s('contact.edge_condition', 'clamped',
+       'Belt condition at the contact-patch edges: clamped (displacement and slope imposed) or '
+       'pinned (displacement imposed, zero moment).', ('clamped', 'pinned')),
+    # --- air cavity (Appendix A) ---
+    _f('cavity.hub_radius_m', 0.18, 'm', 'Cavity inner (hub) radius a_h (Table 3).', 0.01, 2.0),
+    _f('cavity.acoustic_radius_m', 0.0, 'm',
+       'Radius a_a of the acoustic path (A.10); 0 means the mean of hub and belt radius.', 0.0, 2.0),
+    _s('cavity.pressure_reference', 'absolute',
+       'Pressure in the adiabatic bulk modulus gamma P of Eq. (A.6): absolute (gauge + ambient, '
+       'physically right) or gauge (the paper\'s P as printed).', ('absolute', 'gauge')),
+    _f('cavity.ambient_pressure_pa', 101325.0, 'Pa', 'Ambient pressure added to pressure_pa.',
+       0.0, 2.0e5),
+    _f('cavity.air_temperature_k', 293.15, 'K',
+       'Air temperature; density rho = P_abs/(R T), so the sound speed is sqrt(gamma R T).',
+       150.0, 500.0),
+    _f('cavity.adiabatic_index', 1.4, '-', 'Ratio of specific heats gamma of the cavity gas.',
+       1.0, 2.0),
+    _f('cavity.loss_factor', 0.04, '-', 'Acoustic loss factor eta_a (Table 3).', 0.0, 2.0),
+    # --- coupling choices (Sections 3.3, 4) ---
+    _s('coupling.belt_sidewall_stiffness', 'belt_wavenumber_averaged',
+       'Side-wall stiffness acting on the belt as a foundation: plain (Section 2), modified for '
+       'the belt wavenumber (Section 3.3), or modified and averaged over width fluctuation.',
+       SIDEWALL_STIFFNESS_MODELS),
+    _s('coupling.hub_sidewall_stiffness', 'belt_wavenumber_averaged',
+       'Side-wall stiffness carrying force to the hub (K_r of Eqs. 49-55); same choices.',
+       SIDEWALL_STIFFNESS_MODELS),
+    ParameterSpec('coupling.include_circumferential_term', bool, False, '-',
+                  'Keep the circumferential side-wall term 2 K_c a int u sin(theta) of Eq. (50), '
+                  'which the paper drops.'),
+)
+
+_SPEC_INDEX = {spec.name: spec for spec in PARAMETER_SPECS}
+
+
+def spec_by_name(name: str) -> ParameterSpec:
+    """Return the spec of parameter ``name`` or raise :class:`ParameterError` listing the known ones."""
+    try:
+        return _SPEC_INDEX[name]
+    except KeyError:
+        raise ParameterError(f'unknown parameter {name!r}; known parameters: '
+                             + ', '.join(_SPEC_INDEX)) from None
+
+
+# ---------------------------------------------------------------------------
+# Dataclasses
+# ---------------------------------------------------------------------------
+
+def _section_fields(prefix: str) -> dict[str, str]:
+    """Map the dataclass field names of section ``prefix`` to their flat names."""
+    return {s.name[len(prefix) + 1:]: s.name for s in PARAMETER_SPECS if s.name.startswith(prefix + '.')}
+
+
+def _checked(cls: type, obj: Any, prefix: str) -> None:
+    for field in dataclasses.fields(cls):
+        flat = f'{prefix}.{field.name}' if prefix else field.name
+        spec = _SPEC_INDEX.get(flat)
+        if spec is None:
+            continue
+        object.__setattr__(obj, field.name, spec.check(getattr(obj, field.name)))
+
+
+@dataclass(frozen=True)
+class SidewallParameters:
+    """A curved side-wall (paper Section 2, Fig. 1) with its inflation pressure.
+
+    Primary geometry is the arc length ``length_m`` (l_s) and the half angle
+    ``half_angle_rad`` (phi_s); the radius follows from Eq. (1).
+    """
+
+    pressure_pa: float
+    thickness_m: float
+    length_m: float
+    half_angle_rad: float
+    contact_angle_rad: float
+    shear_modulus_pa: float
+    axial_stiffness_n_per_m: float
+    mass_per_area_kg_per_m2: float
+    loss_factor_shear: float
+    loss_factor_bending: float
+    loss_factor_axial: float
+    loss_factor_tension: float
+    belt_end_condition: str = 'free'
+    belt_end_rotational_stiffness_n_per_rad: float = 0.0
+    hub_end_condition: str = 'clamped'
+    hub_end_rotational_stiffness_n_per_rad: float = 0.0
+    width_fluctuation_relative_std: float = 0.003
+    width_fluctuation_samples: int = 9
+
+    def __post_init__(self) -> None:
+        """Validate every field and the angle consistency of Eq. (1)."""
+        object.__setattr__(self, 'pressure_pa', _SPEC_INDEX['pressure_pa'].check(self.pressure_pa))
+        _checked(SidewallParameters, self, 'sidewall')
+        hub_angle = math.pi - self.contact_angle_rad - 2.0 * self.half_angle_rad
+        if hub_angle < -1e-12:
+            raise ParameterError(
+                'parameters sidewall.contact_angle_rad and sidewall.half_angle_rad: '
+                f'phi_1 + 2 phi_s = {self.contact_angle_rad + 2 * self.half_angle_rad:.6g} rad exceeds '
+                f'pi; the hub angle phi_2 = pi - phi_1 - 2 phi_s (Eq. 1) must be >= 0')
+
+    @property
+    def radius_m(self) -> float:
+        """Side-wall radius a_s = l_s / (2 phi_s), Eq. (1)."""
+        return self.length_m / (2.0 * self.half_angle_rad)
+
+    @property
+    def hub_angle_rad(self) -> float:
+        """Hub-end angle phi_2 = pi - phi_1 - 2 phi_s, Eq. (1)."""
+        return max(0.0, math.pi - self.contact_angle_rad - 2.0 * self.half_angle_rad)
+
+    @property
+    def tension_n_per_m(self) -> float:
+        """Static tension per width N_s = P a_s (Table 1), lossless value."""
+        return self.pressure_pa * self.radius_m
+
+    @property
+    def shear_stiffness_n_per_m(self) -> float:
+        """Shear stiffness per width S_s = G_s t_s (Table 1), lossless value."""
+        return self.shear_modulus_pa * self.thickness_m
+
+    @property
+    def bending_stiffness_n_m(self) -> float:
+        """Bending stiffness per width B_s = G_s t_s^3 / 4 (Table 1), lossless value."""
+        return self.shear_modulus_pa * self.thickness_m ** 3 / 4.0
+
+    @property
+    def rotational_inertia_kg(self) -> float:
+        """Rotational inertia per area I_s = mu_s t_s^2 / 12 (Section 2.1; Table 1 misprints it)."""
+        return self.mass_per_area_kg_per_m2 * self.thickness_m ** 2 / 12.0
+
+
+@dataclass(frozen=True)
+class BeltParameters:
+    """The belt ring (paper Part 1, Table 3 of Part 2)."""
+
+    radius_m: float
+    thickness_m: float
+    width_m: float
+    mass_per_area_kg_per_m2: float
+    shear_modulus_circumferential_pa: float
+    shear_modulus_transverse_pa: float
+    bending_stiffness_circumferential_n_m: float
+    bending_stiffness_transverse_n_m: float
+    axial_stiffness_circumferential_n_per_m: float
+    loss_factor_bending_shear: float
+    loss_factor_axial: float
+    loss_factor_tension: float
+    tension_model: str = 'radial_balance'
+    tension_n_per_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Validate every field."""
+        _checked(BeltParameters, self, 'belt')
+
+    @property
+    def shear_stiffness_circumferential_n_per_m(self) -> float:
+        """S_c = G_c t (Table 3)."""
+        return self.shear_modulus_circumferential_pa * self.thickness_m
+
+    @property
+    def rotational_inertia_kg(self) -> float:
+        """I_c = mu t^2 / 3 (Table 3)."""
+        return self.mass_per_area_kg_per_m2 * self.thickness_m ** 2 / 3.0
+
+
+@dataclass(frozen=True)
+class ContactParameters:
+    """The contact patch of a loaded tyre (Section 4, Fig. 13)."""
+
+    length_m: float
+    edge_condition: str = 'clamped'
+
+    def __post_init__(self) -> None:
+        """Validate every field."""
+        _checked(ContactParameters, self, 'contact')
+
+
+@dataclass(frozen=True)
+class CavityParameters:
+    """The air cavity (Appendix A)."""
+
+    hub_radius_m: float
+    acoustic_radius_m: float = 0.0
+    pressure_reference: str = 'absolute'
+    ambient_pressure_pa: float = 101325.0
+    air_temperature_k: float = 293.15
+    adiabatic_index: float = 1.4
+    loss_factor: float = 0.04
+
+    def __post_init__(self) -> None:
+        """Validate every field."""
+        _checked(CavityParameters, self, 'cavity')
+
+
+@dataclass(frozen=True)
+class CouplingParameters:
+    """Which side-wall stiffness acts where, and which terms of Eq. (50) are kept."""
+
+    belt_sidewall_stiffness: str = 'belt_wavenumber_averaged'
+    hub_sidewall_stiffness: str = 'belt_wavenumber_averaged'
+    include_circumferential_term: bool = False
+
+    def __post_init__(self) -> None:
+        """Validate every field."""
+        _checked(CouplingParameters, self, 'coupling')
+
+
+@dataclass(frozen=True)
+class TyreParameters:
+    """A whole tyre: side-wall, belt, contact patch, cavity and coupling choices."""
+
+    name: str
+    sidewall: SidewallParameters
+    belt: BeltParameters
+    contact: ContactParameters
+    cavity: CavityParameters
+    coupling: CouplingParameters
+
+    def __post_init__(self) -> None:
+        """Check the consistency between sections."""
+        if self.cavity.hub_radius_m >= self.belt.radius_m:
+            raise ParameterError(
+                f'parameters cavity.hub_radius_m ({self.cavity.hub_radius_m:g} m) and belt.radius_m '
+                f'({self.belt.radius_m:g} m): the hub radius must be smaller than the belt radius')
+        a_a = self.cavity.acoustic_radius_m
+        if a_a != 0.0 and not (self.cavity.hub_radius_m <= a_a <= self.belt.radius_m):
+            raise ParameterError(
+                f'parameter cavity.acoustic_radius_m: value {a_a!r} is not allowed; expected 0 (mean) '
+                f'or a radius in [{self.cavity.hub_radius_m:g}, {self.belt.radius_m:g}] m, between '
+                'the hub and the belt')
+        if self.contact.length_m >= math.pi * self.belt.radius_m:
+            raise ParameterError(
+                f'parameter contact.length_m: value {self.contact.length_m!r} is not allowed; the '
+                f'contact must be shorter than half the belt circumference ({math.pi * self.belt.radius_m:.4g} m)')
+
+    @property
+    def pressure_pa(self) -> float:
+        """Inflation pressure above ambient, Pa."""
+        return self.sidewall.pressure_pa
+
+    @property
+    def acoustic_radius_m(self) -> float:
+        """The radius a_a used for the acoustic wave (A.10), resolving 0 to the mean radius."""
+        if self.cavity.acoustic_radius_m > 0.0:
+            return self.cavity.acoustic_radius_m
+        return 0.5 * (self.cavity.hub_radius_m + self.belt.radius_m)
+
+    @property
+    def contact_half_angle_rad(self) -> float:
+        """theta_ct = l_ct / (2 a), Section 4."""
+        return self.contact.length_m / (2.0 * self.belt.radius_m)
+
+    # -- flat name/value mapping (ROS parameter names) --
+    @classmethod
+    def from_flat(cls, values: Mapping[str, Any] | None = None) -> TyreParameters:
+        """Build a tyre from a flat mapping ``{'sidewall.thickness_m': 0.0085, ...}``.
+
+        Missing names take the schema default; unknown names raise
+        :class:`ParameterError`.
+        """
+        values = dict(values or {})
+        for key in values:
+            spec_by_name(key)
+        merged = {spec.name: values.get(spec.name, spec.default) for spec in PARAMETER_SPECS}
+        # Check every value before building, so the first error names the parameter.
+        checked = {name: _SPEC_INDEX[name].check(v) for name, v in merged.items()}
+
+        def section(prefix: str) -> dict[str, Any]:
+            return {field: checked[flat] for field, flat in _section_fields(prefix).items()}
+
+        return cls(
+            name=checked['tyre_name'],
+            sidewall=SidewallParameters(pressure_pa=checked['pressure_pa'], **section('sidewall')),
+            belt=BeltParameters(**section('belt')),
+            contact=ContactParameters(**section('contact')),
+            cavity=CavityParameters(**section('cavity')),
+            coupling=CouplingParameters(**section('coupling')),
+        )
+
+    def to_flat(self) -> dict[str, Any]:
+        """Return the flat ROS-parameter mapping of this tyre (inverse of :meth:`from_flat`)."""
+        out: dict[str, Any] = {'tyre_name': self.name, 'pressure_pa': self.pressure_pa}
+        for prefix in ('sidewall', 'belt', 'contact', 'cavity', 'coupling'):
+            obj = getattr(self, prefix)
+            for field, flat in _section_fields(prefix).items():
+                out[flat] = getattr(obj, field)
+        return out
+
+    def replace(self, **flat_updates: Any) -> TyreParameters:
+        """Return a copy with some flat parameters changed, e.g. ``replace(pressure_pa=1e5)``.
+
+        Keyword names use ``__`` for the dot: ``replace(sidewall__thickness_m=0.01)``.
+        """
+        values = self.to_flat()
+        values.update({k.replace('__', '.'): v for k, v in flat_updates.items()})
+        return TyreParameters.from_flat(values)
+
+    def summary(self) -> str:
+        """One line naming the tyre and its main dimensions, for logs."""
+        sw = self.sidewall
+        return (f"'{self.name}': P={self.pressure_pa / 1e5:g} bar, side-wall l_s={sw.length_m * 1e3:g} mm "
+                f't_s={sw.thickness_m * 1e3:g} mm phi_s={sw.half_angle_rad:g} rad, belt a={self.belt.radius_m:g} m '
+                f'b={self.belt.width_m:g} m, contact {self.contact.length_m:g} m')
+
+
+def default_tyre() -> TyreParameters:
+    """Return the schema's default tyre (the paper's measured tyre, Tables 2 and 3)."""
+    return TyreParameters.from_flat({})
+
+
+# ---------------------------------------------------------------------------
+# YAML files
+# ---------------------------------------------------------------------------
+
+def flatten_parameters(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Flatten nested mappings to dotted names, as ROS 2 does for parameter files."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f'{prefix}.{key}' if prefix else str(key)
+        if isinstance(value, Mapping):
+            flat.update(flatten_parameters(value, name))
+        else:
+            flat[name] = value
+    return flat
+
+
+def _ros_parameters(document: Any, source: str, node_name: str) -> dict[str, Any]:
+    if not isinstance(document, Mapping):
+        raise ParameterError(f'{source}: expected a ROS 2 parameter file, a mapping '
+                             f'"{node_name}: ros__parameters: ..."')
+    candidates: Iterable[str] = [node_name, '/**', f'/{node_name}']
+    for key in candidates:
+        block = document.get(key)
+        if isinstance(block, Mapping) and isinstance(block.get('ros__parameters'), Mapping):
+            return flatten_parameters(block['ros__parameters'])
+    raise ParameterError(f'{source}: no "{node_name}: ros__parameters:" block found '
+                         f'(top-level keys: {", ".join(map(str, document)) or "none"})')
+
+
+def _yaml_loader() -> type:
+    """Return a SafeLoader that reads floats as YAML 1.2 and ROS 2 do (``2.0e5`` is a float).
+
+    PyYAML follows YAML 1.1, where an exponent needs a sign and ``2.0e5`` is a
+    string; rcl's parameter parser reads it as a double.
+    """
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver(
+        'tag:yaml.org,2002:float',
+        re.compile(r'''^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                    |[-+]?\.(?:inf|Inf|INF)
+                    |\.(?:nan|NaN|NAN))$''', re.X),
+        list('-+0123456789.'))
+    return Loader
+
+
+def load_tyre_yaml(path: str | Path, node_name: str = NODE_NAME,
+                   overrides: Mapping[str, Any] | None = None) -> TyreParameters:
+    """Load a tyre from a ROS 2 parameter YAML file.
+
+    Parameters
+    ----------
+    path:
+        File with a ``<node_name>: ros__parameters:`` block (``/**`` also
+        accepted, as ROS does).
+    node_name:
+        Node whose block is read.
+    overrides:
+        Flat parameter values applied on top of the file.
+
+    Raises
+    ------
+    ParameterError
+        The file is missing or unreadable, or a value is invalid; the message
+        names the file and the parameter.
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except OSError as exc:
+        raise ParameterError(f'{path}: cannot read tyre parameter file ({exc.strerror})') from None
+    try:
+        document = yaml.load(text, Loader=_yaml_loader())  # noqa: S506 (a SafeLoader)
+    except yaml.YAMLError as exc:
+        raise ParameterError(f'{path}: not valid YAML ({str(exc).splitlines()[0]})') from None
+    values = _ros_parameters(document, str(path), node_name)
+    values.update(overrides or {})
+    try:
+        return TyreParameters.from_flat(values)
+    except ParameterError as exc:
+        raise ParameterError(f'{path}: {exc}') from None
