@@ -77,14 +77,15 @@ def rclpy_context(ros_domain_id: int) -> Iterator[object]:
 class NodeProcess:
     """The real ``tyre_wave_node`` executable running in a subprocess."""
 
-    def __init__(self, args: list[str], namespace: str = '') -> None:
+    def __init__(self, args: list[str], namespace: str = '', env: dict[str, str] | None = None) -> None:
         self.namespace = namespace
         exe = BIN / 'tyre_wave_node'
         cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'tyre_wave_ros.node']
         self.command = cmd + ['--ros-args'] + args
         self.stdout_path = Path(tempfile.mkstemp(prefix='tyre_wave_node_', suffix='.log')[1])
         self._log = self.stdout_path.open('wb')
-        self.proc = subprocess.Popen(self.command, stdout=self._log, stderr=subprocess.STDOUT, cwd=REPO)
+        self.proc = subprocess.Popen(self.command, stdout=self._log, stderr=subprocess.STDOUT, cwd=REPO,
+                                     env={**os.environ, **(env or {})})
 
     def output(self) -> str:
         """Everything the node printed so far (stdout and stderr)."""
@@ -115,11 +116,11 @@ def start_node(ros_domain_id: int) -> Iterator[object]:
     """Start ``tyre_wave_node`` subprocesses; any still running are stopped after the test."""
     started: list[NodeProcess] = []
 
-    def start(*args: str, namespace: str = '') -> NodeProcess:
+    def start(*args: str, namespace: str = '', env: dict[str, str] | None = None) -> NodeProcess:
         ros_args = list(args)
         if namespace:
             ros_args += ['-r', f'__ns:={namespace}']
-        proc = NodeProcess(ros_args, namespace)
+        proc = NodeProcess(ros_args, namespace, env)
         started.append(proc)
         return proc
 
