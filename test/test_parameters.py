@@ -135,3 +135,13 @@ def test_parameter_docs_table_is_current():
     result = subprocess.run([sys.executable, str(REPO / 'tools' / 'gen_parameter_docs.py'), '--check'],
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
+
+
+def test_dump_and_load_round_trip(tmp_path):
+    from tyre_wave_ros.model.parameters import dump_tyre_yaml
+
+    t = load_tyre_yaml(TABLE1_CONFIG).replace(pressure_pa=1.23456789e5, sidewall__thickness_m=0.0071)
+    path = tmp_path / 'fitted.yaml'
+    dump_tyre_yaml(t, path, header='fitted\nby a test')
+    assert path.read_text().startswith('# fitted\n# by a test\n')
+    assert load_tyre_yaml(path) == t

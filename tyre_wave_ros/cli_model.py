@@ -12,7 +12,7 @@ import numpy as np
 
 from .cli import CliError
 from .model import quantities
-from .model.parameters import PARAMETER_SPECS, ParameterError, TyreParameters, load_tyre_yaml
+from .model.parameters import PARAMETER_SPECS, ParameterError, TyreParameters, dump_tyre_yaml, load_tyre_yaml
 
 __all__ = ['format_values', 'frequencies_from_args', 'load_config', 'register']
 
@@ -118,6 +118,70 @@ def _cmd_params(args: argparse.Namespace) -> int:
     return 0
 
 
+def read_spectrum_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """Read a measured transfer function from CSV columns ``frequency_hz,real,imag`` (header line required).
+
+    Extra columns (such as ``modulus`` or ``unit``, as ``tyre-wave stiffness --format csv`` writes) are ignored.
+    """
+    import csv
+
+    try:
+        with open(path, newline='', encoding='utf-8') as stream:
+            reader = csv.DictReader(stream)
+            missing = {'frequency_hz', 'real', 'imag'} - set(reader.fieldnames or ())
+            if missing:
+                raise CliError(f'{path}: missing column(s) {", ".join(sorted(missing))}; '
+                               'expected a header line with frequency_hz,real,imag')
+            rows = [(float(r['frequency_hz']), complex(float(r['real']), float(r['imag']))) for r in reader]
+    except OSError as exc:
+        raise CliError(f'{path}: cannot read ({exc.strerror})') from None
+    except (TypeError, ValueError) as exc:
+        raise CliError(f'{path}: not a number in the CSV ({exc})') from None
+    if not rows:
+        raise CliError(f'{path}: no data rows')
+    f, v = zip(*rows, strict=True)
+    return np.array(f), np.array(v)
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from .model.fitting import FitError, Measurement, fit_tyre
+
+    tyre = load_config(args.config)
+    if len(args.measured) % 2:
+        raise CliError('--measured takes pairs QUANTITY CSV')
+    measurements = []
+    try:
+        for quantity, path in zip(args.measured[::2], args.measured[1::2], strict=True):
+            f, v = read_spectrum_csv(path)
+            measurements.append(Measurement(quantity, f, v))
+    except (FitError, quantities.QuantityError) as exc:
+        raise CliError(str(exc)) from None
+
+    def progress(evaluations: int, rms_db: float) -> None:
+        if not args.quiet:
+            print(f'\rfit: {evaluations:4d} model evaluations, rms level error {rms_db:8.3f} dB',
+                  end='', file=sys.stderr, flush=True)
+
+    try:
+        result = fit_tyre(tyre, measurements, args.parameter, max_evaluations=args.max_evaluations,
+                          phase_weight=args.phase_weight, progress=progress)
+    except (FitError, ParameterError) as exc:
+        raise CliError(str(exc)) from None
+    if not args.quiet:
+        print(file=sys.stderr)
+    print(f'rms level error: {result.initial_rms_level_error_db:.3f} dB -> {result.rms_level_error_db:.3f} dB '
+          f'after {result.evaluations} evaluations ({result.message})')
+    for name in args.parameter:
+        print(f'  {name}: {result.initial[name]:.6g} -> {result.fitted[name]:.6g}')
+    if args.out:
+        header = (f'Fitted by tyre-wave fit from {args.config or "the default tyre"} to '
+                  + ', '.join(f'{m.quantity} ({p})' for m, p in zip(measurements, args.measured[1::2], strict=True))
+                  + f'\nrms level error {result.rms_level_error_db:.3f} dB; fitted: ' + ', '.join(args.parameter))
+        dump_tyre_yaml(result.tyre, args.out, header=header)
+        print(f'wrote {args.out}')
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the model subcommands to ``tyre-wave``."""
     config_help = ('tyre parameter file (ROS 2 parameter YAML, "tyre_wave_node: ros__parameters:"); '
@@ -147,6 +211,23 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='only these figure groups: sidewall (Figs. 2-12), tyre (Figs. 15-21)')
     p.add_argument('--quiet', action='store_true', help='no progress messages')
     p.set_defaults(handler=_cmd_figures)
+
+    p = sub.add_parser(
+        'fit', help='fit tyre parameters to measured transfer functions (Section 5)',
+        description='Least-squares fit of float tyre parameters to one or more measured transfer functions, on '
+                    'the level difference in dB (optionally also phase). Each measurement is a CSV with columns '
+                    'frequency_hz,real,imag in the unit of its quantity.')
+    p.add_argument('--config', metavar='FILE', help=config_help + ' (the start point)')
+    p.add_argument('--measured', nargs='+', required=True, metavar='QUANTITY CSV',
+                   help='pairs of quantity name and CSV file, e.g. belt_radial_line_input_mobility fig15.csv')
+    p.add_argument('--parameter', nargs='+', required=True, metavar='NAME',
+                   help='float parameters to fit, e.g. sidewall.shear_modulus_pa belt.loss_factor_bending_shear')
+    p.add_argument('--phase-weight', type=float, default=0.0, metavar='DB_PER_RAD',
+                   help='weight of phase errors, dB per radian (default 0: levels only)')
+    p.add_argument('--max-evaluations', type=int, default=200, metavar='N', help='model evaluation budget')
+    p.add_argument('--out', metavar='FILE', help='write the fitted tyre as a params YAML file')
+    p.add_argument('--quiet', action='store_true', help='no progress line')
+    p.set_defaults(handler=_cmd_fit)
 
     p = sub.add_parser('params', help='list the tyre parameters with values, units and allowed ranges',
                        description='Print every tyre parameter of the schema with its value in --config.')

@@ -42,6 +42,7 @@ __all__ = [
     'SidewallParameters',
     'TyreParameters',
     'flatten_parameters',
+    'dump_tyre_yaml',
     'load_tyre_yaml',
     'spec_by_name',
 ]
@@ -607,3 +608,23 @@ def load_tyre_yaml(path: str | Path, node_name: str = NODE_NAME,
         return TyreParameters.from_flat(values)
     except ParameterError as exc:
         raise ParameterError(f'{path}: {exc}') from None
+
+
+def dump_tyre_yaml(tyre: TyreParameters, path: str | Path, node_name: str = NODE_NAME,
+                   header: str = '') -> None:
+    """Write ``tyre`` as a ROS 2 parameter YAML file that :func:`load_tyre_yaml` reads back exactly.
+
+    ``header`` is written as comment lines at the top.
+    """
+    import yaml
+
+    tree: dict[str, Any] = {}
+    for name, value in tyre.to_flat().items():
+        node = tree
+        *parents, leaf = name.split('.')
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    text = yaml.safe_dump({node_name: {'ros__parameters': tree}}, sort_keys=False, default_flow_style=False)
+    comments = ''.join(f'# {line}\n' if line else '#\n' for line in header.splitlines())
+    Path(path).write_text(comments + text, encoding='utf-8')

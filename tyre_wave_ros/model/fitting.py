@@ -1,0 +1,208 @@
+"""Fitting the model to measured transfer functions (the paper's Section 5).
+
+Pinnington fitted one parameter set to all measured transfer functions at once
+("the parameters of the model were varied until a reasonable fit was made to
+the transfer functions with a single data set", Section 5).  This module does
+that by least squares on the level difference in dB (and, optionally, the
+phase difference) between the model and each measurement, over any named
+quantity of :mod:`tyre_wave_ros.model.quantities` and any set of float
+parameters of the schema.
+
+Parameters that must be positive are fitted on a logarithmic scale (a factor
+of two up or down weighs the same); the others (loss factors, which may be 0)
+on a linear scale.  Bounds default to the schema's allowed ranges, so a fit
+never leaves the region in which the tyre is valid; a combination that makes
+the tyre inconsistent gets a large residual instead of an exception.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from . import quantities
+from .parameters import ParameterError, TyreParameters, spec_by_name
+
+__all__ = ['FitError', 'FitResult', 'Measurement', 'fit_tyre', 'level_error_db']
+
+#: Residual given to every point when a trial tyre is invalid (dB).
+_INVALID_RESIDUAL_DB = 1.0e3
+
+
+class FitError(ValueError):
+    """The fit cannot be set up: unknown quantity or parameter, bad measurement."""
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One measured transfer function.
+
+    Attributes
+    ----------
+    quantity:
+        Name of the model quantity it measures (e.g. ``belt_radial_line_input_mobility``).
+    frequency_hz:
+        Frequencies, shape ``(n,)``, Hz.
+    values:
+        Measured complex values, shape ``(n,)``, in the quantity's unit.
+    weight:
+        Relative weight of this measurement in the fit.
+    """
+
+    quantity: str
+    frequency_hz: np.ndarray
+    values: np.ndarray
+    weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        """Check shapes and values."""
+        f = np.asarray(self.frequency_hz, dtype=float).reshape(-1)
+        v = np.asarray(self.values, dtype=complex).reshape(-1)
+        if f.shape != v.shape or f.size == 0:
+            raise FitError(f'measurement of {self.quantity!r}: {f.size} frequencies but {v.size} values')
+        if not (np.isfinite(f).all() and np.isfinite(v).all() and (f >= 0).all()):
+            raise FitError(f'measurement of {self.quantity!r}: frequencies and values must be finite, '
+                           'frequencies >= 0')
+        if (np.abs(v) == 0).any():
+            raise FitError(f'measurement of {self.quantity!r}: a value is exactly 0, its level in dB is undefined')
+        if not (np.isfinite(self.weight) and self.weight > 0):
+            raise FitError(f'measurement of {self.quantity!r}: weight must be > 0, got {self.weight!r}')
+        quantities.get(self.quantity)  # raises QuantityError naming the known ones
+        object.__setattr__(self, 'frequency_hz', f)
+        object.__setattr__(self, 'values', v)
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """Outcome of :func:`fit_tyre`."""
+
+    tyre: TyreParameters
+    fitted: dict[str, float]
+    initial: dict[str, float]
+    rms_level_error_db: float
+    initial_rms_level_error_db: float
+    evaluations: int
+    success: bool
+    message: str
+    per_measurement_rms_db: dict[str, float] = field(default_factory=dict)
+
+
+def level_error_db(model: np.ndarray, measured: np.ndarray) -> np.ndarray:
+    """Return the level difference ``20 log10(|model| / |measured|)`` in dB, element-wise."""
+    return 20.0 * np.log10(np.abs(model) / np.abs(measured))
+
+
+def _scales(names: Sequence[str], tyre: TyreParameters, bounds: Mapping[str, tuple[float, float]] | None):
+    flat = tyre.to_flat()
+    log_scale, lo, hi, x0 = [], [], [], []
+    for name in names:
+        spec = spec_by_name(name)
+        if spec.kind is not float:
+            raise FitError(f'parameter {name!r} is not a float parameter; only float parameters can be fitted')
+        b_lo, b_hi = (bounds or {}).get(name, (spec.minimum, spec.maximum))
+        b_lo = spec.minimum if b_lo is None else max(b_lo, spec.minimum if spec.minimum is not None else b_lo)
+        b_hi = spec.maximum if b_hi is None else min(b_hi, spec.maximum if spec.maximum is not None else b_hi)
+        value = float(flat[name])
+        if not (b_lo <= value <= b_hi):
+            raise FitError(f'parameter {name!r}: start value {value:g} lies outside the bounds [{b_lo:g}, {b_hi:g}]')
+        use_log = b_lo > 0
+        log_scale.append(use_log)
+        if use_log:
+            lo.append(np.log(b_lo))
+            hi.append(np.log(b_hi))
+            x0.append(np.log(value))
+        else:
+            lo.append(b_lo)
+            hi.append(b_hi)
+            x0.append(value)
+    return np.array(log_scale), np.array(lo), np.array(hi), np.array(x0)
+
+
+def fit_tyre(tyre: TyreParameters, measurements: Sequence[Measurement], parameter_names: Sequence[str], *,
+             bounds: Mapping[str, tuple[float, float]] | None = None, phase_weight: float = 0.0,
+             max_evaluations: int = 200, progress: Callable[[int, float], None] | None = None) -> FitResult:
+    """Fit float parameters of ``tyre`` to measured transfer functions.
+
+    Parameters
+    ----------
+    tyre:
+        Start point; parameters not fitted keep its values.
+    measurements:
+        The measured transfer functions, fitted together.
+    parameter_names:
+        Flat parameter names to vary, e.g. ``['sidewall.shear_modulus_pa', 'belt.loss_factor_bending_shear']``.
+    bounds:
+        Optional ``{name: (low, high)}`` narrowing the schema's allowed range.
+    phase_weight:
+        dB of residual per radian of phase error (0: fit levels only, as one
+        usually does with noisy phase).
+    max_evaluations:
+        Budget of model evaluations.
+    progress:
+        Called as ``progress(evaluations, rms_db)`` after each evaluation.
+
+    Returns
+    -------
+    FitResult
+        The fitted tyre, the fitted and initial values, and the RMS level
+        error in dB before and after.
+    """
+    if not measurements:
+        raise FitError('no measurements to fit')
+    if not parameter_names:
+        raise FitError('no parameters to fit')
+    if len(set(parameter_names)) != len(parameter_names):
+        raise FitError(f'parameter names repeat: {list(parameter_names)}')
+    try:
+        log_scale, lo, hi, x0 = _scales(parameter_names, tyre, bounds)
+    except ParameterError as exc:
+        raise FitError(str(exc)) from None
+    weights = np.concatenate([np.full(m.frequency_hz.size, np.sqrt(m.weight)) for m in measurements])
+    n_points = weights.size * (2 if phase_weight > 0 else 1)
+    count = [0]
+
+    def trial(x: np.ndarray) -> TyreParameters:
+        values = np.where(log_scale, np.exp(x), x)
+        return tyre.replace(**{n.replace('.', '__'): float(v) for n, v in zip(parameter_names, values, strict=True)})
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        count[0] += 1
+        try:
+            t = trial(x)
+            parts, phases = [], []
+            for m in measurements:
+                model = quantities.evaluate(m.quantity, t, m.frequency_hz)[0]
+                parts.append(level_error_db(model, m.values))
+                if phase_weight > 0:
+                    phases.append(phase_weight * np.angle(model / m.values))
+            r = np.concatenate(parts) * weights
+            if phase_weight > 0:
+                r = np.concatenate([r, np.concatenate(phases) * weights])
+            if not np.isfinite(r).all():
+                raise FloatingPointError('non-finite model values')
+        except (ParameterError, FloatingPointError, np.linalg.LinAlgError, ValueError):
+            r = np.full(n_points, _INVALID_RESIDUAL_DB)
+        if progress is not None:
+            progress(count[0], float(np.sqrt(np.mean(r ** 2))))
+        return r
+
+    r0 = residuals(x0)
+    solution = least_squares(residuals, x0, bounds=(lo, hi), x_scale='jac', max_nfev=max_evaluations,
+                             diff_step=1e-4, method='trf')
+    fitted_tyre = trial(solution.x)
+    per = {}
+    for m in measurements:
+        err = level_error_db(quantities.evaluate(m.quantity, fitted_tyre, m.frequency_hz)[0], m.values)
+        per[m.quantity] = float(np.sqrt(np.mean(err ** 2)))
+    level_part = solution.fun[:weights.size] / weights
+    initial = {n: float(tyre.to_flat()[n]) for n in parameter_names}
+    fitted = {n: float(fitted_tyre.to_flat()[n]) for n in parameter_names}
+    return FitResult(
+        tyre=fitted_tyre, fitted=fitted, initial=initial,
+        rms_level_error_db=float(np.sqrt(np.mean(level_part ** 2))),
+        initial_rms_level_error_db=float(np.sqrt(np.mean((r0[:weights.size] / weights) ** 2))),
+        evaluations=count[0], success=bool(solution.success), message=str(solution.message),
+        per_measurement_rms_db=per)
