@@ -7,6 +7,11 @@
 # a_s = l_s/(2 phi_s) = 0.0955 m; the 0.3 m is the belt radius. The contact
 # angle is not in Table 1: we take the symmetric side-wall of Eq. (1),
 # phi_1 = phi_2 = pi/2 - phi_s = pi/3.
+# Evidence (docs/sidewall.md, "Table 1 reading"): with this reading the model
+# gives the ring frequency 406 Hz (paper: 400 Hz), the first vertical dip at
+# 242 Hz (220 Hz), the first sharp peak at 436 Hz (~400 Hz), a static vertical
+# stiffness 1.69e6 N/m^2 (about 1.5e6) and a vertical/horizontal ratio 2.3 at
+# 1-3 kHz (2-3); a_s = 0.3 m (l_s = 0.31 m) puts the ring frequency at 115 Hz.
 # Table 1's rotational inertia "mu_s x mu_s^2/12" is read as mu_s t_s^2/12
 # (Section 2.1), which the model derives from the thickness.
 # Belt, contact and cavity are not part of Table 1: they keep the defaults

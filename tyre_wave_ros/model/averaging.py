@@ -1,0 +1,94 @@
+"""Width-fluctuation average and the side-wall stiffness dispatcher (paper Section 3.3).
+
+The paper averages nine transfer functions with a 0.3 % standard deviation
+of the side-wall width ``l_s`` without naming the quadrature.  Here the
+length is a normal random variable ``l = l_s (1 + sigma X)``, ``X ~ N(0, 1)``,
+and the expectation of the complex stiffness is taken with probabilists'
+Gauss-Hermite quadrature of ``n`` nodes (exact for polynomials in ``X`` up to
+degree ``2n - 1``).  Only the length in the boundary problem varies (the
+phases ``exp(-i k_p l)`` of Eq. 4); radius, angles and wavenumbers are those
+of the mean side-wall, as for the paper's plate strip.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .parameters import SIDEWALL_STIFFNESS_MODELS, SidewallParameters
+from .sidewall import SidewallStiffness, sidewall_stiffness_matrices
+from .strip import belt_wavenumber_modified_stiffness
+
+__all__ = ['gauss_hermite_lengths', 'sidewall_stiffness', 'width_averaged_stiffness']
+
+
+def gauss_hermite_lengths(length_m: float, relative_std: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return the lengths (m) and weights (sum 1) of the Gauss-Hermite width average.
+
+    ``samples`` nodes of ``N(length_m, (relative_std length_m)^2)``; one node or
+    ``relative_std = 0`` gives the mean length with weight 1.
+    """
+    if samples < 1:
+        raise ValueError(f'samples must be >= 1, got {samples}')
+    if relative_std == 0 or samples == 1:
+        return np.array([float(length_m)]), np.array([1.0])
+    x, w = np.polynomial.hermite_e.hermegauss(samples)
+    return length_m * (1.0 + relative_std * x), w / w.sum()
+
+
+def width_averaged_stiffness(sw: SidewallParameters, frequency_hz, belt_wavenumber_per_m=None,
+                             samples: int | None = None, relative_std: float | None = None) -> SidewallStiffness:
+    """Return the side-wall stiffness averaged over the width fluctuation (Section 3.3, Fig. 12).
+
+    Parameters
+    ----------
+    belt_wavenumber_per_m:
+        ``None`` averages the plain Section 2 stiffness; otherwise the
+        belt-wavenumber modified stiffness (1/m, scalar or ``(n_freq,)``) is averaged.
+    samples, relative_std:
+        Override ``sw.width_fluctuation_samples`` and ``sw.width_fluctuation_relative_std``.
+    """
+    n = sw.width_fluctuation_samples if samples is None else int(samples)
+    sigma = sw.width_fluctuation_relative_std if relative_std is None else float(relative_std)
+    lengths, weights = gauss_hermite_lengths(sw.length_m, sigma, n)
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    k_in = np.zeros((f.size, 2, 2), dtype=complex)
+    k_tr = np.zeros((f.size, 2, 2), dtype=complex)
+    for length, weight in zip(lengths, weights, strict=True):   # loop over quadrature nodes, not frequencies
+        if belt_wavenumber_per_m is None:
+            s = sidewall_stiffness_matrices(sw, f, length_m=length)
+        else:
+            s = belt_wavenumber_modified_stiffness(sw, f, belt_wavenumber_per_m, length_m=length)
+        k_in += weight * s.input_n_per_m2
+        k_tr += weight * s.transfer_n_per_m2
+    return SidewallStiffness(f, k_in, k_tr)
+
+
+def sidewall_stiffness(sw: SidewallParameters, frequency_hz, model: str = 'plain',
+                       belt_wavenumber_per_m=None) -> SidewallStiffness:
+    """Return the side-wall stiffness of the chosen coupling model (schema ``coupling.*``).
+
+    Parameters
+    ----------
+    model:
+        ``'plain'`` (Section 2), ``'belt_wavenumber'`` (Section 3.3, Eq. 38a on all
+        three roots) or ``'belt_wavenumber_averaged'`` (also width-averaged).
+    belt_wavenumber_per_m:
+        Real belt wavenumber ``k_x``, 1/m (scalar or ``(n_freq,)``); required by the
+        belt-wavenumber models, e.g. from :func:`.strip.dominant_belt_wavenumber`.
+
+    Raises
+    ------
+    ValueError
+        Unknown model, or a belt-wavenumber model without ``belt_wavenumber_per_m``.
+    """
+    if model not in SIDEWALL_STIFFNESS_MODELS:
+        raise ValueError(f'side-wall stiffness model {model!r} is not known; use one of '
+                         + ', '.join(repr(m) for m in SIDEWALL_STIFFNESS_MODELS))
+    if model == 'plain':
+        return sidewall_stiffness_matrices(sw, frequency_hz)
+    if belt_wavenumber_per_m is None:
+        raise ValueError(f'side-wall stiffness model {model!r} needs belt_wavenumber_per_m (1/m), e.g. '
+                         'tyre_wave_ros.model.strip.dominant_belt_wavenumber(tyre.belt, tyre.pressure_pa, f)')
+    if model == 'belt_wavenumber':
+        return belt_wavenumber_modified_stiffness(sw, frequency_hz, belt_wavenumber_per_m)
+    return width_averaged_stiffness(sw, frequency_hz, belt_wavenumber_per_m)
