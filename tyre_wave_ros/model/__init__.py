@@ -19,3 +19,5 @@ from .parameters import (  # noqa: F401
     load_tyre_yaml,
 )
 from .quantities import QuantityError, evaluate  # noqa: F401
+from . import sidewall_quantities  # noqa: F401,E402  (registers the side-wall quantities)
+from . import tyre_quantities  # noqa: F401,E402  (registers the hub-force and belt quantities)

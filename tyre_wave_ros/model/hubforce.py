@@ -1,0 +1,218 @@
+"""Force transmitted to the hub of a loaded tyre per contact-patch displacement (Section 4, Eqs. 49-55).
+
+A loaded tyre rests on a contact patch of length ``l_ct = 2 theta_ct a``.  A
+radial displacement ``w_0`` of the patch, positive *into the tyre* (towards the
+hub), gives the vertical hub force, positive *towards the hub* (Eq. 49):
+
+``F_s = F_ct + F_b + F_a (+ F_forced) (+ F_circ)``
+
+* contact patch: ``F_ct = 2 K_r l_ct w_0`` (side-walls under the patch);
+* free belt (Eq. 50, radial term): ``F_b = -2 K_r a int w cos(theta) d theta`` over
+  ``theta_ct .. 2 pi - theta_ct`` with ``w`` the outward radial belt displacement;
+  the free belt is the ring of :mod:`.belt` on its side-wall foundation between
+  the contact edges, both edges moving with the patch (``w = -w_0``, ``u = 0``,
+  and ``beta = 0`` (clamped) or ``M = 0`` (pinned), ``contact.edge_condition``);
+* free acoustic wave (A.19, :mod:`.cavity`);
+* forced acoustic wave: the ``K_a`` part of ``(2 K_r + K_a)`` in Eq. (50), with
+  K_a evaluated for each belt wave inside the sum of Eq. (55) (A.23);
+* circumferential term of Eq. (50): ``+2 K_c a int u sin(theta) d theta``,
+  always computed, included in the total only if
+  ``coupling.include_circumferential_term`` (the paper drops it).
+
+Corrections to the transcription (see docs/reconstruction_choices.md):
+
+* Eq. (50) prints the upper limit ``2(pi - theta_ct)``; the free belt ends at
+  ``2 pi - theta_ct`` (``l_b = 2 a (pi - theta_ct)``, also misprinted without a).
+* Eq. (51): "k_pc" is k_pb.
+* Eq. (53) is right as printed (checked by quadrature in the tests).
+* Eq. (55) prints ``F_b = +(2 K_r + K_a) a sum I_p w_p``; Eq. (50) has a minus
+  sign.  The physics (an outward belt displacement at theta pulls the hub
+  towards theta, whose component towards the hub from the patch is
+  ``-cos(theta)``) agrees with Eq. (50); expressed per *inward* patch displacement
+  (the belt edges move by ``-w_0``) the two signs coincide, which is what this
+  module computes.
+* K_r: the side-wall force reaching the hub is the transfer stiffness;
+  ``K_r = -K_T[0, 0]`` of :mod:`.sidewall` (whose hub force ``F_y2`` is the
+  force *on* the side-wall, opposite to the belt displacement statically), see
+  :func:`.belt.belt_foundation`.  The same reading is used for the contact
+  patch and the free belt.
+
+Units: every component is N per metre of contact-patch displacement (N/m).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from . import belt as beltmod
+from . import cavity
+from .parameters import TyreParameters
+
+__all__ = [
+    'HubForceCache',
+    'HubForceSpectrum',
+    'HubForceTransfer',
+    'free_belt_integrals',
+    'hub_force_spectrum',
+    'hub_force_transfer',
+    'integral_eq53',
+]
+
+
+@dataclass(frozen=True)
+class HubForceTransfer:
+    """Hub force per contact-patch displacement, N/m, complex arrays of shape (n,).
+
+    ``total`` is the sum of ``contact_patch``, ``free_belt``, ``free_acoustic``,
+    ``forced_acoustic`` and, only if ``coupling.include_circumferential_term``,
+    ``circumferential`` (always computed so its size can be reported).
+    """
+
+    frequency_hz: np.ndarray
+    contact_patch: np.ndarray
+    free_belt: np.ndarray
+    free_acoustic: np.ndarray
+    forced_acoustic: np.ndarray
+    circumferential: np.ndarray
+    total: np.ndarray
+
+
+@dataclass(frozen=True)
+class HubForceSpectrum:
+    """Hub force spectra, N, component-wise (same fields as :class:`HubForceTransfer`)."""
+
+    frequency_hz: np.ndarray
+    contact_patch: np.ndarray
+    free_belt: np.ndarray
+    free_acoustic: np.ndarray
+    forced_acoustic: np.ndarray
+    circumferential: np.ndarray
+    total: np.ndarray
+
+
+def integral_eq53(kappa: np.ndarray, theta_ct: float) -> np.ndarray:
+    """Eq. (53) as printed: ``I_p = -(alpha (sin + i kappa cos) + (sin - i kappa cos)) / (1 - kappa**2)``.
+
+    ``kappa = k_p a``; ``alpha = exp(-i kappa 2 (pi - theta_ct))`` (Eq. 51 with
+    ``l_b = 2 a (pi - theta_ct)``); sin and cos of theta_ct.  Equals
+    ``int_{theta_ct}^{2 pi - theta_ct} exp(-i kappa (theta - theta_ct)) cos(theta) d theta``.
+    """
+    kappa = np.asarray(kappa, dtype=complex)
+    alpha = np.exp(-1j * kappa * 2.0 * (np.pi - theta_ct))
+    s, c = np.sin(theta_ct), np.cos(theta_ct)
+    return -(alpha * (s + 1j * kappa * c) + (s - 1j * kappa * c)) / (1.0 - kappa ** 2)   # Eq. (53)
+
+
+def free_belt_integrals(kappa: np.ndarray, theta_ct: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cos- and sin-weighted integrals of a forward wave over the free belt.
+
+    ``I = int exp(-i kappa (theta - theta_ct)) cos(theta) d theta`` (Eq. 53) and
+    ``J = int exp(-i kappa (theta - theta_ct)) sin(theta) d theta`` over
+    ``theta_ct .. 2 pi - theta_ct``, from the antiderivatives
+    ``exp(-i kappa t)(sin t - i kappa cos t)/(1 - kappa**2)`` and
+    ``-exp(-i kappa t)(cos t + i kappa sin t)/(1 - kappa**2)``.
+    The backward wave referenced at the far edge has the same I and ``-J``
+    (mirror symmetry about theta = pi).
+    """
+    kappa = np.asarray(kappa, dtype=complex)
+    alpha = np.exp(-1j * kappa * 2.0 * (np.pi - theta_ct))
+    s, c = np.sin(theta_ct), np.cos(theta_ct)
+    den = 1.0 - kappa ** 2
+    i_cos = integral_eq53(kappa, theta_ct)
+    j_sin = (alpha * (-c + 1j * kappa * s) + (c + 1j * kappa * s)) / den
+    return i_cos, j_sin
+
+
+def _components(tyre: TyreParameters, f: np.ndarray) -> HubForceTransfer:
+    fe = np.maximum(f, beltmod.STATIC_FREQUENCY_HZ)
+    a = tyre.belt.radius_m
+    theta_ct = tyre.contact_half_angle_rad
+    found = beltmod.belt_foundation(tyre, fe)
+    k_r, k_c = found.per_area(tyre.belt.width_m)
+    k_hub_r = found.radial_transfer             # K_r at the hub (module docstring)
+    k_hub_c = found.circumferential_transfer
+    ring = beltmod.ring_properties(tyre.belt, tyre.sidewall)
+    waves = beltmod.free_belt_waves(ring, fe, k_r, k_c, theta_ct, tyre.contact.edge_condition)
+    i_cos, j_sin = free_belt_integrals(waves.k * a, theta_ct)
+    # Unit *outward* edge displacement solved; the patch moves inwards by w_0: factor -1.
+    amp = -(waves.forward + waves.backward)                         # (n, 3), radial amplitudes
+    sum_w = np.sum(i_cos * amp, axis=-1)
+    # Eq. (50) radial term with Eq. (53); minus sign of Eq. (50) (see module docstring).
+    free_belt = -2.0 * k_hub_r * a * sum_w
+    k_air = cavity.forced_acoustic_stiffness(tyre, fe, waves.k)    # (n, 3), K_a per wave (A.23)
+    forced = -a * np.sum(k_air * i_cos * amp, axis=-1)
+    # u of forward wave: ratio_u * a_f; backward: -ratio_u * a_b with integral -J -> same sign.
+    circ = 2.0 * k_hub_c * a * np.sum(waves.ratio_u * j_sin * amp, axis=-1)
+    contact = 2.0 * k_hub_r * tyre.contact.length_m                  # F_ct = 2 K_r l_ct w(0)
+    free_ac = cavity.free_acoustic_hub_force(tyre, f)
+    total = contact + free_belt + free_ac + forced
+    if tyre.coupling.include_circumferential_term:
+        total = total + circ
+    return HubForceTransfer(f, contact, free_belt, free_ac, forced, circ, total)
+
+
+def hub_force_transfer(tyre: TyreParameters, frequency_hz) -> HubForceTransfer:
+    """Hub force per contact-patch displacement of ``tyre`` at ``frequency_hz`` (Hz, >= 0), N/m.
+
+    At 0 Hz the static limit is returned (the structural parts are evaluated
+    at :data:`.belt.STATIC_FREQUENCY_HZ`; the acoustic parts vanish as omega**2).
+    """
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1)
+    if f.size and (not np.all(np.isfinite(f)) or np.any(f < 0)):
+        raise ValueError('frequency_hz must be finite and >= 0 Hz')
+    return _components(tyre, f)
+
+
+def hub_force_spectrum(transfer: HubForceTransfer, displacement_m) -> HubForceSpectrum:
+    """Hub force spectra (N) for the contact-patch displacement spectrum ``displacement_m`` (m, shape (n,))."""
+    x = np.asarray(displacement_m)
+    if x.shape != transfer.frequency_hz.shape:
+        raise ValueError(f'displacement_m has shape {x.shape}; the transfer has {transfer.frequency_hz.shape}')
+    values = {fl.name: getattr(transfer, fl.name) * x for fl in fields(HubForceTransfer) if fl.name != 'frequency_hz'}
+    return HubForceSpectrum(frequency_hz=transfer.frequency_hz, **values)
+
+
+class HubForceCache:
+    """A bounded LRU cache of :func:`hub_force_transfer`, keyed by the (frozen) tyre and the frequency grid.
+
+    Parameters
+    ----------
+    maxsize : int
+        Number of (tyre, grid) entries kept; the least recently used is dropped.
+    """
+
+    def __init__(self, maxsize: int = 16) -> None:
+        if maxsize < 1:
+            raise ValueError('maxsize must be >= 1')
+        self.maxsize = maxsize
+        self._store: OrderedDict[tuple, HubForceTransfer] = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, tyre: TyreParameters, frequency_hz) -> HubForceTransfer:
+        """Return the transfer of ``tyre`` on ``frequency_hz``, computing it only on the first request."""
+        f = np.ascontiguousarray(np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1))
+        key = (tyre, f.shape, f.tobytes())
+        hit = self._store.get(key)
+        if hit is not None:
+            self._store.move_to_end(key)
+            self.hits += 1
+            return hit
+        self.misses += 1
+        value = hub_force_transfer(tyre, f)
+        for fl in fields(value):
+            getattr(value, fl.name).setflags(write=False)
+        self._store[key] = value
+        if len(self._store) > self.maxsize:
+            self._store.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        """Drop every entry."""
+        self._store.clear()
+
+    def __len__(self) -> int:
+        return len(self._store)
