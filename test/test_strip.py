@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import TABLE1_CONFIG
+from conftest import DEFAULT_CONFIG, TABLE1_CONFIG
 from scipy.linalg import solve_banded
 from scipy.signal import argrelmax
 
@@ -242,3 +242,27 @@ def test_circumferential_quantities_static(table1):
     assert unit == 'N/m^2'
     s0 = table1.sidewall.shear_stiffness_n_per_m * (1 + 1j * table1.sidewall.loss_factor_shear) / 0.1
     assert values[0] == pytest.approx(s0, rel=1e-14)
+
+
+@pytest.mark.parametrize(('config', 'max_ratio'), [(TABLE1_CONFIG, 0.9), (DEFAULT_CONFIG, 0.5)])
+def test_fig12_with_the_tyre_belt_wavenumber(config, max_ratio):
+    """Section 3.3 with the belt model's wavenumber: no change at low frequency, less force transmitted above 1 kHz.
+
+    The belt ring on its side-wall foundation has no travelling wave below its cut-on (about 50 Hz),
+    so k_x = 0 there and the static stiffness is exactly unchanged ("below 200 Hz there is no change"
+    holds up to the cut-on). Above 1 kHz the median transfer stiffness falls (measured: 0.77x for
+    Table 1, 0.15x for the measured tyre); the bounds only require a clear reduction.
+    """
+    from tyre_wave_ros.model.belt import belt_foundation
+
+    tyre = load_tyre_yaml(config)
+    f = np.geomspace(1.0, 3000.0, 400)
+    kb = belt_foundation(tyre, f).belt_wavenumber_per_m
+    mod = belt_wavenumber_modified_stiffness(tyre.sidewall, f, kb)
+    base = sidewall_stiffness_matrices(tyre.sidewall, f)
+    low = f < 40.0
+    assert np.all(kb[low] == 0.0)
+    np.testing.assert_allclose(mod.vertical_input[low], base.vertical_input[low], rtol=1e-12)
+    high = f >= 1000.0
+    ratio = np.median(np.abs(mod.vertical_transfer[high]) / np.abs(base.vertical_transfer[high]))
+    assert ratio < max_ratio

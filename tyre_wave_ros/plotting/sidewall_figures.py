@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from ..model.averaging import width_averaged_stiffness
+from ..model.belt import belt_foundation
 from ..model.parameters import TyreParameters
 from ..model.sidewall import sidewall_moduli, sidewall_stiffness_matrices, sidewall_wavenumbers
 from ..model.strip import (
     belt_wavenumber_modified_stiffness,
-    dominant_belt_wavenumber,
     free_shear_wavenumber,
     sidewall_circumferential_stiffness,
 )
@@ -70,7 +70,10 @@ def sidewall_figure_data(tyre: TyreParameters, frequency_hz: np.ndarray | None =
     out: list[FigureData] = []
 
     k = sidewall_wavenumbers(sw, f)
-    kb = dominant_belt_wavenumber(tyre.belt, tyre.pressure_pa, f)
+    # The belt wavenumber of the tyre model: the dominant travelling root of the belt ring on its
+    # side-wall foundation (belt.belt_foundation), 0 where no belt wave travels, so that the
+    # static stiffness is unchanged as Section 3.3 says.
+    kb = belt_foundation(tyre, f).belt_wavenumber_per_m
     m = sidewall_moduli(sw)
     const = normalised_constants(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
                                  m.mass_per_area, m.rotational_inertia, 2 * np.pi * f)
@@ -79,7 +82,7 @@ def sidewall_figure_data(tyre: TyreParameters, frequency_hz: np.ndarray | None =
     out.append(FigureData('fig02a_wavenumber_modulus', 'Fig. 2a: side-wall wavenumber modulus',
                           'wavenumber |k| (1/m)',
                           [Curve(n, k[:, i], s) for i, (n, s) in enumerate(roots)]
-                          + [Curve('top belt root (provisional, Re k_belt,1)', kb + 0j, 'k:')], f, note=tag))
+                          + [Curve('dominant belt wavenumber (Re, belt on side-walls)', kb + 0j, 'k:')], f, note=tag))
     out.append(FigureData('fig02b_wavenumber_phase', 'Fig. 2b: side-wall wavenumber phase', 'phase of k (rad)',
                           [Curve(n, k[:, i], s, 'phase') for i, (n, s) in enumerate(roots)], f, 'linear', tag))
     out.append(FigureData('fig02c_amplitude_ratio', 'Fig. 2c: wave amplitude ratio |u/w|', '|u/w| (-)',
@@ -141,7 +144,7 @@ def sidewall_figure_data(tyre: TyreParameters, frequency_hz: np.ndarray | None =
                            Curve(f'input {sigma * 100:g}% width spread', avg.vertical_input, 'm-', 'abs'),
                            Curve(f'transfer {sigma * 100:g}% width spread', avg.vertical_transfer, 'c-.'),
                            Curve('input, unmodified (Fig. 3)', base.vertical_input, 'k:')], f,
-                          note=tag + '; belt wavenumber: provisional (Re of belt root 1, Eq. 2)'))
+                          note=tag + '; belt wavenumber: dominant root of the belt on its side-wall foundation'))
     return out
 
 
