@@ -83,7 +83,7 @@ def validate_frequencies(frequency_hz: object, max_count: int | None = None) -> 
     bad = ~np.isfinite(f) | (f < 0)
     if bad.any():
         i = int(np.argmax(bad))
-        raise QuantityError(f'frequencies_hz[{i}] = {f[i]!r} is not allowed; '
+        raise QuantityError(f'frequencies_hz[{i}] = {float(f[i])!r} is not allowed; '
                             'frequencies must be finite and >= 0 Hz')
     return f
 
