@@ -3,13 +3,16 @@
     ros2 launch tyre_wave_ros four_wheels.launch.py \
         front_left_params:=/path/fl.yaml rear_right_params:=/path/rr.yaml
 
-Each wheel defaults to the package's config/default_tyre.yaml.  The nodes then
-offer /<wheel>/get_dynamic_stiffness, /<wheel>/contact_patch/displacement_spectrum
-and /<wheel>/hub/force_spectrum.
+Each wheel defaults to the package's config/default_tyre.yaml.  A wheel's file
+may be keyed "tyre_wave_node:" (the node reads such a block in any namespace),
+"/**:" or "/<wheel>/tyre_wave_node:".  The nodes then offer
+/<wheel>/get_dynamic_stiffness, /<wheel>/contact_patch/displacement_spectrum
+and /<wheel>/hub/force_spectrum, and report on /diagnostics.
 
 This needs ROS 2 launch (a normal Jazzy install); where launch is not
-available, start the same four nodes with the plain commands in the README
-("Several wheels without ros2 launch"), which the tests exercise.
+available, start the same four nodes with the plain commands of docs/node.md
+and the README ("Several wheels without ros2 launch"), which the tests run
+(test/test_launch.py, which also checks this file without launch installed).
 """
 
 import os

@@ -12,7 +12,29 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['SpectrumError', 'complex_from_msg', 'displacement_from_msg', 'fill_complex', 'float_array']
+__all__ = [
+    'HUB_FORCE_FIELDS',
+    'SpectrumError',
+    'check_frequencies',
+    'complex_from_msg',
+    'displacement_from_msg',
+    'fill_complex',
+    'fill_displacement',
+    'fill_hub_force',
+    'float_array',
+    'hub_force_from_msg',
+    'to_field',
+]
+
+#: ``HubForceSpectrum`` field -> attribute of the model's ``HubForceSpectrum``/``HubForceTransfer``.
+HUB_FORCE_FIELDS: tuple[tuple[str, str], ...] = (
+    ('total_n', 'total'),
+    ('contact_patch_n', 'contact_patch'),
+    ('free_belt_n', 'free_belt'),
+    ('free_acoustic_n', 'free_acoustic'),
+    ('forced_acoustic_n', 'forced_acoustic'),
+    ('circumferential_n', 'circumferential'),
+)
 
 
 class SpectrumError(ValueError):
@@ -52,27 +74,104 @@ def fill_complex(msg: Any, values: np.ndarray) -> Any:
     return msg
 
 
-def displacement_from_msg(msg: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``(frequency_hz, displacement_m)`` of a ``DisplacementSpectrum``, validated.
+def check_frequencies(frequency_hz: np.ndarray, max_count: int | None = None,
+                      field: str = 'frequencies_hz') -> np.ndarray:
+    """Return ``frequency_hz`` (1-D float array) if it is non-empty, finite, >= 0 and not too long.
+
+    The rule of :func:`tyre_wave_ros.model.quantities.validate_frequencies`,
+    with messages that print the bad value as a plain number.
 
     Raises
     ------
     SpectrumError
-        Empty spectrum, length mismatch, non-finite values or negative
-        frequencies; the message names the field and the first bad index.
+        The message names the field, the first bad index and value, or the count.
     """
-    f = float_array(msg.frequencies_hz)
-    x = complex_from_msg(msg.displacement_m, 'displacement_m')
+    f = float_array(frequency_hz)
     if f.size == 0:
-        raise SpectrumError('frequencies_hz is empty; a spectrum needs at least one frequency')
-    if x.size != f.size:
-        raise SpectrumError(f'displacement_m has {x.size} values but frequencies_hz has {f.size}; they must match')
+        raise SpectrumError(f'{field} is empty; give at least one frequency in Hz (>= 0)')
+    if max_count is not None and f.size > max_count:
+        raise SpectrumError(f'{field} has {f.size} values; at most {max_count} are allowed')
     bad = ~np.isfinite(f) | (f < 0)
     if bad.any():
         i = int(np.argmax(bad))
-        raise SpectrumError(f'frequencies_hz[{i}] = {f[i]!r}; frequencies must be finite and >= 0 Hz')
+        raise SpectrumError(f'{field}[{i}] = {float(f[i])!r} is not allowed; frequencies must be finite and >= 0 Hz')
+    return f
+
+
+def displacement_from_msg(msg: Any, max_count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(frequency_hz, displacement_m)`` of a ``DisplacementSpectrum``, validated.
+
+    ``max_count``, if given, is the largest number of frequencies accepted.
+
+    Raises
+    ------
+    SpectrumError
+        Empty spectrum, too many frequencies, length mismatch, non-finite
+        values or negative frequencies; the message names the field and the
+        first bad index.
+    """
+    f = check_frequencies(msg.frequencies_hz, max_count)
+    x = complex_from_msg(msg.displacement_m, 'displacement_m')
+    if x.size != f.size:
+        raise SpectrumError(f'displacement_m has {x.size} values but frequencies_hz has {f.size}; they must match')
     bad = ~np.isfinite(x)
     if bad.any():
         i = int(np.argmax(bad))
-        raise SpectrumError(f'displacement_m[{i}] = {x[i]!r}; displacements must be finite')
+        raise SpectrumError(f'displacement_m[{i}] = {complex(x[i])!r}; displacements must be finite')
     return f, x
+
+def fill_displacement(msg: Any, frequency_hz: np.ndarray, displacement_m: np.ndarray,
+                      header: Any = None) -> Any:
+    """Store ``(frequency_hz, displacement_m)`` into a ``DisplacementSpectrum`` (rclpy classes); return it.
+
+    ``header`` (a ``std_msgs/Header``) is copied into the message if given.
+    No validation: use :func:`displacement_from_msg` on the receiving side.
+    """
+    if header is not None:
+        msg.header = header
+    msg.frequencies_hz = to_field(frequency_hz)
+    fill_complex(msg.displacement_m, displacement_m)
+    return msg
+
+
+def fill_hub_force(msg: Any, header: Any, frequency_hz: np.ndarray, forces: Any) -> Any:
+    """Store hub force spectra into a ``HubForceSpectrum`` (rclpy classes); return the message.
+
+    Parameters
+    ----------
+    msg
+        An empty ``HubForceSpectrum``.
+    header
+        The input spectrum's ``std_msgs/Header``, copied unchanged (stamp and frame).
+    frequency_hz
+        The frequencies, Hz, shape ``(n,)``.
+    forces
+        Any object with the complex ``(n,)`` arrays ``total``, ``contact_patch``,
+        ``free_belt``, ``free_acoustic``, ``forced_acoustic`` and
+        ``circumferential`` in newtons (the model's ``HubForceSpectrum``).
+    """
+    msg.header = header
+    msg.frequencies_hz = to_field(frequency_hz)
+    for field, attribute in HUB_FORCE_FIELDS:
+        fill_complex(getattr(msg, field), getattr(forces, attribute))
+    return msg
+
+
+def hub_force_from_msg(msg: Any) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Return ``(frequency_hz, {field: complex force in N})`` of a ``HubForceSpectrum``.
+
+    The keys are the message's field names (``total_n``, ``contact_patch_n``, ...).
+
+    Raises
+    ------
+    SpectrumError
+        A component's length differs from ``frequencies_hz`` (the message names it).
+    """
+    f = float_array(msg.frequencies_hz)
+    out: dict[str, np.ndarray] = {}
+    for field, _ in HUB_FORCE_FIELDS:
+        values = complex_from_msg(getattr(msg, field), field)
+        if values.size != f.size:
+            raise SpectrumError(f'{field} has {values.size} values but frequencies_hz has {f.size}; they must match')
+        out[field] = values
+    return f, out

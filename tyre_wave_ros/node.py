@@ -1,46 +1,117 @@
 """``tyre_wave_node``: the ROS 2 adapter over the tyre model library.
 
-Offers, relative to the node's namespace:
+Offers, relative to the node's namespace unless marked absolute:
 
 * service ``get_dynamic_stiffness`` (``tyre_wave_interfaces/srv/GetDynamicStiffness``):
   any quantity of :mod:`tyre_wave_ros.model.quantities` at the requested
-  frequencies, in request order;
+  frequencies, in request order; a bad request is answered ``success=false``
+  with a message naming the problem;
+* subscription ``contact_patch/displacement_spectrum``
+  (``tyre_wave_interfaces/msg/DisplacementSpectrum``) and publication
+  ``hub/force_spectrum`` (``tyre_wave_interfaces/msg/HubForceSpectrum``): one
+  hub force spectrum per valid displacement spectrum, with the input's header
+  and frequencies, each component = transfer (N/m) x displacement (m) from
+  :mod:`tyre_wave_ros.model.hubforce`; an invalid spectrum gives no output, a
+  throttled warning and a count on diagnostics;
+* ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, absolute): the tyre in
+  force, counts of requests, spectra processed and rejected, the last error;
 * one ROS parameter per tyre parameter of the schema
   (:data:`tyre_wave_ros.model.parameters.PARAMETER_SPECS`), each with a
-  descriptor giving its unit and range; an update is validated as a whole tyre
-  and applied atomically, or rejected with a reason and nothing changed.
+  descriptor giving its unit and range, plus the node settings of
+  :data:`NODE_SETTINGS`; an update is validated as a whole tyre and applied
+  atomically, or rejected with a reason and nothing changed.
+
+Transfer functions are cached per (tyre, frequency grid), so repeated spectra
+on one grid cost a multiplication; a parameter change drops the caches.
 
 It adds no physics: every number comes from the model library.
 """
 
 from __future__ import annotations
 
+import os
+import re
 import sys
+import tempfile
 import threading
-from collections.abc import Sequence
+from collections import OrderedDict
+from collections.abc import Callable, Hashable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from tyre_wave_interfaces.msg import DisplacementSpectrum, HubForceSpectrum
 from tyre_wave_interfaces.srv import GetDynamicStiffness
 
-from .conversions import fill_complex, to_field
+from .conversions import SpectrumError, check_frequencies, displacement_from_msg, fill_complex, fill_hub_force, to_field
 from .model import quantities
+from .model.hubforce import HubForceCache, hub_force_spectrum
 from .model.parameters import NODE_NAME, PARAMETER_SPECS, ParameterError, ParameterSpec, TyreParameters
 
-__all__ = ['TyreWaveNode', 'main']
+__all__ = ['NODE_SETTINGS', 'TyreWaveNode', 'check_params_files', 'main', 'params_files', 'rekey_params_files',
+           'spectrum_qos']
 
 SERVICE_NAME = 'get_dynamic_stiffness'
+INPUT_TOPIC = 'contact_patch/displacement_spectrum'
+OUTPUT_TOPIC = 'hub/force_spectrum'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+#: Seconds between two warnings about rejected spectra (the count is on /diagnostics).
+WARNING_THROTTLE_S = 5.0
 
-#: Node settings that are not tyre parameters: name -> (default, description, min, max).
-NODE_SETTINGS: dict[str, tuple[int, str, int, int]] = {
-    'max_frequencies': (65536, 'Largest number of frequencies accepted in one service request.', 1, 10_000_000),
+
+@dataclass(frozen=True)
+class NodeSetting:
+    """A node parameter that is not a tyre parameter; bounds are inclusive."""
+
+    default: int | float
+    description: str
+    minimum: int | float
+    maximum: int | float
+    read_only: bool = False
+
+    def descriptor(self, name: str) -> ParameterDescriptor:
+        """Return the ROS descriptor (range, read-only flag) of this setting."""
+        d = ParameterDescriptor(name=name, description=self.description, read_only=self.read_only)
+        if isinstance(self.default, float):
+            d.floating_point_range = [FloatingPointRange(from_value=float(self.minimum),
+                                                         to_value=float(self.maximum), step=0.0)]
+        else:
+            d.integer_range = [IntegerRange(from_value=int(self.minimum), to_value=int(self.maximum), step=1)]
+        return d
+
+
+#: Node settings that are not tyre parameters.
+NODE_SETTINGS: dict[str, NodeSetting] = {
+    'max_frequencies': NodeSetting(
+        65536, 'Largest number of frequencies accepted in one service request or one displacement spectrum.',
+        1, 10_000_000),
+    'cache_size': NodeSetting(
+        16, 'Number of frequency grids whose transfer functions are kept (each for the hub force and for the '
+            'service); least recently used first out. A change empties the caches.', 1, 4096),
+    'qos_depth': NodeSetting(
+        1000, 'History depth (KEEP_LAST, RELIABLE, VOLATILE) of contact_patch/displacement_spectrum and '
+              'hub/force_spectrum. Read-only: set it in the params file or with -p.', 1, 100_000, read_only=True),
+    'diagnostics_period_s': NodeSetting(
+        1.0, 'Seconds between two DiagnosticArray messages on /diagnostics [s]. Read-only.', 0.05, 3600.0,
+        read_only=True),
 }
+
+
+def spectrum_qos(depth: int) -> QoSProfile:
+    """Return the QoS of the spectrum topics: reliable, volatile, keep the last ``depth`` messages."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+_SPEC_NAMES = frozenset(s.name for s in PARAMETER_SPECS)
 
 
 def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -56,34 +127,100 @@ def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     return d
 
 
-class TyreWaveNode(Node):
-    """The tyre model behind a service, with validated, atomically applied parameters."""
+class _LruCache:
+    """A bounded least-recently-used mapping with hit and miss counts (not thread-safe; callers lock)."""
 
-    def __init__(self, **kwargs: Any) -> None:
-        """Declare every parameter, build the tyre from them, and create the service.
+    def __init__(self, maxsize: int) -> None:
+        self.maxsize = maxsize
+        self._store: OrderedDict[Hashable, Any] = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, key: Hashable, compute: Callable[[], Any]) -> Any:
+        hit = self._store.get(key)
+        if hit is not None:
+            self._store.move_to_end(key)
+            self.hits += 1
+            return hit
+        self.misses += 1
+        value = compute()
+        self._store[key] = value
+        if len(self._store) > self.maxsize:
+            self._store.popitem(last=False)
+        return value
+
+    def __len__(self) -> int:
+        return len(self._store)
+
+
+@dataclass
+class _Counters:
+    """What /diagnostics reports; changed only under the node's lock."""
+
+    requests: int = 0
+    requests_failed: int = 0
+    spectra_processed: int = 0
+    spectra_rejected: int = 0
+    parameter_updates: int = 0
+    parameter_updates_rejected: int = 0
+    last_error: str = ''
+    # Counts at the previous diagnostics message, to report new failures as WARN.
+    reported_failures: int = 0
+
+    @property
+    def failures(self) -> int:
+        return self.requests_failed + self.spectra_rejected
+
+
+class TyreWaveNode(Node):
+    """The tyre model behind a service and a spectrum topic pair, with validated, atomically applied parameters."""
+
+    def __init__(self, argv: Sequence[str] | None = None, **kwargs: Any) -> None:
+        """Declare every parameter, build the tyre from them, and create the service, topics and diagnostics.
+
+        Parameters
+        ----------
+        argv
+            The command line given to ``rclpy.init``; its ``--params-file``
+            files are checked with :func:`check_params_files`.
+        **kwargs
+            Passed to :class:`rclpy.node.Node`.
 
         Raises
         ------
         ParameterError
             A parameter from the params file is unknown, of the wrong type or
-            invalid; the message names it.
+            invalid, the whole set is inconsistent, or a params file has no
+            block that reaches this node; the message names it.
         """
         super().__init__(NODE_NAME, **kwargs)
+        check_params_files(params_files(argv or ()), self.get_fully_qualified_name())
         self._lock = threading.Lock()
+        self._counters = _Counters()
         self._check_overrides()
         for spec in PARAMETER_SPECS:
             self._declare(spec.name, spec.default, _descriptor(spec))
-        for name, (default, description, lo, hi) in NODE_SETTINGS.items():
-            self._declare(name, default, ParameterDescriptor(
-                name=name, description=description, integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)]))
+        for name, setting in NODE_SETTINGS.items():
+            self._declare(name, setting.default, setting.descriptor(name))
         self._tyre = TyreParameters.from_flat(self._tyre_values())
         self._max_frequencies = int(self.get_parameter('max_frequencies').value)
+        self._new_caches()
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+
+        depth = int(self.get_parameter('qos_depth').value)
         self._service = self.create_service(GetDynamicStiffness, SERVICE_NAME, self._on_get_dynamic_stiffness)
+        self._publisher = self.create_publisher(HubForceSpectrum, OUTPUT_TOPIC, spectrum_qos(depth))
+        self._subscription = self.create_subscription(DisplacementSpectrum, INPUT_TOPIC, self._on_spectrum,
+                                                      spectrum_qos(depth))
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._diagnostics_timer = self.create_timer(float(self.get_parameter('diagnostics_period_s').value),
+                                                    self._publish_diagnostics)
         self.get_logger().info(
             f'loaded tyre {self._tyre.summary()}; service {self.qualified_name(SERVICE_NAME)} '
-            f'(GetDynamicStiffness, {len(quantities.names())} quantities)')
+            f'(GetDynamicStiffness, {len(quantities.names())} quantities); '
+            f'{self.qualified_name(INPUT_TOPIC)} -> {self.qualified_name(OUTPUT_TOPIC)} '
+            f'(reliable, depth {depth}); diagnostics on {DIAGNOSTICS_TOPIC}')
 
     def qualified_name(self, relative: str) -> str:
         """Return ``relative`` resolved in this node's namespace, e.g. ``/front_left/get_dynamic_stiffness``."""
@@ -107,7 +244,13 @@ class TyreWaveNode(Node):
         except (rclpy.exceptions.InvalidParameterTypeException,
                 rclpy.exceptions.InvalidParameterValueException) as exc:
             spec = next((s for s in PARAMETER_SPECS if s.name == name), None)
-            allowed = spec.range_text() if spec else 'see "tyre-wave params"'
+            if spec is not None:
+                allowed = spec.range_text()
+            elif name in NODE_SETTINGS:
+                s = NODE_SETTINGS[name]
+                allowed = f'{"an integer" if isinstance(s.default, int) else "a number"} in [{s.minimum}, {s.maximum}]'
+            else:
+                allowed = 'see "tyre-wave params"'
             value = override.value if override is not None else default
             raise ParameterError(f'parameter {name!r}: value {value!r} is not allowed; expected {allowed} '
                                  f'({type(exc).__name__})') from None
@@ -123,22 +266,40 @@ class TyreWaveNode(Node):
         """Accept a set of changes only if the whole resulting tyre is valid (nothing half-applied)."""
         try:
             for p in params:
+                if p.type_ == Parameter.Type.NOT_SET and (p.name in NODE_SETTINGS or p.name in _SPEC_NAMES):
+                    raise ParameterError(f'parameter {p.name!r} cannot be deleted; set a new value instead')
                 if p.name in NODE_SETTINGS:
-                    continue
+                    continue  # type, range and read-only are checked by rclpy from the descriptor
                 spec = next((s for s in PARAMETER_SPECS if s.name == p.name), None)
                 if spec is None:
                     continue  # use_sim_time and other built-ins
                 spec.check(p.value)
             TyreParameters.from_flat(self._tyre_values(params))
         except ParameterError as exc:
+            with self._lock:
+                self._counters.parameter_updates_rejected += 1
+                self._counters.last_error = f'parameter update rejected: {exc}'
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
+    def _new_caches(self) -> None:
+        """Replace both caches by empty ones of size ``cache_size`` (caller holds the lock or is __init__)."""
+        size = int(self.get_parameter('cache_size').value)
+        self._hub_cache = HubForceCache(maxsize=size)
+        self._service_cache = _LruCache(size)
+
     def _apply_parameters(self, params: list[Parameter]) -> None:
-        tyre = TyreParameters.from_flat(self._tyre_values())
+        """Swap in the new tyre, limits and empty caches together (the on-set callback has validated them)."""
+        try:
+            tyre = TyreParameters.from_flat(self._tyre_values())
+        except ParameterError as exc:  # cannot happen after _validate_parameters; never raise into the executor
+            self.get_logger().error(f'parameters {", ".join(p.name for p in params)}: {exc}; tyre unchanged')
+            return
         with self._lock:
             self._tyre = tyre
             self._max_frequencies = int(self.get_parameter('max_frequencies').value)
+            self._new_caches()
+            self._counters.parameter_updates += 1
         self.get_logger().info(f'parameters {", ".join(p.name for p in params)} changed; tyre now {tyre.summary()}')
 
     @property
@@ -147,49 +308,238 @@ class TyreWaveNode(Node):
         with self._lock:
             return self._tyre
 
+    def _count_failure(self, kind: str, message: str) -> None:
+        with self._lock:
+            if kind == 'spectrum':
+                self._counters.spectra_rejected += 1
+            else:
+                self._counters.requests_failed += 1
+            self._counters.last_error = f'{kind} rejected: {message}'
+
     # -- service --
     def _on_get_dynamic_stiffness(self, request: GetDynamicStiffness.Request,
                                   response: GetDynamicStiffness.Response) -> GetDynamicStiffness.Response:
         """Answer one request; never raises (errors come back as success=false)."""
         with self._lock:
-            tyre, max_count = self._tyre, self._max_frequencies
+            tyre, max_count, cache = self._tyre, self._max_frequencies, self._service_cache
+            self._counters.requests += 1
+        name = request.quantity
         try:
-            values, unit = quantities.evaluate(request.quantity, tyre, request.frequencies_hz, max_count)
-        except quantities.QuantityError as exc:
+            quantities.get(name)
+            f = check_frequencies(request.frequencies_hz, max_count)
+            with self._lock:
+                values, unit = cache.get((name, tyre, f.tobytes()),
+                                         lambda: quantities.evaluate(name, tyre, f, max_count))
+        except (quantities.QuantityError, SpectrumError) as exc:
+            self._count_failure('request', str(exc))
             response.success = False
             response.message = str(exc)
             return response
         except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
-            self.get_logger().error(f'{SERVICE_NAME}: {request.quantity!r} failed: {exc!r}')
+            self.get_logger().error(f'{SERVICE_NAME}: {name!r} failed: {exc!r}')
+            self._count_failure('request', f'internal error evaluating {name!r}: {exc}')
             response.success = False
-            response.message = f'internal error evaluating {request.quantity!r}: {exc}'
+            response.message = f'internal error evaluating {name!r}: {exc}'
             return response
         if not np.isfinite(values).all():
-            self.get_logger().warning(f'{SERVICE_NAME}: {request.quantity!r} has non-finite values')
+            self.get_logger().warning(f'{SERVICE_NAME}: {name!r} has non-finite values')
         response.success = True
         response.message = ''
-        response.frequencies_hz = to_field(request.frequencies_hz)
+        response.frequencies_hz = to_field(f)
         fill_complex(response.value, values)
         response.unit = unit
         return response
 
+    # -- spectra --
+    def _on_spectrum(self, msg: DisplacementSpectrum) -> None:
+        """Publish the hub force of one displacement spectrum, or count and warn; never raises."""
+        try:
+            with self._lock:
+                tyre, max_count, cache = self._tyre, self._max_frequencies, self._hub_cache
+            f, x = displacement_from_msg(msg, max_count)
+            with self._lock:
+                transfer = cache.get(tyre, f)
+            out = fill_hub_force(HubForceSpectrum(), msg.header, f, hub_force_spectrum(transfer, x))
+        except SpectrumError as exc:
+            self._reject_spectrum(msg, str(exc))
+            return
+        except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
+            self.get_logger().error(f'{INPUT_TOPIC}: internal error: {exc!r}')
+            self._reject_spectrum(msg, f'internal error: {exc}')
+            return
+        self._publisher.publish(out)
+        with self._lock:
+            self._counters.spectra_processed += 1
+
+    def _reject_spectrum(self, msg: Any, reason: str) -> None:
+        try:
+            stamp = f'{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}'
+            frame = msg.header.frame_id
+        except AttributeError:  # pragma: no cover - rclpy always delivers a full message
+            stamp, frame = '?', '?'
+        text = f'stamp {stamp} frame {frame!r}: {reason}'
+        self._count_failure('spectrum', text)
+        self.get_logger().warning(f'{self.qualified_name(INPUT_TOPIC)}: no hub force for spectrum {text} '
+                                  '(further warnings throttled; counts on /diagnostics)',
+                                  throttle_duration_sec=WARNING_THROTTLE_S)
+
+    # -- diagnostics --
+    def diagnostic_status(self) -> DiagnosticStatus:
+        """Return the node's current DiagnosticStatus (tyre, counts, cache use, last error)."""
+        with self._lock:
+            c = self._counters
+            tyre, hub_cache, service_cache = self._tyre, self._hub_cache, self._service_cache
+            new_failures = c.failures - c.reported_failures
+            c.reported_failures = c.failures
+            values = {
+                'tyre': tyre.summary(),
+                'namespace': self.get_namespace(),
+                'requests': c.requests,
+                'requests_failed': c.requests_failed,
+                'spectra_processed': c.spectra_processed,
+                'spectra_rejected': c.spectra_rejected,
+                'parameter_updates': c.parameter_updates,
+                'parameter_updates_rejected': c.parameter_updates_rejected,
+                'last_error': c.last_error,
+                'hub_force_cache_entries': len(hub_cache),
+                'hub_force_cache_hits': hub_cache.hits,
+                'hub_force_cache_misses': hub_cache.misses,
+                'service_cache_entries': len(service_cache),
+                'service_cache_hits': service_cache.hits,
+                'service_cache_misses': service_cache.misses,
+            }
+            last_error = c.last_error
+        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: tyre model', hardware_id=tyre.name)
+        if new_failures:
+            status.level = DiagnosticStatus.WARN
+            status.message = f'{new_failures} bad request(s)/spectra since the last report; last: {last_error}'
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = f'serving {tyre.name}'
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        return status
+
+    def _publish_diagnostics(self) -> None:
+        try:
+            array = DiagnosticArray(status=[self.diagnostic_status()])
+            array.header.stamp = self.get_clock().now().to_msg()
+            self._diagnostics.publish(array)
+        except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
+            self.get_logger().error(f'diagnostics failed: {exc!r}', throttle_duration_sec=WARNING_THROTTLE_S)
+
+
+def _params_file_indices(argv: Sequence[str]) -> list[int]:
+    """Return the indices in ``argv`` of the paths that follow ``--params-file`` among the ROS arguments."""
+    indices, in_ros_args = [], False
+    for i, token in enumerate(argv):
+        if token == '--ros-args':
+            in_ros_args = True
+        elif token == '--':
+            in_ros_args = False
+        elif in_ros_args and token == '--params-file' and i + 1 < len(argv):
+            indices.append(i + 1)
+    return indices
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """Return the ``--params-file`` paths among the ROS arguments of ``argv``."""
+    return [argv[i] for i in _params_file_indices(argv)]
+
+
+def _key_matches(key: str, fully_qualified_name: str) -> bool:
+    """Whether a params-file node key (``/**``, ``/ns/*``, ``tyre_wave_node``, ...) applies to the node, as rcl does."""
+    key = key if key.startswith('/') else '/' + key
+    # '/**' is any number (also none) of name tokens, '*' exactly one token.
+    pattern = ''.join('(/[^/]+)*' if part == '/**' else '[^/]+' if part == '*' else re.escape(part)
+                      for part in re.split(r'(/\*\*|\*)', key))
+    return re.fullmatch(pattern, fully_qualified_name) is not None
+
+
+def _node_keys(path: str) -> list[str] | None:
+    """Return the top-level keys of a params file, or None if it is not a readable YAML mapping."""
+    import yaml
+
+    try:
+        with open(path, encoding='utf-8') as stream:
+            document = yaml.safe_load(stream)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None  # rcl reads the file itself and refuses it with its own message
+    return [str(k) for k in document] if isinstance(document, dict) else None
+
+
+_BARE_KEY = re.compile(rf'^(["\']?)/?{NODE_NAME}\1[ \t]*:', re.M)
+
+
+def rekey_params_files(argv: Sequence[str], directory: str) -> list[str]:
+    """Return ``argv`` with each params file keyed by the bare node name replaced by a copy keyed ``/**``.
+
+    ROS applies a ``tyre_wave_node:`` block only to the node in the root
+    namespace; the model library and ``tyre-wave --config`` read it whatever
+    the namespace.  So that one file means the same tyre everywhere, a file
+    whose only block for this node is ``tyre_wave_node:`` (or
+    ``/tyre_wave_node:``) and that has no ``/**:`` block is handed to rcl as a
+    copy in ``directory`` keyed ``/**:``.  Nothing changes in the root
+    namespace; rcl still applies the files in order and ``-p`` after them.
+    """
+    out = list(argv)
+    for i in _params_file_indices(argv):
+        path = argv[i]
+        keys = _node_keys(path)
+        if not keys or '/**' in keys or not ({NODE_NAME, f'/{NODE_NAME}'} & set(keys)):
+            continue
+        with open(path, encoding='utf-8') as stream:
+            text, count = _BARE_KEY.subn('/**:', stream.read())
+        if count != 1:
+            continue
+        copy = os.path.join(directory, f'{i}_{os.path.basename(path)}')
+        with open(copy, 'w', encoding='utf-8') as stream:
+            stream.write(text)
+        if '/**' in (_node_keys(copy) or ()):
+            out[i] = copy
+    return out
+
+
+def check_params_files(files: Sequence[str], fully_qualified_name: str) -> None:
+    """Refuse a params file of which ROS would apply nothing to this node.
+
+    ROS applies a block only if its key matches the node's fully qualified
+    name (``/front_left/tyre_wave_node``) or a wildcard (``/**``); a file that
+    has only blocks for other nodes (``/rear_right/tyre_wave_node:`` given to
+    the front-left node) would leave the node on the default tyre.  Call after
+    :func:`rekey_params_files`.
+
+    Raises
+    ------
+    ParameterError
+        A file has node blocks but none of them applies to this node.
+    """
+    for path in files:
+        keys = _node_keys(path)
+        if keys and not any(_key_matches(k, fully_qualified_name) for k in keys):
+            raise ParameterError(
+                f'params file {path} has parameters only for {", ".join(map(repr, keys))}, none of which reaches '
+                f'this node ({fully_qualified_name}), so it would run the default tyre; key the file '
+                f"'{NODE_NAME}:' or '/**:' (any namespace), or '{fully_qualified_name}:'")
+
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node until SIGINT; exit 0 on a clean shutdown, 2 on a bad parameter."""
-    rclpy.init(args=args)
     node = None
-    try:
-        node = TyreWaveNode()
-        rclpy.spin(node)
-    except ParameterError as exc:
-        print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with tempfile.TemporaryDirectory(prefix='tyre_wave_node_params_') as tmp:
+        argv = rekey_params_files(sys.argv if args is None else args, tmp)
+        rclpy.init(args=argv)
+        try:
+            node = TyreWaveNode(argv=argv)
+            rclpy.spin(node)
+        except ParameterError as exc:
+            print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
+            return 2
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

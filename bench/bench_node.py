@@ -1,0 +1,280 @@
+"""Benchmark of the real ``tyre_wave_node`` over DDS (not a test): service latency and spectrum throughput.
+
+Measures, against the node executable started in a subprocess:
+
+* the ``get_dynamic_stiffness`` round trip at 16, 1024 and 8192 frequencies,
+  p50 and p99, both *warm* (the same grid again: answered from the node's cache)
+  and *cold* (a new grid every call: the model computes);
+* the sustained ``contact_patch/displacement_spectrum`` -> ``hub/force_spectrum``
+  throughput with 1024 bins on one grid: spectra are published at a fixed
+  rate for a few seconds, and a rate counts as sustained only if every
+  spectrum is answered, in order (zero loss); the rate is raised until that
+  fails or the node falls behind.
+
+Like the test suite, it reserves a ROS domain of its own (``domain_coordinator``)
+with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` before rclpy starts, so it
+neither sees nor disturbs other ROS processes on the machine.
+
+Usage: ``.venv/bin/python bench/bench_node.py [--quick] [--json FILE]``.
+Targets (issue 5): p50 <= 5 ms and p99 <= 20 ms at 1024 frequencies;
+>= 500 spectra/s lossless.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+CONFIG = REPO / 'config' / 'default_tyre.yaml'
+SIZES = (16, 1024, 8192)
+BINS = 1024
+
+
+def reserve_domain(stack: contextlib.ExitStack) -> int:
+    """Reserve a machine-wide unique ROS domain and LOCALHOST discovery (before rclpy is initialised)."""
+    import domain_coordinator
+
+    domain = stack.enter_context(domain_coordinator.domain_id())
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='tyre_wave_bench_log_'))
+    return domain
+
+
+def start_node(log: Path) -> subprocess.Popen:
+    exe = BIN / 'tyre_wave_node'
+    cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'tyre_wave_ros.node']
+    return subprocess.Popen([*cmd, '--ros-args', '--params-file', str(CONFIG)], stdout=log.open('wb'),
+                            stderr=subprocess.STDOUT, cwd=REPO)
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024.0
+    return float('nan')
+
+
+class Client:
+    """One rclpy context, node and executor in this process."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node('tyre_wave_bench', context=self.context, start_parameter_services=False)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def bench_service(client: Client, quantity: str, warm_calls: int, cold_calls: dict[int, int]) -> list[dict]:
+    from tyre_wave_interfaces.srv import GetDynamicStiffness
+
+    cli = client.node.create_client(GetDynamicStiffness, '/get_dynamic_stiffness')
+    if not cli.wait_for_service(timeout_sec=30.0):
+        raise SystemExit('bench: the node offers no /get_dynamic_stiffness within 30 s')
+    rng = np.random.default_rng(1)
+    rows = []
+
+    def round_trip(freqs: np.ndarray) -> float:
+        request = GetDynamicStiffness.Request(frequencies_hz=freqs.tolist(), quantity=quantity)
+        t0 = time.perf_counter()
+        future = cli.call_async(request)
+        deadline = t0 + 60.0
+        # A spin_once loop: rclpy 7.1's spin_until_future_complete gets slower with every call it has served
+        # (about +1 ms per 50 calls measured here), which would be measured as node latency.
+        while not future.done() and time.perf_counter() < deadline:
+            client.executor.spin_once(timeout_sec=0.1)
+        dt = time.perf_counter() - t0
+        if not future.done() or not future.result().success:
+            raise SystemExit(f'bench: request failed: {future.result().message if future.done() else "timeout"}')
+        return dt
+
+    for n in SIZES:
+        grid = np.geomspace(5.0, 2000.0, n)
+        round_trip(grid)                                   # fill the cache for the warm runs
+        warm = [round_trip(grid) for _ in range(warm_calls)]
+        cold = [round_trip(grid * (1.0 + 1e-6 * (1 + rng.random()))) for _ in range(cold_calls[n])]
+        for mode, samples in (('warm', warm), ('cold', cold)):
+            ms = np.asarray(samples) * 1e3
+            rows.append({'frequencies': n, 'mode': mode, 'calls': len(ms), 'p50_ms': float(np.percentile(ms, 50)),
+                         'p99_ms': float(np.percentile(ms, 99)), 'max_ms': float(ms.max())})
+    return rows
+
+
+def bench_throughput(client: Client, node_pid: int, rates: list[float], seconds: float) -> list[dict]:
+    from builtin_interfaces.msg import Time
+
+    from tyre_wave_interfaces.msg import DisplacementSpectrum, HubForceSpectrum
+    from tyre_wave_ros.conversions import fill_displacement
+    from tyre_wave_ros.node import spectrum_qos
+
+    qos = spectrum_qos(1000)
+    received: list[tuple[int, float]] = []
+    pub = client.node.create_publisher(DisplacementSpectrum, '/contact_patch/displacement_spectrum', qos)
+    client.node.create_subscription(HubForceSpectrum, '/hub/force_spectrum',
+                                    lambda m: received.append((m.header.stamp.sec, time.perf_counter())), qos)
+    deadline = time.monotonic() + 30.0
+    while not (pub.get_subscription_count() and client.node.count_publishers('/hub/force_spectrum')):
+        if time.monotonic() > deadline:
+            raise SystemExit('bench: spectrum topics not matched within 30 s')
+        client.executor.spin_once(timeout_sec=0.05)
+    f = np.linspace(1.0, 1024.0, BINS)
+    x = 1e-4 * np.exp(-1j * f / 300.0)
+    template = fill_displacement(DisplacementSpectrum(), f, x)
+    template.header.frame_id = 'bench'
+
+    # Warm up: the first spectrum on the grid computes the transfer (and makes sure both sides are matched).
+    seq = 0
+
+    def publish(k: int) -> None:
+        template.header.stamp = Time(sec=k, nanosec=0)
+        pub.publish(template)
+
+    while not received:
+        seq += 1
+        publish(seq)
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end and not received:
+            client.executor.spin_once(timeout_sec=0.05)
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        client.executor.spin_once(timeout_sec=0.05)
+
+    rows = []
+    for rate in rates:
+        received.clear()
+        first = seq + 1
+        count = int(rate * seconds)
+        sent_at: list[float] = []
+
+        def producer(first: int = first, count: int = count, rate: float = rate, sent_at: list = sent_at) -> None:
+            t0 = time.perf_counter()
+            for i in range(count):
+                target = t0 + i / rate
+                delay = target - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                publish(first + i)
+                sent_at.append(time.perf_counter())
+
+        thread = threading.Thread(target=producer)
+        thread.start()
+        while thread.is_alive():
+            client.executor.spin_once(timeout_sec=0.01)
+        thread.join()
+        seq = first + count - 1
+        drain_end = time.monotonic() + 3.0
+        while time.monotonic() < drain_end and len(received) < count:
+            client.executor.spin_once(timeout_sec=0.01)
+        client.executor.spin_once(timeout_sec=0.05)
+        stamps = [s for s, _ in received]
+        in_order = stamps == list(range(first, first + len(stamps)))
+        lost = count - len(stamps)
+        send_rate = (count - 1) / (sent_at[-1] - sent_at[0]) if count > 1 else float('nan')
+        recv_rate = ((len(received) - 1) / (received[-1][1] - received[0][1])) if len(received) > 1 else 0.0
+        lag_ms = (received[-1][1] - sent_at[-1]) * 1e3 if received else float('nan')
+        rows.append({'target_per_s': rate, 'sent': count, 'received': len(stamps), 'lost': lost,
+                     'in_order': in_order, 'sent_per_s': send_rate, 'received_per_s': recv_rate,
+                     'last_answer_after_last_send_ms': lag_ms, 'node_rss_mb': rss_mb(node_pid)})
+        # Sustained means: nothing lost, and the node keeps pace with the publisher (a backlog would grow).
+        if lost or not in_order or recv_rate < 0.95 * send_rate or send_rate < 0.95 * rate:
+            break
+    return rows
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true', help='fewer calls and shorter runs')
+    parser.add_argument('--quantity', default=None, help='service quantity (default: hub_force_per_displacement '
+                                                         'if registered, else the first name)')
+    parser.add_argument('--seconds', type=float, default=None, help='seconds per throughput rate (default 4)')
+    parser.add_argument('--json', metavar='FILE', help='also write the results as JSON')
+    args = parser.parse_args()
+
+    load_before = os.getloadavg()[0]
+    with contextlib.ExitStack() as stack:
+        domain = reserve_domain(stack)
+        from tyre_wave_ros.model import quantities
+
+        names = quantities.names()
+        quantity = args.quantity or ('hub_force_per_displacement' if 'hub_force_per_displacement' in names
+                                     else names[0])
+        log = Path(tempfile.mkstemp(prefix='tyre_wave_bench_node_', suffix='.log')[1])
+        proc = start_node(log)
+        client = Client()
+        try:
+            warm = 50 if args.quick else 300
+            cold = {16: 10, 1024: 10, 8192: 3} if args.quick else {16: 40, 1024: 30, 8192: 10}
+            service = bench_service(client, quantity, warm, cold)
+            rates = [250.0, 500.0, 750.0, 1000.0, 1250.0, 1500.0, 2000.0, 3000.0]
+            seconds = args.seconds or (2.0 if args.quick else 4.0)
+            throughput = bench_throughput(client, proc.pid, rates, seconds)
+        finally:
+            client.close()
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        log.unlink(missing_ok=True)
+
+    print(f'tyre_wave_node benchmark: {platform.node()}, {os.cpu_count()} cores, Python {platform.python_version()}, '
+          f'ROS_DOMAIN_ID {domain} (LOCALHOST), quantity {quantity}')
+    print(f'1-minute load average before / after: {load_before:.2f} / {os.getloadavg()[0]:.2f} '
+          '(other processes on the machine skew the numbers)')
+    print('\nservice get_dynamic_stiffness round trip (warm: same grid again, from the cache; cold: new grid)')
+    print(f'{"frequencies":>11} {"mode":>5} {"calls":>6} {"p50 ms":>9} {"p99 ms":>9} {"max ms":>9}')
+    for r in service:
+        print(f'{r["frequencies"]:>11} {r["mode"]:>5} {r["calls"]:>6} {r["p50_ms"]:>9.2f} {r["p99_ms"]:>9.2f} '
+              f'{r["max_ms"]:>9.2f}')
+    print(f'\nspectra, {BINS} bins, one grid, {seconds:g} s per rate (reliable, depth 1000)')
+    print(f'{"target/s":>9} {"sent":>6} {"recv":>6} {"lost":>5} {"order":>6} {"sent/s":>8} {"recv/s":>8} '
+          f'{"lag ms":>8} {"node RSS MB":>11}')
+    for r in throughput:
+        print(f'{r["target_per_s"]:>9.0f} {r["sent"]:>6} {r["received"]:>6} {r["lost"]:>5} '
+              f'{"ok" if r["in_order"] else "BAD":>6} {r["sent_per_s"]:>8.1f} {r["received_per_s"]:>8.1f} '
+              f'{r["last_answer_after_last_send_ms"]:>8.1f} {r["node_rss_mb"]:>11.1f}')
+    sustained = [r for r in throughput if not r['lost'] and r['in_order'] and
+                 r['received_per_s'] >= 0.95 * r['sent_per_s'] and r['sent_per_s'] >= 0.95 * r['target_per_s']]
+    best = max((r['received_per_s'] for r in sustained), default=0.0)
+    print(f'\nhighest sustained lossless rate: {best:.0f} spectra/s (target >= 500)')
+    svc = {(r['frequencies'], r['mode']): r for r in service}
+    for mode in ('warm', 'cold'):
+        r = svc[1024, mode]
+        ok = r['p50_ms'] <= 5.0 and r['p99_ms'] <= 20.0
+        print(f'1024 frequencies, {mode}: p50 {r["p50_ms"]:.2f} ms, p99 {r["p99_ms"]:.2f} ms '
+              f'(target p50 <= 5, p99 <= 20: {"met" if ok else "NOT met"})')
+    if args.json:
+        Path(args.json).write_text(json.dumps({'quantity': quantity, 'service': service, 'throughput': throughput,
+                                               'sustained_per_s': best}, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
