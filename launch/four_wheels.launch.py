@@ -3,7 +3,8 @@
     ros2 launch tyre_wave_ros four_wheels.launch.py \
         front_left_params:=/path/fl.yaml rear_right_params:=/path/rr.yaml
 
-Each wheel defaults to the package's config/default_tyre.yaml.  A wheel's file
+Each wheel defaults to the package's config/<wheel>.yaml (the measured tyre at that
+wheel's pressure).  A wheel's file
 may be keyed "tyre_wave_node:" (the node reads such a block in any namespace),
 "/**:" or "/<wheel>/tyre_wave_node:".  The nodes then offer
 /<wheel>/get_dynamic_stiffness, /<wheel>/contact_patch/displacement_spectrum
@@ -28,12 +29,12 @@ WHEELS = ('front_left', 'front_right', 'rear_left', 'rear_right')
 
 def generate_launch_description():
     """Return the four-wheel launch description."""
-    default_params = os.path.join(get_package_share_directory('tyre_wave_ros'), 'config', 'default_tyre.yaml')
+    config_dir = os.path.join(get_package_share_directory('tyre_wave_ros'), 'config')
     actions = []
     for wheel in WHEELS:
         argument = f'{wheel}_params'
         actions.append(DeclareLaunchArgument(
-            argument, default_value=default_params,
+            argument, default_value=os.path.join(config_dir, f'{wheel}.yaml'),
             description=f'Tyre parameter file (ROS 2 params YAML) of the {wheel} wheel'))
         actions.append(Node(
             package='tyre_wave_ros', executable='tyre_wave_node', name='tyre_wave_node', namespace=wheel,

@@ -61,6 +61,13 @@ def test_errors_are_one_line_exit_2(args, needle):
     assert needle in result.stderr
 
 
+def test_python_dash_m_gives_the_same_one_line_error():
+    result = subprocess.run([sys.executable, '-m', 'tyre_wave_ros.cli', 'stiffness', '--quantity', 'nope',
+                             '--frequencies-hz', '1'], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and 'Traceback' not in result.stderr, result.stderr
+    assert "unknown quantity 'nope'" in result.stderr
+
+
 def test_help_on_every_subcommand(capsys):
     parser = build_parser()
     commands = parser._subparsers._group_actions[0].choices

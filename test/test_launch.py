@@ -91,8 +91,9 @@ def test_launch_description_starts_one_node_per_wheel_with_its_own_params(monkey
     nodes = [a.kwargs for a in actions if a.kind == 'Node']
     assert sorted(arguments) == sorted(f'{w}_params' for w in WHEELS)
     for wheel in WHEELS:
-        assert arguments[f'{wheel}_params']['default_value'] == '/opt/ros/jazzy/share/tyre_wave_ros/config/' \
-                                                                'default_tyre.yaml'
+        assert arguments[f'{wheel}_params']['default_value'] == f'/opt/ros/jazzy/share/tyre_wave_ros/config/' \
+                                                                f'{wheel}.yaml'
+        assert (REPO / 'config' / f'{wheel}.yaml').exists()
     assert [n['namespace'] for n in nodes] == list(WHEELS)
     for wheel, node in zip(WHEELS, nodes, strict=True):
         assert (node['package'], node['executable'], node['name']) == ('tyre_wave_ros', 'tyre_wave_node',

@@ -145,3 +145,16 @@ def test_dump_and_load_round_trip(tmp_path):
     dump_tyre_yaml(t, path, header='fitted\nby a test')
     assert path.read_text().startswith('# fitted\n# by a test\n')
     assert load_tyre_yaml(path) == t
+
+
+@pytest.mark.parametrize('path', sorted((REPO / 'config').glob('*.yaml')), ids=lambda p: p.name)
+def test_every_shipped_config_loads(path):
+    tyre = load_tyre_yaml(path)
+    assert tyre.name
+
+
+def test_wheel_configs_are_the_default_tyre_at_their_pressure():
+    for wheel, pressure in [('front_left', 2.2e5), ('front_right', 2.2e5), ('rear_left', 2e5), ('rear_right', 2e5)]:
+        tyre = load_tyre_yaml(REPO / 'config' / f'{wheel}.yaml')
+        assert tyre.pressure_pa == pressure and wheel in tyre.name
+        assert tyre.replace(pressure_pa=2e5, tyre_name=default_tyre().name) == default_tyre()

@@ -73,4 +73,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # Run the package's copy of this module, not __main__'s: subcommand modules raise
+    # tyre_wave_ros.cli.CliError, which a second copy of the class would not catch.
+    from tyre_wave_ros.cli import main as _package_main
+
+    sys.exit(_package_main())
