@@ -1,0 +1,99 @@
+"""The bag tools' typestore and writer: definitions found robustly, hashes as rosidl's, no half-written bags."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from bag_helpers import read_topic, stamp
+
+from tyre_wave_ros.bag import BagError
+from tyre_wave_ros.bag.io import Bag, atomic_bag_writer, displacement_message
+from tyre_wave_ros.bag.typestore import (
+    DISPLACEMENT_SPECTRUM,
+    HUB_FORCE_SPECTRUM,
+    MESSAGE_FILES,
+    find_msg_dir,
+    msg_dir_candidates,
+    typestore,
+)
+
+CHECKOUT_MSG = Path(__file__).resolve().parents[1] / 'tyre_wave_interfaces' / 'msg'
+
+
+def _share(prefix: Path) -> Path:
+    d = prefix / 'share' / 'tyre_wave_interfaces' / 'msg'
+    d.mkdir(parents=True)
+    return d
+
+
+def test_msg_search_order_installed_then_ament_then_checkout(tmp_path):
+    prefix, ws1, ws2 = tmp_path / 'venv', tmp_path / 'ws1', tmp_path / 'ws2'
+    candidates = msg_dir_candidates(str(prefix), f'{ws1}:{ws2}', CHECKOUT_MSG)
+    assert candidates == [_share(prefix), _share(ws1), _share(ws2), CHECKOUT_MSG]
+    # Nothing complete installed: the checkout is used.
+    (candidates[0] / MESSAGE_FILES[0]).write_text('float64[] real\nfloat64[] imag\n')
+    assert find_msg_dir(candidates) == CHECKOUT_MSG
+    # A complete AMENT_PREFIX_PATH entry wins over the checkout, the first complete one over later ones.
+    for d in candidates[1:3]:
+        for name in MESSAGE_FILES:
+            (d / name).write_text((CHECKOUT_MSG / name).read_text())
+    assert find_msg_dir(candidates) == candidates[1]
+    with pytest.raises(BagError, match='cannot find the tyre_wave_interfaces message definitions'):
+        find_msg_dir(candidates[:1])
+
+
+@pytest.mark.parametrize('name', [DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM])
+def test_type_hash_equals_rosidl(name):
+    generated = Path(sys.prefix) / 'share' / 'tyre_wave_interfaces' / 'msg' / (name.rsplit('/', 1)[1] + '.json')
+    if not generated.is_file():
+        pytest.skip('tyre_wave_interfaces is not built into this interpreter')
+    hashes = json.loads(generated.read_text())['type_hashes']
+    rosidl = next(h['hash_string'] for h in hashes if h['type_name'] == name)
+    assert typestore().hash_rihs01(name) == rosidl
+
+
+def _write_some(writer, n):
+    store = typestore()
+    conn = writer.add_connection('/x', DISPLACEMENT_SPECTRUM, typestore=store)
+    for i in range(n):
+        msg = displacement_message(10 + i, 'f', np.array([1.0, 2.0]), np.array([1e-3, 2e-3j]), store)
+        writer.write(conn, 10 + i, store.serialize_cdr(msg, DISPLACEMENT_SPECTRUM))
+
+
+@pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
+def test_atomic_writer_publishes_only_complete_bags(tmp_path, storage):
+    target = tmp_path / 'out'
+    with pytest.raises(RuntimeError), atomic_bag_writer(target, storage) as writer:
+        _write_some(writer, 3)
+        raise RuntimeError('interrupted half-way')
+    assert list(tmp_path.iterdir()) == []          # neither the bag nor a partial one is left
+
+    with atomic_bag_writer(target, storage) as writer:
+        _write_some(writer, 3)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['out']
+    assert [stamp(m) for _, m in read_topic(target, '/x')] == [10, 11, 12]
+    with pytest.raises(BagError, match='exists already'), atomic_bag_writer(target, storage):
+        pass
+    with pytest.raises(BagError, match="unknown storage 'foo'"), atomic_bag_writer(tmp_path / 'y', 'foo'):
+        pass
+
+
+def test_bag_without_stored_definitions_falls_back_to_the_project_typestore(tmp_path):
+    """A bag whose connections carry no message definition (as older recorders write) is still read."""
+    import sqlite3
+
+    target = tmp_path / 'nodefs'
+    with atomic_bag_writer(target, 'sqlite3') as writer:
+        _write_some(writer, 2)
+    db = sqlite3.connect(target / 'nodefs.db3')
+    db.execute('DELETE FROM message_definitions')
+    db.commit()
+    db.close()
+    with Bag(target) as bag:
+        t = bag.topic('/x', (DISPLACEMENT_SPECTRUM,))
+        msgs = [bag.deserialize(raw, t.msgtype) for _, _, _, raw in bag.messages([t])]
+    assert [m.header.frame_id for m in msgs] == ['f', 'f']

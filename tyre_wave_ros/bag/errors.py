@@ -1,0 +1,12 @@
+"""The exception of the bag tools."""
+
+from __future__ import annotations
+
+__all__ = ['BagError']
+
+
+class BagError(Exception):
+    """A bag, topic or message cannot be used; the text names the bag, the topic and the message index.
+
+    The ``tyre-wave`` bag subcommands print it as one line and exit with code 2.
+    """

@@ -1,0 +1,622 @@
+"""``tyre-wave validate``: predict the hub force of every displacement spectrum in a bag, compare with measurements.
+
+No ROS graph: rosbags reads and writes the bags, the model library predicts
+(:class:`~tyre_wave_ros.model.hubforce.HubForceCache`, so the transfer
+function is computed once per frequency grid).  This module never imports
+rclpy.
+
+Error measures, all in dB, prediction minus measurement (positive: the model
+predicts more force than measured), on ``total_n``:
+
+* level of a message: ``10 log10(sum |F|**2 / 1 N**2)`` over the bins inside
+  the third-octave bands below;
+* third-octave bands: base-10 bands of nominal centre 20 Hz to 3.15 kHz
+  (IEC 61260-1, edges ``f_c 10**(+-1/20)``, so 17.8 Hz to 3.55 kHz: the band
+  that holds 3 kHz is the last), band level as above over the bins in the band;
+  a band without bins is left out;
+* per message: level difference, mean and rms of the band level differences;
+* overall: the difference of the energy-averaged levels over all paired
+  messages (``10 log10(sum_m E_pred / sum_m E_meas)``), likewise per band, and
+  the mean, standard deviation and rms of the per-message level differences.
+
+A prediction is paired with the measured spectrum of the same header stamp and
+frame id, recorded less than 60 s (:data:`PAIR_WINDOW_NS`) before or after it,
+which bounds the memory held for either waiting on the other.  A malformed
+message (inconsistent lengths, non-finite values, undecodable) is skipped and
+counted, with a warning naming the bag, topic and message index;
+``strict=True`` makes it an error instead.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from collections import OrderedDict, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..conversions import SpectrumError
+from ..model.hubforce import HubForceCache, hub_force_spectrum
+from ..model.parameters import TyreParameters
+from .errors import BagError
+from .io import (
+    DISPLACEMENT_TYPES,
+    STORAGES,
+    Bag,
+    Spectrum,
+    atomic_bag_writer,
+    decode_displacement,
+    decode_measured_total,
+    hub_force_message,
+)
+from .progress import Progress
+from .typestore import HUB_FORCE_SPECTRUM, typestore
+
+__all__ = [
+    'DEFAULT_MEASURED_TOPIC',
+    'PREDICTED_TOPIC',
+    'ThirdOctaveBands',
+    'ValidationResult',
+    'Validator',
+    'level_db',
+    'third_octave_bands',
+    'validate_bag',
+]
+
+DEFAULT_INPUT_TOPIC = '/contact_patch/displacement_spectrum'
+DEFAULT_MEASURED_TOPIC = '/hub/force_spectrum_measured_synthetic'
+PREDICTED_TOPIC = '/hub/force_spectrum'
+PREDICTIONS_BAG = 'predictions'
+MAX_WARNINGS = 10
+#: Messages whose error measures are computed together (vectorised).
+BATCH = 256
+#: A prediction and a measurement pair only if recorded less than this apart (bounds the memory held).
+PAIR_WINDOW_NS = 60_000_000_000
+
+
+@dataclass(frozen=True)
+class ThirdOctaveBands:
+    """Base-10 third-octave bands: exact centre, lower and upper edges (Hz), and the nominal label."""
+
+    centre_hz: np.ndarray
+    lower_hz: np.ndarray
+    upper_hz: np.ndarray
+    nominal: tuple[str, ...]
+
+
+_NOMINAL = ('20', '25', '31.5', '40', '50', '63', '80', '100', '125', '160', '200', '250', '315', '400',
+            '500', '630', '800', '1000', '1250', '1600', '2000', '2500', '3150')
+
+
+def third_octave_bands() -> ThirdOctaveBands:
+    """Return the 23 bands of nominal centre 20 Hz to 3.15 kHz (``f_c = 1000 * 10**(k/10)``, k = -17 .. 5)."""
+    k = np.arange(-17, 6)
+    centre = 1000.0 * 10.0 ** (k / 10.0)
+    return ThirdOctaveBands(centre, centre * 10 ** (-1 / 20), centre * 10 ** (1 / 20), _NOMINAL)
+
+
+def level_db(energy_n2: np.ndarray | float) -> np.ndarray:
+    """Return ``10 log10(energy / 1 N**2)``; zero energy gives -inf."""
+    with np.errstate(divide='ignore'):
+        return 10.0 * np.log10(np.asarray(energy_n2, dtype=float))
+
+
+def level_diff_db(energy_a: np.ndarray, energy_b: np.ndarray) -> np.ndarray:
+    """Return ``10 log10(a / b)``, NaN where either energy is zero (a band without bins)."""
+    a, b = np.broadcast_arrays(np.asarray(energy_a, dtype=float), np.asarray(energy_b, dtype=float))
+    ok = (a > 0) & (b > 0)
+    out = np.full(a.shape, np.nan)
+    out[ok] = 10.0 * np.log10(a[ok] / b[ok])
+    return out
+
+
+class _Grid:
+    """One frequency grid: its cached transfer function and its band membership (bins sorted once)."""
+
+    def __init__(self, frequency_hz: np.ndarray, bands: ThirdOctaveBands, transfer: Any) -> None:
+        self.frequency_hz = frequency_hz
+        self.transfer = transfer
+        t_max = max(float(np.max(np.abs(getattr(transfer, name)), initial=0.0))
+                    for name in ('total', 'contact_patch', 'free_belt', 'free_acoustic', 'forced_acoustic',
+                                 'circumferential'))
+        self.max_energy_m2 = (1e150 / t_max) ** 2 if t_max > 0 else math.inf
+        self.order = None if np.all(np.diff(frequency_hz) >= 0) else np.argsort(frequency_hz, kind='stable')
+        f = frequency_hz if self.order is None else frequency_hz[self.order]
+        lo = np.searchsorted(f, bands.lower_hz, side='left')
+        hi = np.searchsorted(f, bands.upper_hz, side='left')
+        self.has_bins = hi > lo
+        # Bands are contiguous, so the starts of the non-empty ones partition [first start, last end).
+        self._starts = lo[self.has_bins]
+        self._span = (int(self._starts[0]), int(hi[self.has_bins][-1])) if self.has_bins.any() else (0, 0)
+        self._all_bands = bool(self.has_bins.all())
+        self.sum_pred = np.zeros(frequency_hz.size)
+        self.sum_meas = np.zeros(frequency_hz.size)
+        self.count = 0
+
+    def band_energy(self, energy: np.ndarray) -> np.ndarray:
+        """Return the energy (N^2) per band from per-bin energies ``energy`` (..., n); 0 for a band without bins."""
+        if self._span[1] == self._span[0]:
+            return np.zeros(energy.shape[:-1] + (self.has_bins.size,))
+        e = energy if self.order is None else energy[..., self.order]
+        a, b = self._span
+        sums = np.add.reduceat(e[..., a:b], self._starts - a, axis=-1)
+        if self._all_bands:
+            return sums
+        out = np.zeros(energy.shape[:-1] + (self.has_bins.size,))
+        out[..., self.has_bins] = sums
+        return out
+
+
+def _energy(values: np.ndarray) -> np.ndarray:
+    """Return ``|values|**2`` per bin."""
+    return values.real ** 2 + values.imag ** 2
+
+
+@dataclass
+class MessageRow:
+    """The per-message line of the report."""
+
+    index: int
+    timestamp_ns: int
+    stamp_ns: int
+    frame_id: str
+    status: str
+    reason: str = ''
+    level_pred_db: float = math.nan
+    level_meas_db: float = math.nan
+    level_diff_db: float = math.nan
+    band_mean_diff_db: float = math.nan
+    band_rms_diff_db: float = math.nan
+    band_max_abs_diff_db: float = math.nan
+    accumulate: bool = False
+
+
+@dataclass
+class ValidationResult:
+    """Everything the report is made of."""
+
+    bag: str
+    topic: str
+    measured_topic: str | None
+    tyre: str
+    bands: ThirdOctaveBands
+    rows: list[MessageRow] = field(default_factory=list)
+    band_pred: np.ndarray | None = None
+    band_meas: np.ndarray | None = None
+    skipped_measured: int = 0
+    unpaired_measured: int = 0
+    grids: dict[bytes, _Grid] = field(default_factory=dict)
+    predictions_bag: str | None = None
+
+    def counts(self) -> dict[str, int]:
+        """Messages by status, plus the measured ones skipped or unpaired."""
+        out = {'inputs': len(self.rows), 'compared': 0, 'predicted_only': 0, 'skipped': 0}
+        for row in self.rows:
+            out[row.status] = out.get(row.status, 0) + 1
+        out['skipped_measured'] = self.skipped_measured
+        out['unpaired_measured'] = self.unpaired_measured
+        return out
+
+    def overall(self) -> dict[str, Any]:
+        """Return the overall error measures (see the module docstring) as JSON-able values (None for NaN)."""
+        diffs = np.array([r.level_diff_db for r in self.rows if r.status == 'compared'])
+        out: dict[str, Any] = {'compared_messages': int(diffs.size)}
+        if not diffs.size:
+            return out
+        e_pred = sum(10 ** (r.level_pred_db / 10) for r in self.rows if r.status == 'compared')
+        e_meas = sum(10 ** (r.level_meas_db / 10) for r in self.rows if r.status == 'compared')
+        band_diff = level_diff_db(self.band_pred, self.band_meas)
+        valid = np.isfinite(band_diff)
+        out.update({
+            'level_diff_db': float(level_db(e_pred) - level_db(e_meas)),
+            'message_level_diff_mean_db': float(diffs.mean()),
+            'message_level_diff_std_db': float(diffs.std()),
+            'message_level_diff_rms_db': float(np.sqrt(np.mean(diffs ** 2))),
+            'message_level_diff_max_abs_db': float(np.max(np.abs(diffs))),
+            'band_diff_mean_db': float(band_diff[valid].mean()) if valid.any() else None,
+            'band_diff_rms_db': float(np.sqrt(np.mean(band_diff[valid] ** 2))) if valid.any() else None,
+            'band_diff_db': {self.bands.nominal[i]: (float(band_diff[i]) if valid[i] else None)
+                             for i in range(band_diff.size)},
+        })
+        return out
+
+
+class Validator:
+    """Predict one message at a time, compare in vectorised batches (the part ``bench/bench_validate.py`` measures)."""
+
+    def __init__(self, tyre: TyreParameters, cache: HubForceCache | None = None) -> None:
+        self.tyre = tyre
+        self.cache = cache or HubForceCache()
+        self.bands = third_octave_bands()
+        self._grids: dict[bytes, _Grid] = {}
+        self.band_pred = np.zeros(self.bands.centre_hz.size)
+        self.band_meas = np.zeros(self.bands.centre_hz.size)
+        self._queue: list[tuple[MessageRow, _Grid, np.ndarray, np.ndarray | None]] = []   # energies |F|^2
+        self._last_key: bytes | None = None
+        self._last_grid: _Grid | None = None
+
+    def grid(self, frequency_hz: np.ndarray) -> _Grid:
+        """Return the bookkeeping of a frequency grid, with its transfer function (computed once per grid)."""
+        key = np.ascontiguousarray(frequency_hz, dtype=float).tobytes()
+        if key == self._last_key:                  # the usual case: one grid for the whole bag
+            return self._last_grid
+        g = self._grids.get(key)
+        if g is None:
+            f = np.array(frequency_hz, dtype=float)
+            g = self._grids[key] = _Grid(f, self.bands, self.cache.get(self.tyre, f))
+        self._last_key, self._last_grid = key, g
+        return g
+
+    def predict(self, spectrum: Spectrum, grid: _Grid | None = None) -> Any:
+        """Return the model's HubForceSpectrum for one displacement spectrum.
+
+        Raises
+        ------
+        SpectrumError
+            The displacement is so large that the force or its square would
+            not be finite (|F| >= 1e150 N).
+        """
+        grid = grid or self.grid(spectrum.frequency_hz)
+        x = spectrum.values
+        # sum |x|^2 < (1e150 N / max|T|)^2 bounds every |F| = |T x| below 1e150 N; NaN fails the test too.
+        if not np.vdot(x, x).real < grid.max_energy_m2:
+            raise SpectrumError('the predicted hub force is not finite (displacement values out of range)')
+        return hub_force_spectrum(grid.transfer, x)
+
+    def compare(self, row: MessageRow, grid: _Grid, pred_total: np.ndarray, meas_total: np.ndarray | None) -> None:
+        """Queue one prediction (with its measurement, or None) for the error measures and the overall sums.
+
+        The work is done in batches of :data:`BATCH` by :meth:`flush`, which
+        fills ``row``; call :meth:`flush` before reading the rows or the sums.
+        """
+        # |F|^2 now, while the arrays are in the CPU caches; the rest is vectorised in flush().
+        self._queue.append((row, grid, _energy(pred_total), None if meas_total is None else _energy(meas_total)))
+        if len(self._queue) >= BATCH:
+            self.flush()
+
+    def predicted_level(self, row: MessageRow, grid: _Grid, pred_total: np.ndarray, accumulate: bool) -> None:
+        """Queue a prediction without measurement; ``accumulate`` adds it to the sums (a bag without measurements)."""
+        row.accumulate = accumulate
+        self.compare(row, grid, pred_total, None)
+
+    def flush(self) -> None:
+        """Compute the queued error measures, grouped by grid, vectorised over messages."""
+        queue, self._queue = self._queue, []
+        groups: dict[int, list] = {}
+        for item in queue:
+            groups.setdefault(id(item[1]), []).append(item)
+        for items in groups.values():
+            grid = items[0][1]
+            paired = [it for it in items if it[3] is not None]
+            alone = [it for it in items if it[3] is None]
+            if paired:
+                self._flush_pairs(grid, paired)
+            if alone:
+                p2 = np.array([it[2] for it in alone])
+                bp = grid.band_energy(p2)
+                with np.errstate(divide='ignore'):
+                    level = 10.0 * np.log10(bp.sum(axis=1))
+                add = np.array([it[0].accumulate for it in alone])
+                for (row, *_), value in zip(alone, level.tolist(), strict=True):
+                    row.level_pred_db = value
+                if add.any():
+                    self.band_pred += bp[add].sum(axis=0)
+                    grid.sum_pred += p2[add].sum(axis=0)
+                    grid.count += int(add.sum())
+
+    def _flush_pairs(self, grid: _Grid, items: list) -> None:
+        p2 = np.array([it[2] for it in items])
+        m2 = np.array([it[3] for it in items])
+        bp = grid.band_energy(p2)
+        bm = grid.band_energy(m2)
+        ok = (bp > 0) & (bm > 0)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            lp = 10.0 * np.log10(bp.sum(axis=1))
+            lm = 10.0 * np.log10(bm.sum(axis=1))
+            d = np.where(ok, 10.0 * np.log10(np.where(ok, bp, 1.0) / np.where(ok, bm, 1.0)), 0.0)
+            n = ok.sum(axis=1)
+            mean = d.sum(axis=1) / n
+            rms = np.sqrt((d * d).sum(axis=1) / n)
+        worst = np.abs(d).max(axis=1)
+        for i, (row, *_) in enumerate(items):
+            row.level_pred_db = float(lp[i])
+            row.level_meas_db = float(lm[i])
+            row.level_diff_db = float(lp[i] - lm[i]) if np.isfinite(lp[i]) and np.isfinite(lm[i]) else math.nan
+            if n[i]:
+                row.band_mean_diff_db = float(mean[i])
+                row.band_rms_diff_db = float(rms[i])
+                row.band_max_abs_diff_db = float(worst[i])
+        self.band_pred += bp.sum(axis=0)
+        self.band_meas += bm.sum(axis=0)
+        grid.sum_pred += p2.sum(axis=0)
+        grid.sum_meas += m2.sum(axis=0)
+        grid.count += len(items)
+
+
+class _Pending:
+    """Items waiting for their partner, by key ``(stamp, frame id)``, oldest first; each item starts with its time."""
+
+    def __init__(self) -> None:
+        self._items: OrderedDict[tuple[int, str], deque] = OrderedDict()
+
+    def add(self, key: tuple[int, str], item: tuple) -> None:
+        self._items.setdefault(key, deque()).append(item)
+
+    def pop(self, key: tuple[int, str]) -> tuple | None:
+        queue = self._items.get(key)
+        if not queue:
+            return None
+        item = queue.popleft()
+        if not queue:
+            del self._items[key]
+        return item
+
+    def expire(self, before_ns: int | None, handle: Callable[[tuple], None]) -> None:
+        """Hand every item recorded before ``before_ns`` (all with None) to ``handle`` and forget it."""
+        while self._items:
+            key, queue = next(iter(self._items.items()))
+            if before_ns is not None and queue[0][0] >= before_ns:
+                return
+            for item in queue:
+                handle(item)
+            del self._items[key]
+
+
+def _same_grid(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and bool(np.allclose(a, b, rtol=1e-9, atol=1e-9))
+
+
+def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path, *,
+                 topic: str = DEFAULT_INPUT_TOPIC, measured_topic: str | None = None,
+                 storage: str | None = None, strict: bool = False, overwrite: bool = False,
+                 progress: bool = False, warn: Callable[[str], None] | None = None,
+                 plots: bool = True) -> ValidationResult:
+    """Validate one bag; write the predictions bag and the report into ``out_dir``; return the result.
+
+    ``measured_topic=None`` uses :data:`DEFAULT_MEASURED_TOPIC` if the bag has
+    it; a topic named explicitly must exist.
+
+    Raises
+    ------
+    BagError
+        Unreadable bag, absent or mistyped topic, no usable message, an
+        existing output (without ``overwrite``), or with ``strict`` the first
+        malformed message.
+    """
+    warn = warn or (lambda text: print(text, file=sys.stderr))
+    out_dir = Path(out_dir)
+    bag_path = Path(bag_path)
+    validator = Validator(tyre)
+    store = typestore()
+    warnings = 0
+
+    def skip(kind: str, where: str, reason: str) -> None:
+        nonlocal warnings
+        text = f'bag {bag_path}: {where}: {reason}'
+        if strict:
+            raise BagError(text)
+        warnings += 1
+        if warnings <= MAX_WARNINGS:
+            warn(f'warning: {text}; {kind} skipped')
+        elif warnings == MAX_WARNINGS + 1:
+            warn('warning: further skipped messages are only counted (see the report)')
+
+    with Bag(bag_path) as bag:
+        disp_topic = bag.topic(topic, DISPLACEMENT_TYPES)
+        meas_topic = None
+        if measured_topic is not None:
+            meas_topic = bag.topic(measured_topic, (HUB_FORCE_SPECTRUM,))
+        elif DEFAULT_MEASURED_TOPIC in bag.topics:
+            meas_topic = bag.topic(DEFAULT_MEASURED_TOPIC, (HUB_FORCE_SPECTRUM,))
+        result = ValidationResult(str(bag_path), disp_topic.name, meas_topic.name if meas_topic else None,
+                                  tyre.name, validator.bands)
+        if storage is None:
+            storage = _bag_storage(bag_path)
+        predictions = out_dir / PREDICTIONS_BAG
+        if predictions.exists() and not overwrite:
+            raise BagError(f'bag {predictions}: exists already; use --overwrite or another --out folder')
+        topics = [disp_topic] + ([meas_topic] if meas_topic else [])
+        bar = Progress('validate', disp_topic.count, progress)
+        pending_pred = _Pending()      # predictions waiting for their measurement, and vice versa
+        pending_meas = _Pending()
+        done = 0
+
+        def unpaired_prediction(item: tuple[int, MessageRow, _Grid, np.ndarray]) -> None:
+            _, row, grid, total = item
+            validator.predicted_level(row, grid, total, False)
+            row.reason = 'no measured spectrum with this stamp and frame id'
+
+        def unpaired_measurement(item: tuple[int, Spectrum]) -> None:
+            result.unpaired_measured += 1
+
+        with atomic_bag_writer(predictions, storage, overwrite=overwrite) as writer:
+            writer.set_custom_data('tyre_wave_ros.source_bag', str(bag_path))
+            writer.set_custom_data('tyre_wave_ros.tyre', tyre.name)
+            writer.set_custom_data('tyre_wave_ros.description',
+                                   f'hub-force predictions of "tyre-wave validate" for {disp_topic.name}')
+            conn = writer.add_connection(PREDICTED_TOPIC, HUB_FORCE_SPECTRUM, typestore=store)
+            for t, index, timestamp, raw in bag.messages(topics):
+                if t is disp_topic:
+                    done += 1
+                    bar.update(done)
+                    try:
+                        s = decode_displacement(bag, t.msgtype, raw, timestamp, index)
+                        grid = validator.grid(s.frequency_hz)
+                        pred = validator.predict(s, grid)
+                    except (SpectrumError, ValueError) as exc:
+                        skip('message', f'topic {t.name} message {index}', str(exc))
+                        result.rows.append(MessageRow(index, timestamp, 0, '', 'skipped', str(exc)))
+                        continue
+                    writer.write(conn, timestamp,
+                                 store.serialize_cdr(hub_force_message(s.stamp_ns, s.frame_id, pred, store),
+                                                     HUB_FORCE_SPECTRUM))
+                    row = MessageRow(index, timestamp, s.stamp_ns, s.frame_id, 'predicted_only')
+                    result.rows.append(row)
+                    if meas_topic is None:
+                        validator.predicted_level(row, grid, pred.total, True)
+                        continue
+                    match = pending_meas.pop(s.key)
+                    if match is not None:
+                        _pair(validator, row, grid, pred.total, match[1], skip)
+                    else:
+                        pending_pred.add(s.key, (timestamp, row, grid, pred.total))
+                    pending_pred.expire(timestamp - PAIR_WINDOW_NS, unpaired_prediction)
+                    pending_meas.expire(timestamp - PAIR_WINDOW_NS, unpaired_measurement)
+                else:
+                    try:
+                        m = decode_measured_total(bag, t.msgtype, raw, timestamp, index)
+                    except SpectrumError as exc:
+                        skip('measured message', f'topic {t.name} message {index}', str(exc))
+                        result.skipped_measured += 1
+                        continue
+                    match = pending_pred.pop(m.key)
+                    if match is not None:
+                        _, row, grid, total = match
+                        _pair(validator, row, grid, total, m, skip)
+                    else:
+                        pending_meas.add(m.key, (timestamp, m))
+            pending_pred.expire(None, unpaired_prediction)
+            pending_meas.expire(None, unpaired_measurement)
+            if not any(r.status != 'skipped' for r in result.rows):
+                raise BagError(f'bag {bag_path}: topic {disp_topic.name}: no usable message '
+                               f'({len(result.rows)} read, all skipped)')
+        bar.close(done)
+    validator.flush()
+    result.predictions_bag = str(predictions)
+    result.band_pred = validator.band_pred
+    result.band_meas = validator.band_meas
+    result.grids = validator._grids
+    write_report(result, out_dir, plots=plots)
+    return result
+
+
+def _pair(validator: Validator, row: MessageRow, grid: _Grid, pred_total: np.ndarray, measured: Spectrum,
+          skip: Callable[[str, str, str], None]) -> None:
+    if not _same_grid(grid.frequency_hz, measured.frequency_hz):
+        reason = (f'measured message {measured.index} has another frequency grid '
+                  f'({measured.frequency_hz.size} bins against {grid.frequency_hz.size})')
+        validator.predicted_level(row, grid, pred_total, False)
+        row.reason = reason
+        skip('pair', f'message {row.index}', reason)
+        return
+    row.status = 'compared'
+    validator.compare(row, grid, pred_total, measured.values)
+
+
+def _bag_storage(path: Path) -> str:
+    if path.is_file():
+        return 'mcap' if path.suffix == '.mcap' else 'sqlite3'
+    if any(path.glob('*.mcap')):
+        return 'mcap'
+    return 'sqlite3'
+
+
+def _fmt(value: float) -> str:
+    return '' if value is None or not math.isfinite(value) else f'{value:.4f}'
+
+
+def write_report(result: ValidationResult, out_dir: Path, plots: bool = True) -> list[Path]:
+    """Write ``report.md``, ``report.json``, ``messages.csv``, ``bands.csv`` and the PNG plots; return the paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    rows = result.rows
+    path = out_dir / 'messages.csv'
+    with path.open('w', newline='', encoding='utf-8') as fh:
+        w = csv.writer(fh)
+        w.writerow(['index', 'record_time_ns', 'stamp_ns', 'frame_id', 'status', 'level_pred_db', 'level_meas_db',
+                    'level_diff_db', 'band_mean_diff_db', 'band_rms_diff_db', 'band_max_abs_diff_db', 'reason'])
+        for r in rows:
+            w.writerow([r.index, r.timestamp_ns, r.stamp_ns, r.frame_id, r.status, _fmt(r.level_pred_db),
+                        _fmt(r.level_meas_db), _fmt(r.level_diff_db), _fmt(r.band_mean_diff_db),
+                        _fmt(r.band_rms_diff_db), _fmt(r.band_max_abs_diff_db), r.reason])
+    written.append(path)
+    bands = result.bands
+    band_pred_db = level_db(result.band_pred) if result.band_pred is not None else np.full(bands.centre_hz.size, np.nan)
+    band_meas_db = level_db(result.band_meas) if result.band_meas is not None else np.full(bands.centre_hz.size, np.nan)
+    path = out_dir / 'bands.csv'
+    with path.open('w', newline='', encoding='utf-8') as fh:
+        w = csv.writer(fh)
+        w.writerow(['nominal_centre_hz', 'centre_hz', 'lower_hz', 'upper_hz', 'level_pred_db', 'level_meas_db',
+                    'level_diff_db'])
+        for i, name in enumerate(bands.nominal):
+            d = float(level_diff_db(result.band_pred[i], result.band_meas[i])) if result.band_meas is not None \
+                else math.nan
+            w.writerow([name, f'{bands.centre_hz[i]:.4f}', f'{bands.lower_hz[i]:.4f}', f'{bands.upper_hz[i]:.4f}',
+                        _fmt(band_pred_db[i]), _fmt(band_meas_db[i]), _fmt(d)])
+    written.append(path)
+    overall = result.overall()
+    counts = result.counts()
+    figures: list[str] = []
+    if plots:
+        from .plots import plot_validation
+
+        figures = [p.name for p in plot_validation(result, out_dir)]
+    summary = {
+        'bag': result.bag, 'topic': result.topic, 'measured_topic': result.measured_topic, 'tyre': result.tyre,
+        'predictions_bag': result.predictions_bag, 'counts': counts, 'overall': overall,
+        'definitions': 'dB, prediction minus measurement, of total_n; levels 10 log10(sum |F|^2 / 1 N^2) over the '
+                       'bins inside the third-octave bands 20 Hz .. 3.15 kHz (IEC 61260-1 base 10)',
+        'files': ['report.md', 'report.json', 'messages.csv', 'bands.csv'] + figures,
+    }
+    path = out_dir / 'report.json'
+    path.write_text(json.dumps(summary, indent=2) + '\n', encoding='utf-8')
+    written.append(path)
+    path = out_dir / 'report.md'
+    path.write_text(_markdown(result, overall, counts, figures), encoding='utf-8')
+    written.append(path)
+    return written + [out_dir / f for f in figures]
+
+
+def _markdown(result: ValidationResult, overall: dict[str, Any], counts: dict[str, int], figures: list[str]) -> str:
+    lines = [
+        '# Hub-force validation report', '',
+        f'- bag: `{result.bag}`, displacement topic `{result.topic}`',
+        f'- measured topic: `{result.measured_topic}`' if result.measured_topic else
+        '- measured topic: none (predictions only)',
+        f'- tyre: {result.tyre}',
+        f'- predictions bag: `{result.predictions_bag}` (topic `{PREDICTED_TOPIC}`, header stamps of the inputs)',
+        f'- messages: {counts["inputs"]} read, {counts["compared"]} compared with a measurement, '
+        f'{counts["predicted_only"]} predicted without one, {counts["skipped"]} skipped (malformed); '
+        f'measured: {counts["skipped_measured"]} skipped, {counts["unpaired_measured"]} without an input', '',
+        'Errors in dB, prediction minus measurement, of `total_n`; level = 10 log10(sum |F|^2 / 1 N^2) over the '
+        'bins inside the third-octave bands of nominal centre 20 Hz to 3.15 kHz.', '',
+    ]
+    if overall.get('compared_messages'):
+        lines += [
+            '## Overall', '',
+            f'- level difference (energy average over messages): {overall["level_diff_db"]:+.3f} dB',
+            f'- per message: mean {overall["message_level_diff_mean_db"]:+.3f} dB, std '
+            f'{overall["message_level_diff_std_db"]:.3f} dB, rms {overall["message_level_diff_rms_db"]:.3f} dB, '
+            f'max |.| {overall["message_level_diff_max_abs_db"]:.3f} dB',
+        ]
+        if overall.get('band_diff_rms_db') is not None:
+            lines.append(f'- third-octave bands: mean {overall["band_diff_mean_db"]:+.3f} dB, rms '
+                         f'{overall["band_diff_rms_db"]:.3f} dB')
+        lines += ['', '| band (Hz) | difference (dB) |', '|---:|---:|']
+        for name, value in overall['band_diff_db'].items():
+            lines.append(f'| {name} | {"" if value is None else f"{value:+.3f}"} |')
+        lines.append('')
+    else:
+        lines += ['No message could be compared with a measurement.', '']
+    skipped = [r for r in result.rows if r.status == 'skipped']
+    if skipped:
+        lines += ['## Skipped messages', '']
+        lines += [f'- message {r.index}: {r.reason}' for r in skipped[:50]]
+        if len(skipped) > 50:
+            lines.append(f'- ... {len(skipped) - 50} more in messages.csv')
+        lines.append('')
+    lines += ['## Files', '', '- `messages.csv`: per-message levels and errors',
+              '- `bands.csv`: third-octave band levels and differences (energy average)']
+    lines += [f'- `{name}`' for name in figures]
+    lines.append('')
+    return '\n'.join(lines)
+
+
+#: Storage names accepted by ``--storage``.
+STORAGE_CHOICES = tuple(STORAGES)
