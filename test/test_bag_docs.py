@@ -1,4 +1,4 @@
-"""The bag walk-through of docs/bags.md (text for the README) runs exactly as written, against the real node."""
+"""The README's bag walk-through runs exactly as written, against the real node."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 from bag_helpers import cli
 from conftest import REPO
 
-DOC = (REPO / 'docs' / 'bags.md').read_text()
-WALKTHROUGH = re.search(r'## README walk-through.*?````markdown\n(.*?)````', DOC, flags=re.S).group(1)
+README = (REPO / 'README.md').read_text()
+WALKTHROUGH = re.search(r'\n## Bags: example recording.*?(?=\n## )', README, flags=re.S).group(0)
 BLOCKS = [[line for line in block.splitlines() if line and not line.startswith('.')]
           for block in re.findall(r'```sh\n(.*?)```', WALKTHROUGH, flags=re.S)]
 
