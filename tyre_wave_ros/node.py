@@ -34,8 +34,7 @@ import re
 import sys
 import tempfile
 import threading
-from collections import OrderedDict
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,6 +52,7 @@ from tyre_wave_interfaces.srv import GetDynamicStiffness
 
 from .conversions import SpectrumError, check_frequencies, displacement_from_msg, fill_complex, fill_hub_force, to_field
 from .model import quantities
+from .model.cache import LruCache
 from .model.hubforce import HubForceCache, hub_force_spectrum
 from .model.parameters import NODE_NAME, PARAMETER_SPECS, ParameterError, ParameterSpec, TyreParameters
 
@@ -125,32 +125,6 @@ def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     if spec.choices:
         d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
     return d
-
-
-class _LruCache:
-    """A bounded least-recently-used mapping with hit and miss counts (not thread-safe; callers lock)."""
-
-    def __init__(self, maxsize: int) -> None:
-        self.maxsize = maxsize
-        self._store: OrderedDict[Hashable, Any] = OrderedDict()
-        self.hits = 0
-        self.misses = 0
-
-    def get(self, key: Hashable, compute: Callable[[], Any]) -> Any:
-        hit = self._store.get(key)
-        if hit is not None:
-            self._store.move_to_end(key)
-            self.hits += 1
-            return hit
-        self.misses += 1
-        value = compute()
-        self._store[key] = value
-        if len(self._store) > self.maxsize:
-            self._store.popitem(last=False)
-        return value
-
-    def __len__(self) -> int:
-        return len(self._store)
 
 
 @dataclass
@@ -286,7 +260,7 @@ class TyreWaveNode(Node):
         """Replace both caches by empty ones of size ``cache_size`` (caller holds the lock or is __init__)."""
         size = int(self.get_parameter('cache_size').value)
         self._hub_cache = HubForceCache(maxsize=size)
-        self._service_cache = _LruCache(size)
+        self._service_cache = LruCache(size)
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
         """Swap in the new tyre, limits and empty caches together (the on-set callback has validated them)."""

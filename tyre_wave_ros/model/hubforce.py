@@ -42,13 +42,13 @@ Units: every component is N per metre of contact-patch displacement (N/m).
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import dataclass, fields
 
 import numpy as np
 
 from . import belt as beltmod
 from . import cavity
+from .cache import LruCache
 from .parameters import TyreParameters
 
 __all__ = [
@@ -175,7 +175,7 @@ def hub_force_spectrum(transfer: HubForceTransfer, displacement_m) -> HubForceSp
     return HubForceSpectrum(frequency_hz=transfer.frequency_hz, **values)
 
 
-class HubForceCache:
+class HubForceCache(LruCache):
     """A bounded LRU cache of :func:`hub_force_transfer`, keyed by the (frozen) tyre and the frequency grid.
 
     Parameters
@@ -185,34 +185,16 @@ class HubForceCache:
     """
 
     def __init__(self, maxsize: int = 16) -> None:
-        if maxsize < 1:
-            raise ValueError('maxsize must be >= 1')
-        self.maxsize = maxsize
-        self._store: OrderedDict[tuple, HubForceTransfer] = OrderedDict()
-        self.hits = 0
-        self.misses = 0
+        super().__init__(maxsize)
 
     def get(self, tyre: TyreParameters, frequency_hz) -> HubForceTransfer:
         """Return the transfer of ``tyre`` on ``frequency_hz``, computing it only on the first request."""
         f = np.ascontiguousarray(np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1))
-        key = (tyre, f.shape, f.tobytes())
-        hit = self._store.get(key)
-        if hit is not None:
-            self._store.move_to_end(key)
-            self.hits += 1
-            return hit
-        self.misses += 1
-        value = hub_force_transfer(tyre, f)
-        for fl in fields(value):
-            getattr(value, fl.name).setflags(write=False)
-        self._store[key] = value
-        if len(self._store) > self.maxsize:
-            self._store.popitem(last=False)
-        return value
 
-    def clear(self) -> None:
-        """Drop every entry."""
-        self._store.clear()
+        def compute() -> HubForceTransfer:
+            value = hub_force_transfer(tyre, f)
+            for fl in fields(value):
+                getattr(value, fl.name).setflags(write=False)   # shared between callers: read-only
+            return value
 
-    def __len__(self) -> int:
-        return len(self._store)
+        return super().get((tyre, f.shape, f.tobytes()), compute)

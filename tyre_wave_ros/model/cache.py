@@ -1,0 +1,46 @@
+"""A small bounded least-recently-used cache with hit and miss counts.
+
+Used by :class:`tyre_wave_ros.model.hubforce.HubForceCache` and by the node's
+service-answer cache. Not thread-safe: callers that share one lock it.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
+from typing import Any
+
+__all__ = ['LruCache']
+
+
+class LruCache:
+    """A mapping of at most ``maxsize`` entries; the least recently used is dropped first."""
+
+    def __init__(self, maxsize: int) -> None:
+        if maxsize < 1:
+            raise ValueError(f'maxsize must be >= 1, got {maxsize!r}')
+        self.maxsize = maxsize
+        self._store: OrderedDict[Hashable, Any] = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, key: Hashable, compute: Callable[[], Any]) -> Any:
+        """Return the value of ``key``, calling ``compute()`` only if it is not stored."""
+        hit = self._store.get(key)
+        if hit is not None:
+            self._store.move_to_end(key)
+            self.hits += 1
+            return hit
+        self.misses += 1
+        value = compute()
+        self._store[key] = value
+        if len(self._store) > self.maxsize:
+            self._store.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        """Drop every entry (the counts are kept)."""
+        self._store.clear()
+
+    def __len__(self) -> int:
+        return len(self._store)
