@@ -21,7 +21,10 @@ def test_readme_python_example_runs(monkeypatch):
         exec(compile(block, 'README.md', 'exec'), {})  # noqa: S102 - our own README
 
 
-_CONSOLE = re.findall(r'```console\n\$ (tyre-wave (?:stiffness|params) [^\n]+)\n(.*?)```', README, flags=re.S)
+# call-stiffness prints what the running node serves, which is what `stiffness` prints for the same
+# arguments (test_node_cli checks the node against the library); here it is checked without a node.
+_CONSOLE = [(c.replace('tyre-wave call-stiffness ', 'tyre-wave stiffness '), out) for c, out in re.findall(
+    r'```console\n\$ (tyre-wave (?:stiffness|params|call-stiffness) [^\n]+)\n(.*?)```', README, flags=re.S)]
 
 
 @pytest.mark.parametrize(('command', 'shown'), _CONSOLE, ids=[c[:60] for c, _ in _CONSOLE])
@@ -32,4 +35,4 @@ def test_readme_console_examples_are_current(command, shown, capsys, monkeypatch
 
 
 def test_readme_has_console_examples():
-    assert len(_CONSOLE) >= 2
+    assert len(_CONSOLE) >= 3
