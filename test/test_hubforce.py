@@ -135,7 +135,8 @@ def test_cache_and_spectrum():
 
 def test_registered_quantities():
     names = ['hub_force_per_displacement', 'hub_force_contact_patch', 'hub_force_free_belt',
-             'hub_force_free_acoustic', 'hub_force_forced_acoustic', 'belt_radial_line_input_mobility',
+             'hub_force_free_acoustic', 'hub_force_forced_acoustic', 'hub_force_circumferential',
+             'belt_radial_line_input_mobility',
              'belt_radial_line_transfer_mobility_180deg', 'belt_tangential_line_input_mobility']
     f = np.array([0.0, 80.0, 230.0])
     h = hf.hub_force_transfer(TYRE, f)
@@ -144,6 +145,10 @@ def test_registered_quantities():
         assert values.shape == (3,) and np.all(np.isfinite(values))
         assert unit == ('N/m' if name.startswith('hub') else 'm^2/(N s)')
     np.testing.assert_allclose(quantities.evaluate('hub_force_per_displacement', TYRE, f)[0], h.total)
+    for name, field in [('hub_force_contact_patch', 'contact_patch'), ('hub_force_free_belt', 'free_belt'),
+                        ('hub_force_free_acoustic', 'free_acoustic'), ('hub_force_forced_acoustic', 'forced_acoustic'),
+                        ('hub_force_circumferential', 'circumferential')]:
+        np.testing.assert_allclose(quantities.evaluate(name, TYRE, f)[0], getattr(h, field), err_msg=name)
 
 
 # --- Fig. 21 claims (Section 5.4), default tyre, l_ct = 0.1 m ---

@@ -49,6 +49,9 @@ register('hub_force_free_acoustic', 'N/m',
          'Hub force of the free acoustic cavity wave (A.19). ' + _HUB)(_hub('free_acoustic'))
 register('hub_force_forced_acoustic', 'N/m',
          'Hub force of the acoustic wave forced by the free belt (A.23 in Eq. 50). ' + _HUB)(_hub('forced_acoustic'))
+register('hub_force_circumferential', 'N/m',
+         'Circumferential side-wall term 2 K_c a int u sin(theta) of Eq. (50), which the paper drops; in the total '
+         'only with coupling.include_circumferential_term. ' + _HUB)(_hub('circumferential'))
 
 
 @register('belt_radial_line_input_mobility', MOBILITY_UNIT, 'Radial line input mobility (Fig. 15). ' + _MOB)
