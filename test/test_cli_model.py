@@ -44,9 +44,10 @@ def test_stiffness_log_range_table_and_csv(capsys):
 
 @pytest.mark.parametrize(('args', 'needle'), [
     (['stiffness', '--quantity', 'nope', '--frequencies-hz', '1'], "unknown quantity 'nope'"),
-    (['stiffness', '--quantity', 'sidewall_vertical_input', '--frequencies-hz', '-1'], 'finite and >= 0'),
+    (['stiffness', '--quantity', 'sidewall_vertical_input', '--frequencies-hz', '-1'],
+     'or a finite frequency from 1e-06 to 1e+06 Hz'),
     (['stiffness', '--quantity', 'sidewall_vertical_input', '--frequencies-hz', '1', 'nan'],
-     'frequencies_hz[1] = nan is'),
+     '--frequencies-hz[1] = nan Hz is not allowed'),
     (['stiffness', '--quantity', 'sidewall_vertical_input', '--log-range', '100', '10', '5'], '0 < START < STOP'),
     (['stiffness', '--config', '/no/such.yaml', '--quantity', 'sidewall_vertical_input', '--frequencies-hz', '1'],
      'cannot read tyre parameter file'),

@@ -30,18 +30,26 @@ def load_config(path: str | None) -> TyreParameters:
 
 
 def frequencies_from_args(args: argparse.Namespace) -> np.ndarray:
-    """Return the frequencies of ``--frequencies-hz`` or ``--log-range``, validated."""
+    """Return the frequencies of ``--frequencies-hz`` or ``--log-range``, validated.
+
+    Both follow :func:`~tyre_wave_ros.model.quantities.validate_frequencies`: 0 Hz or
+    a frequency in the model's range; ``--log-range`` is checked before the grid is made.
+    """
     if args.log_range is not None:
         start, stop, count = args.log_range
-        if not (start > 0 and stop > start):
-            raise CliError(f'--log-range START STOP COUNT needs 0 < START < STOP, got {start:g} {stop:g}')
+        lo, hi = quantities.MIN_FREQUENCY_HZ, quantities.MAX_FREQUENCY_HZ
+        if not (lo <= start < stop <= hi):
+            raise CliError(f'--log-range START STOP COUNT needs {lo:g} <= START < STOP <= {hi:g} Hz '
+                           f'(0 < START < STOP within the model range), got {start:g} {stop:g}')
         if not float(count).is_integer() or not 1 <= count <= 1_000_000:
             raise CliError(f'--log-range COUNT must be a whole number from 1 to 1000000, got {count:g}')
         f = np.geomspace(start, stop, int(count))
+        field = '--log-range'
     else:
         f = np.asarray(args.frequencies_hz, dtype=float)
+        field = '--frequencies-hz'
     try:
-        return quantities.validate_frequencies(f)
+        return quantities.validate_frequencies(f, field=field)
     except quantities.QuantityError as exc:
         raise CliError(str(exc)) from None
 
@@ -69,6 +77,22 @@ def _quantity_help() -> str:
         q = quantities.get(name)
         rows.append(f'  {name} [{q.unit}]: {q.description}')
     return 'quantities:\n' + '\n'.join(rows)
+
+
+#: Help of ``--frequencies-hz`` and ``--log-range`` (also used by ``call-stiffness``).
+FREQUENCIES_HELP = f'frequencies in Hz: {quantities.FREQUENCY_RANGE_TEXT}'
+LOG_RANGE_HELP = (f'COUNT log-spaced frequencies from START to STOP Hz, {quantities.MIN_FREQUENCY_HZ:g} <= START '
+                  f'< STOP <= {quantities.MAX_FREQUENCY_HZ:g}')
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text}')
+    return value
 
 
 def _cmd_stiffness(args: argparse.Namespace) -> int:
@@ -124,23 +148,54 @@ def read_spectrum_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
     Extra columns (such as ``modulus`` or ``unit``, as ``tyre-wave stiffness --format csv`` writes) are ignored.
     """
     import csv
+    import io
+
+    from .model.safe_files import InputFileError, read_text_file
 
     try:
-        with open(path, newline='', encoding='utf-8') as stream:
-            reader = csv.DictReader(stream)
-            missing = {'frequency_hz', 'real', 'imag'} - set(reader.fieldnames or ())
-            if missing:
-                raise CliError(f'{path}: missing column(s) {", ".join(sorted(missing))}; '
-                               'expected a header line with frequency_hz,real,imag')
-            rows = [(float(r['frequency_hz']), complex(float(r['real']), float(r['imag']))) for r in reader]
-    except OSError as exc:
-        raise CliError(f'{path}: cannot read ({exc.strerror})') from None
-    except (TypeError, ValueError) as exc:
-        raise CliError(f'{path}: not a number in the CSV ({exc})') from None
+        text = read_text_file(path, 'measurement CSV')
+    except InputFileError as exc:
+        raise CliError(str(exc)) from None
+    try:
+        reader = csv.DictReader(io.StringIO(text, newline=''))
+        missing = {'frequency_hz', 'real', 'imag'} - set(reader.fieldnames or ())
+        if missing:
+            raise CliError(f'{path}: missing column(s) {", ".join(sorted(missing))}; '
+                           'expected a header line with frequency_hz,real,imag')
+        rows = [(float(r['frequency_hz']), complex(float(r['real']), float(r['imag']))) for r in reader]
+    except (TypeError, ValueError, csv.Error) as exc:
+        raise CliError(f'{path}: not a number in the CSV ({_short(exc)})') from None
     if not rows:
         raise CliError(f'{path}: no data rows')
     f, v = zip(*rows, strict=True)
-    return np.array(f), np.array(v)
+    try:
+        f = quantities.validate_frequencies(f, field=f'{path}: frequency_hz')
+    except quantities.QuantityError as exc:
+        raise CliError(str(exc)) from None
+    return f, np.array(v)
+
+
+def _short(exc: BaseException, limit: int = 200) -> str:
+    text = str(exc)
+    return text if len(text) <= limit else text[:limit] + '...'
+
+
+def check_output_file(path: str, option: str = '--out') -> Path:
+    """Return ``path`` if a file can be written there: its folder exists, it is not a folder; else :class:`CliError`.
+
+    Called before long computations, so a typo in the output path costs nothing.
+    """
+    import os
+
+    out = Path(path)
+    parent = out.parent if str(out.parent) else Path('.')
+    if out.is_dir():
+        raise CliError(f'{option} {path} is a folder; give a file name')
+    if not parent.is_dir():
+        raise CliError(f'{option} {path}: the folder {parent} does not exist; create it first')
+    if not os.access(parent, os.W_OK):
+        raise CliError(f'{option} {path}: the folder {parent} is not writable')
+    return out
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
@@ -149,6 +204,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     tyre = load_config(args.config)
     if len(args.measured) % 2:
         raise CliError('--measured takes pairs QUANTITY CSV')
+    if args.out:
+        check_output_file(args.out)
     measurements = []
     try:
         for quantity, path in zip(args.measured[::2], args.measured[1::2], strict=True):
@@ -162,10 +219,12 @@ def _cmd_fit(args: argparse.Namespace) -> int:
             print(f'\rfit: {evaluations:4d} model evaluations, rms level error {rms_db:8.3f} dB',
                   end='', file=sys.stderr, flush=True)
 
+    if not np.isfinite(args.phase_weight) or args.phase_weight < 0:
+        raise CliError(f'--phase-weight must be a finite number >= 0 dB per radian, got {args.phase_weight:g}')
     try:
         result = fit_tyre(tyre, measurements, args.parameter, max_evaluations=args.max_evaluations,
                           phase_weight=args.phase_weight, progress=progress)
-    except (FitError, ParameterError) as exc:
+    except (FitError, ParameterError, quantities.QuantityError) as exc:
         raise CliError(str(exc)) from None
     if not args.quiet:
         print(file=sys.stderr)
@@ -177,7 +236,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         header = (f'Fitted by tyre-wave fit from {args.config or "the default tyre"} to '
                   + ', '.join(f'{m.quantity} ({p})' for m, p in zip(measurements, args.measured[1::2], strict=True))
                   + f'\nrms level error {result.rms_level_error_db:.3f} dB; fitted: ' + ', '.join(args.parameter))
-        dump_tyre_yaml(result.tyre, args.out, header=header)
+        try:
+            dump_tyre_yaml(result.tyre, args.out, header=header)
+        except OSError as exc:
+            raise CliError(f'cannot write {args.out}: {exc.strerror or exc}') from None
         print(f'wrote {args.out}')
     return 0
 
@@ -195,9 +257,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--config', metavar='FILE', help=config_help)
     p.add_argument('--quantity', required=True, metavar='NAME', help='quantity name (listed below)')
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument('--frequencies-hz', nargs='+', type=float, metavar='F', help='frequencies in Hz (>= 0)')
+    g.add_argument('--frequencies-hz', nargs='+', type=float, metavar='F', help=FREQUENCIES_HELP)
     g.add_argument('--log-range', nargs=3, type=float, metavar=('START', 'STOP', 'COUNT'),
-                   help='COUNT log-spaced frequencies from START to STOP Hz')
+                   help=LOG_RANGE_HELP)
     p.add_argument('--format', choices=('table', 'csv', 'json'), default='table',
                    help='output format (default: table); json has keys frequencies_hz, real, imag, unit')
     p.set_defaults(handler=_cmd_stiffness)
@@ -224,7 +286,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='float parameters to fit, e.g. sidewall.shear_modulus_pa belt.loss_factor_bending_shear')
     p.add_argument('--phase-weight', type=float, default=0.0, metavar='DB_PER_RAD',
                    help='weight of phase errors, dB per radian (default 0: levels only)')
-    p.add_argument('--max-evaluations', type=int, default=200, metavar='N', help='model evaluation budget')
+    p.add_argument('--max-evaluations', type=_positive_int, default=200, metavar='N',
+                   help='model evaluation budget, a whole number >= 1 (default: 200)')
     p.add_argument('--out', metavar='FILE', help='write the fitted tyre as a params YAML file')
     p.add_argument('--quiet', action='store_true', help='no progress line')
     p.set_defaults(handler=_cmd_fit)

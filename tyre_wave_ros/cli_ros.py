@@ -25,15 +25,15 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from .cli import CliError
-from .cli_model import format_values, frequencies_from_args
+from .cli_model import FREQUENCIES_HELP, LOG_RANGE_HELP, format_values, frequencies_from_args
 from .conversions import HUB_FORCE_FIELDS, SpectrumError, displacement_from_msg
+from .model.quantities import FREQUENCY_RANGE_TEXT, frequency_allowed
 
 __all__ = ['CSV_COLUMNS', 'qualified_name', 'read_spectrum_csv', 'register']
 
@@ -66,10 +66,12 @@ def read_spectrum_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
         Unreadable file, missing column, a value that is not a number, or a
         spectrum the node would reject; the message names the file and line.
     """
+    from .model.safe_files import InputFileError, read_text_file
+
     try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise CliError(f'cannot read {path}: {exc.strerror}') from None
+        text = read_text_file(path, 'spectrum CSV')
+    except InputFileError as exc:
+        raise CliError(str(exc)) from None
     lines = [(n, line) for n, line in enumerate(text.splitlines(), 1) if line.strip() and
              not line.lstrip().startswith('#')]
     if not lines:
@@ -92,10 +94,10 @@ def read_spectrum_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
     if not len(values):
         raise CliError(f'{path}: no data rows after the header; give one row per frequency')
     f = values[:, 0]
-    for c, bad in ((0, ~np.isfinite(f) | (f < 0)), (1, ~np.isfinite(values[:, 1])), (2, ~np.isfinite(values[:, 2]))):
+    for c, bad in ((0, ~frequency_allowed(f)), (1, ~np.isfinite(values[:, 1])), (2, ~np.isfinite(values[:, 2]))):
         if bad.any():
             r = int(np.argmax(bad))
-            rule = 'finite and >= 0 Hz' if c == 0 else 'finite, in metres'
+            rule = FREQUENCY_RANGE_TEXT if c == 0 else 'finite, in metres'
             raise CliError(f'{path}:{lines[r + 1][0]}: {CSV_COLUMNS[c]} = {float(values[r, c])!r} is not allowed; '
                            f'it must be {rule}')
     msg = SimpleNamespace(frequencies_hz=f, displacement_m=SimpleNamespace(real=values[:, 1], imag=values[:, 2]))
@@ -179,6 +181,10 @@ def _cmd_call_stiffness(args: argparse.Namespace) -> int:
     if not response.success:
         raise CliError(f'{service}: {response.message}')
     values = np.asarray(response.value.real) + 1j * np.asarray(response.value.imag)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise CliError(f'{service} answered a non-finite value: {args.quantity}[{i}] = {complex(values[i])}; no result')
     format_values(np.asarray(response.frequencies_hz, dtype=float), values, response.unit, args.format, sys.stdout)
     return 0
 
@@ -223,6 +229,20 @@ def _cmd_send_spectrum(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_finite_answer(frequency_hz: np.ndarray, forces: dict[str, np.ndarray]) -> None:
+    """Raise :class:`CliError` if any hub-force component the node answered is not finite.
+
+    A non-finite force is no answer (an overflow for a huge displacement, or a
+    model failure): it is reported with the component and frequency, never printed.
+    """
+    for name, values in forces.items():
+        bad = ~np.isfinite(values)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise CliError(f'the node answered a non-finite hub force: {name}[{i}] = {complex(values[i])} at '
+                           f'{frequency_hz[i]:g} Hz (is the displacement spectrum far too large?); no result')
+
+
 def _print_hub_force(msg: Any, component: str, fmt: str) -> None:
     from .conversions import hub_force_from_msg
 
@@ -230,6 +250,7 @@ def _print_hub_force(msg: Any, component: str, fmt: str) -> None:
         f, forces = hub_force_from_msg(msg)
     except SpectrumError as exc:
         raise CliError(f'malformed answer from the node: {exc}') from None
+    check_finite_answer(f, forces)
     fields = [name for name, _ in HUB_FORCE_FIELDS] if component == 'all' else [component]
     if fmt == 'json' and len(fields) > 1:
         json.dump({'frame_id': msg.header.frame_id, 'stamp': [msg.header.stamp.sec, msg.header.stamp.nanosec],
@@ -258,9 +279,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--quantity', required=True, metavar='NAME',
                    help='quantity name, as listed by "tyre-wave stiffness --help"')
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument('--frequencies-hz', nargs='+', type=float, metavar='F', help='frequencies in Hz (>= 0)')
-    g.add_argument('--log-range', nargs=3, type=float, metavar=('START', 'STOP', 'COUNT'),
-                   help='COUNT log-spaced frequencies from START to STOP Hz')
+    g.add_argument('--frequencies-hz', nargs='+', type=float, metavar='F', help=FREQUENCIES_HELP)
+    g.add_argument('--log-range', nargs=3, type=float, metavar=('START', 'STOP', 'COUNT'), help=LOG_RANGE_HELP)
     p.add_argument('--namespace', default='', metavar='NS', help=ns_help)
     p.add_argument('--timeout', type=float, default=DEFAULT_TIMEOUT_S, metavar='S', help=timeout_help)
     p.add_argument('--format', choices=('table', 'csv', 'json'), default='table',

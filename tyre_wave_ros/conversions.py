@@ -76,26 +76,23 @@ def fill_complex(msg: Any, values: np.ndarray) -> Any:
 
 def check_frequencies(frequency_hz: np.ndarray, max_count: int | None = None,
                       field: str = 'frequencies_hz') -> np.ndarray:
-    """Return ``frequency_hz`` (1-D float array) if it is non-empty, finite, >= 0 and not too long.
+    """Return ``frequency_hz`` (1-D float array) if the model's frequency rule accepts it.
 
-    The rule of :func:`tyre_wave_ros.model.quantities.validate_frequencies`,
-    with messages that print the bad value as a plain number.
+    The library's one frequency rule (non-empty, at most ``max_count``, each
+    0 Hz or in the model's valid range), raised as :class:`SpectrumError`.
 
     Raises
     ------
     SpectrumError
-        The message names the field, the first bad index and value, or the count.
+        The message names the field, the first bad index and value and the allowed range, or the count.
     """
+    from .model.quantities import QuantityError, validate_frequencies
+
     f = float_array(frequency_hz)
-    if f.size == 0:
-        raise SpectrumError(f'{field} is empty; give at least one frequency in Hz (>= 0)')
-    if max_count is not None and f.size > max_count:
-        raise SpectrumError(f'{field} has {f.size} values; at most {max_count} are allowed')
-    bad = ~np.isfinite(f) | (f < 0)
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise SpectrumError(f'{field}[{i}] = {float(f[i])!r} is not allowed; frequencies must be finite and >= 0 Hz')
-    return f
+    try:
+        return validate_frequencies(f, max_count, field)
+    except QuantityError as exc:
+        raise SpectrumError(str(exc)) from None
 
 
 def displacement_from_msg(msg: Any, max_count: int | None = None) -> tuple[np.ndarray, np.ndarray]:

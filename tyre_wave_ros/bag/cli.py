@@ -110,7 +110,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         'make-example-bag', help='write a SYNTHETIC example bag (road displacement in, "measured" hub force out)',
         description='Write a synthetic, clearly labelled rosbag2 recording: an ISO 8608 class B road displacement '
                     'spectrum at the contact patch on /contact_patch/displacement_spectrum and the hub force of a '
-                    'perturbed tyre (pressure +15 %%, side-wall shear modulus +20 %%) plus 2 %% noise on '
+                    'perturbed tyre (pressure +15 %, side-wall shear modulus +20 %) plus 2 % noise on '
                     '/hub/force_spectrum_measured_synthetic. See docs/bags.md.')
     p.add_argument('out', metavar='OUT', help='new bag folder (must not exist)')
     p.add_argument('--storage', choices=STORAGE_CHOICES, default='sqlite3', help='storage plugin (default: sqlite3)')

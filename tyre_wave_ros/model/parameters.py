@@ -30,8 +30,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .safe_files import InputFileError, read_yaml_file
+
 __all__ = [
+    'MAX_PARAMETER_FILE_BYTES',
+    'MAX_TYRE_NAME_CHARACTERS',
     'NODE_NAME',
+    'NODE_ONLY_PARAMETERS',
+    'NODE_ONLY_PARAMETER_PREFIXES',
     'PARAMETER_SPECS',
     'BeltParameters',
     'CavityParameters',
@@ -43,7 +49,9 @@ __all__ = [
     'TyreParameters',
     'flatten_parameters',
     'dump_tyre_yaml',
+    'is_node_only_parameter',
     'load_tyre_yaml',
+    'read_parameter_yaml',
     'spec_by_name',
 ]
 
@@ -62,7 +70,8 @@ class ParameterError(ValueError):
 class ParameterSpec:
     """One tyre parameter: its name, type, default, unit, bounds and meaning.
 
-    Bounds are inclusive.  ``choices`` restricts a string parameter.
+    Bounds are inclusive.  ``choices`` restricts a string parameter; for a free
+    string ``maximum`` is the largest length in characters.
     """
 
     name: str
@@ -80,6 +89,8 @@ class ParameterSpec:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
         if self.kind is bool:
             return 'true or false'
+        if self.kind is str:
+            return 'a string' + (f' of at most {self.maximum:g} characters' if self.maximum is not None else '')
         lo = '-inf' if self.minimum is None else f'{self.minimum:g}'
         hi = 'inf' if self.maximum is None else f'{self.maximum:g}'
         kind = 'an integer' if self.kind is int else 'a finite number'
@@ -87,8 +98,10 @@ class ParameterSpec:
 
     def check(self, value: Any) -> Any:
         """Return ``value`` converted to the spec's type, or raise :class:`ParameterError`."""
-        bad = ParameterError(
-            f'parameter {self.name!r}: value {value!r} is not allowed; expected {self.range_text()}')
+        shown = repr(value)
+        if len(shown) > 80:   # a value is echoed in logs and diagnostics: never without bound
+            shown = shown[:80] + f'... ({len(shown)} characters)'
+        bad = ParameterError(f'parameter {self.name!r}: value {shown} is not allowed; expected {self.range_text()}')
         if self.kind is bool:
             if not isinstance(value, bool):
                 raise bad
@@ -96,6 +109,9 @@ class ParameterSpec:
         if self.kind is str:
             if not isinstance(value, str) or (self.choices and value not in self.choices):
                 raise bad
+            if self.maximum is not None and len(value) > self.maximum:
+                raise ParameterError(f'parameter {self.name!r}: a string of {len(value)} characters is not '
+                                     f'allowed; expected {self.range_text()}')
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise bad
@@ -129,11 +145,15 @@ def _i(name: str, default: int, description: str, minimum: int, maximum: int) ->
 
 _HALF_PI = math.pi / 2
 
+#: Longest tyre_name accepted, characters (it is echoed in logs, reports and diagnostics).
+MAX_TYRE_NAME_CHARACTERS = 256
+
 #: The schema.  Defaults are the measured tyre of the paper's Section 5
 #: (Table 2: side-wall, Table 3: belt, as reconstructed in docs/parameters.md).
 PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec('tyre_name', str, 'Pinnington (2006) measured tyre, Tables 2 and 3', '-',
-                  'Free text naming the tyre; logged by the node and printed in reports.'),
+                  'Free text naming the tyre; logged by the node and printed in reports.',
+                  maximum=MAX_TYRE_NAME_CHARACTERS),
     _f('pressure_pa', 2.0e5, 'Pa',
        'Inflation pressure P above ambient (gauge). Sets the side-wall tension N_s = P a_s '
        '(Table 1) and the belt tension.', 1.0e3, 2.0e6),
@@ -547,28 +567,38 @@ def _ros_parameters(document: Any, source: str, node_name: str) -> dict[str, Any
                          f'(top-level keys: {", ".join(map(str, document)) or "none"})')
 
 
-def _yaml_loader() -> type:
-    """Return a SafeLoader that reads floats as YAML 1.2 and ROS 2 do (``2.0e5`` is a float).
+#: Parameters a params file may hold for the ROS node that are not tyre parameters: the
+#: node's own settings (``node.NODE_SETTINGS``; a test checks they are all listed here)
+#: and those rclpy declares itself.  :func:`load_tyre_yaml` ignores them, so one file
+#: serves the node and every CLI command (docs/parameters.md).
+NODE_ONLY_PARAMETERS = frozenset({
+    'max_frequencies', 'cache_size', 'qos_depth', 'diagnostics_period_s',
+    'use_sim_time', 'start_type_description_service',
+})
+#: Prefixes of node-only parameter families (rclpy's QoS overrides, ``qos_overrides./topic.publisher.depth``).
+NODE_ONLY_PARAMETER_PREFIXES = ('qos_overrides.',)
 
-    PyYAML follows YAML 1.1, where an exponent needs a sign and ``2.0e5`` is a
-    string; rcl's parameter parser reads it as a double.
+#: Largest tyre parameter file read, bytes (a whole tyre is about 3 kB).
+MAX_PARAMETER_FILE_BYTES = 1024 * 1024
+
+
+def is_node_only_parameter(name: str) -> bool:
+    """Return True if ``name`` is a node setting or an rclpy parameter, not a tyre parameter."""
+    return name in NODE_ONLY_PARAMETERS or name.startswith(NODE_ONLY_PARAMETER_PREFIXES)
+
+
+def read_parameter_yaml(path: str | Path, max_bytes: int = MAX_PARAMETER_FILE_BYTES) -> Any:
+    """Return the YAML document of a parameter file, read safely, or raise :class:`ParameterError`.
+
+    The rules of :func:`.safe_files.read_yaml_file`: at most ``max_bytes``,
+    UTF-8, YAML 1.2 floats (``2.0e5``), no aliases, bounded nesting; every
+    failure is one line naming the file (and the line and column for YAML
+    errors).  For other front ends (the node's params files) as well.
     """
-    import re
-
-    import yaml
-
-    class Loader(yaml.SafeLoader):
-        pass
-
-    Loader.add_implicit_resolver(
-        'tag:yaml.org,2002:float',
-        re.compile(r'''^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-                    |[-+]?\.(?:inf|Inf|INF)
-                    |\.(?:nan|NaN|NAN))$''', re.X),
-        list('-+0123456789.'))
-    return Loader
+    try:
+        return read_yaml_file(path, 'tyre parameter file', max_bytes)
+    except InputFileError as exc:
+        raise ParameterError(str(exc)) from None
 
 
 def load_tyre_yaml(path: str | Path, node_name: str = NODE_NAME,
@@ -579,7 +609,9 @@ def load_tyre_yaml(path: str | Path, node_name: str = NODE_NAME,
     ----------
     path:
         File with a ``<node_name>: ros__parameters:`` block (``/**`` also
-        accepted, as ROS does).
+        accepted, as ROS does).  Node settings and rclpy's own parameters
+        (:func:`is_node_only_parameter`) are ignored; any other unknown name is
+        an error.
     node_name:
         Node whose block is read.
     overrides:
@@ -588,21 +620,14 @@ def load_tyre_yaml(path: str | Path, node_name: str = NODE_NAME,
     Raises
     ------
     ParameterError
-        The file is missing or unreadable, or a value is invalid; the message
-        names the file and the parameter.
+        The file is missing, unreadable, too large, not UTF-8, not valid YAML
+        (aliases are refused), or a value is invalid; the message names the
+        file and the parameter.
     """
-    import yaml
-
     path = Path(path)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise ParameterError(f'{path}: cannot read tyre parameter file ({exc.strerror})') from None
-    try:
-        document = yaml.load(text, Loader=_yaml_loader())  # noqa: S506 (a SafeLoader)
-    except yaml.YAMLError as exc:
-        raise ParameterError(f'{path}: not valid YAML ({str(exc).splitlines()[0]})') from None
-    values = _ros_parameters(document, str(path), node_name)
+    document = read_parameter_yaml(path)
+    values = {k: v for k, v in _ros_parameters(document, str(path), node_name).items()
+              if not is_node_only_parameter(k)}
     values.update(overrides or {})
     try:
         return TyreParameters.from_flat(values)

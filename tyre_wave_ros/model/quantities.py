@@ -16,7 +16,9 @@ import numpy as np
 
 from .parameters import TyreParameters
 
-__all__ = ['Quantity', 'QuantityError', 'evaluate', 'get', 'names', 'register', 'validate_frequencies']
+__all__ = ['FREQUENCY_RANGE_TEXT', 'MAX_FREQUENCY_HZ', 'MIN_FREQUENCY_HZ', 'Quantity', 'QuantityError',
+           'QuantityEvaluationError', 'evaluate', 'frequency_allowed', 'get', 'names', 'register',
+           'validate_frequencies']
 
 #: Signature of a quantity: (tyre, frequency_hz of shape (n,)) -> complex array of shape (n,).
 QuantityFunction = Callable[[TyreParameters, np.ndarray], np.ndarray]
@@ -24,6 +26,10 @@ QuantityFunction = Callable[[TyreParameters, np.ndarray], np.ndarray]
 
 class QuantityError(ValueError):
     """An unknown quantity name or bad frequencies."""
+
+
+class QuantityEvaluationError(QuantityError):
+    """The model has no finite answer for a valid request (the message says where and why)."""
 
 
 @dataclass(frozen=True)
@@ -69,23 +75,87 @@ def get(name: str) -> Quantity:
         raise QuantityError(f'unknown quantity {name!r}; known quantities: {", ".join(names())}') from None
 
 
-def validate_frequencies(frequency_hz: object, max_count: int | None = None) -> np.ndarray:
+#: Lowest non-zero frequency accepted by every quantity, Hz (a period of 11.6 days).
+#:
+#: Below it the inertia terms of the side-wall and belt equations are a negligible
+#: fraction of the stiffness terms: for the paper's tyre mu_s omega^2 l_s^2 / A_s is
+#: 8e-19 at 1e-6 Hz, below the double-precision resolution, so every quantity equals
+#: its static value (0 Hz, which is accepted and computed exactly) to the last digit.
+#: In between, the six-wave basis of the side-wall degenerates (roots 2a/2b coincide,
+#: Section 2.4; the boundary matrix's reciprocal condition number falls as f) and
+#: there is nothing to compute that 0 Hz does not already give: such frequencies,
+#: denormals included, are refused rather than silently rounded.
+MIN_FREQUENCY_HZ = 1.0e-6
+
+#: Highest frequency accepted by every quantity, Hz.
+#:
+#: The side-wall and belt are thin Timoshenko shells (shear and rotary inertia,
+#: Section 2.1): they mean something while the shortest wavelength is long against
+#: the thickness, i.e. up to a few times the thickness-shear cut-on
+#: sqrt(S/I)/(2 pi) = sqrt(12 G / rho) / (2 pi t) (about 3 kHz for the paper's
+#: side-wall, 5 kHz for its belt).  The limit is independent of the tyre so that the
+#: service contract does not move with a parameter: 1e6 Hz is far above the cut-on of
+#: any rubber-and-cord tyre (1-10 kHz) and below the frequencies where the wave
+#: solution loses its digits (1e15 Hz and above gave singular boundary matrices for
+#: the paper's tyre).  Results far above the tyre's own cut-on are the equations'
+#: answer, not the tyre's.
+MAX_FREQUENCY_HZ = 1.0e6
+
+#: The allowed frequencies as text, for error messages and help.
+FREQUENCY_RANGE_TEXT = (f'0 Hz (the static limit) or a finite frequency from {MIN_FREQUENCY_HZ:g} to '
+                        f'{MAX_FREQUENCY_HZ:g} Hz')
+
+
+def frequency_allowed(frequency_hz: np.ndarray) -> np.ndarray:
+    """Return a boolean mask, True where ``frequency_hz`` is 0 or in [MIN_FREQUENCY_HZ, MAX_FREQUENCY_HZ].
+
+    NaN and infinities are False.
+    """
+    f = np.asarray(frequency_hz, dtype=float)
+    return (f == 0.0) | ((f >= MIN_FREQUENCY_HZ) & (f <= MAX_FREQUENCY_HZ))
+
+
+def validate_frequencies(frequency_hz: object, max_count: int | None = None,
+                         field: str = 'frequencies_hz') -> np.ndarray:
     """Return ``frequency_hz`` as a 1-D float array, or raise :class:`QuantityError`.
 
-    Frequencies must be finite and >= 0 (0 Hz is the static limit), at least
-    one, and at most ``max_count`` if given.
+    This is the one frequency rule of the library, the CLI, the node and the bag
+    tools: at least one frequency, at most ``max_count`` if given, and each 0 Hz
+    (the static limit) or in [:data:`MIN_FREQUENCY_HZ`, :data:`MAX_FREQUENCY_HZ`].
+
+    Parameters
+    ----------
+    frequency_hz:
+        Anything numpy turns into floats, any shape (flattened), Hz.
+    max_count:
+        Largest number of frequencies accepted, or None.
+    field:
+        Name of the field in error messages (``frequencies_hz``, ``--frequencies-hz`` ...).
+
+    Raises
+    ------
+    QuantityError
+        Naming ``field``, the first bad index and value, and the allowed range.
     """
-    f = np.asarray(frequency_hz, dtype=float).reshape(-1)
+    try:
+        f = np.asarray(frequency_hz, dtype=float).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        raise QuantityError(f'{field} must be numbers in Hz ({FREQUENCY_RANGE_TEXT})') from None
     if f.size == 0:
-        raise QuantityError('frequencies_hz is empty; give at least one frequency in Hz (>= 0)')
+        raise QuantityError(f'{field} is empty; give at least one frequency in Hz ({FREQUENCY_RANGE_TEXT})')
     if max_count is not None and f.size > max_count:
-        raise QuantityError(f'frequencies_hz has {f.size} values; at most {max_count} are allowed')
-    bad = ~np.isfinite(f) | (f < 0)
+        raise QuantityError(f'{field} has {f.size} values; at most {max_count} are allowed')
+    bad = ~frequency_allowed(f)
     if bad.any():
         i = int(np.argmax(bad))
-        raise QuantityError(f'frequencies_hz[{i}] = {float(f[i])!r} is not allowed; '
-                            'frequencies must be finite and >= 0 Hz')
+        raise QuantityError(f'{field}[{i}] = {float(f[i])!r} Hz is not allowed; frequencies must be '
+                            f'{FREQUENCY_RANGE_TEXT}')
     return f
+
+
+def _short(exc: BaseException, limit: int = 300) -> str:
+    text = str(exc)
+    return text if len(text) <= limit else text[:limit] + '...'
 
 
 def evaluate(name: str, tyre: TyreParameters, frequency_hz: object,
@@ -95,9 +165,36 @@ def evaluate(name: str, tyre: TyreParameters, frequency_hz: object,
     Returns
     -------
     values, unit:
-        Complex array of shape ``(n_freq,)`` in request order, and its unit.
+        Complex array of shape ``(n_freq,)`` in request order, every value
+        finite, and its unit.
+
+    Raises
+    ------
+    QuantityError
+        Unknown name or frequencies outside :func:`validate_frequencies`.
+    QuantityEvaluationError
+        The model gives no finite answer for this tyre at these frequencies
+        (a singular boundary problem, an inconsistent parameter set, an
+        overflow); the message names the quantity, the frequency and the reason.
+        A non-finite number is never returned.
     """
     quantity = get(name)
     f = validate_frequencies(frequency_hz, max_count)
-    values = np.asarray(quantity.function(tyre, f), dtype=complex).reshape(f.shape)
+    # Floating-point exceptions inside the model are not reported as numpy warnings: either
+    # they are harmless (an evanescent wave underflowing to 0, an overflowing term that a
+    # division takes back to a finite value) or they leave a non-finite value, which the check
+    # below turns into an error with a reason.
+    with np.errstate(over='ignore', under='ignore', invalid='ignore', divide='ignore'):
+        try:
+            raw = quantity.function(tyre, f)
+        except (ValueError, ArithmeticError) as exc:   # includes numpy.linalg.LinAlgError
+            raise QuantityEvaluationError(
+                f'{name}: the model cannot be evaluated for this tyre at these frequencies: {_short(exc)}') from None
+        values = np.asarray(raw, dtype=complex).reshape(f.shape)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise QuantityEvaluationError(
+            f'{name} is not finite at frequencies_hz[{i}] = {float(f[i]):g} Hz ({complex(values[i])}); '
+            'the model has no answer there for this tyre')
     return values, quantity.unit

@@ -284,7 +284,7 @@ _PROBE = np.array([1, -1, 1, -1, -1, 1], dtype=complex)
 
 
 def _solve_guarded(bmat: np.ndarray, rhs: np.ndarray, frequency_hz: np.ndarray,
-                   warn: bool = True) -> tuple[np.ndarray, np.ndarray]:
+                   warn: bool = True, fallback: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Solve ``bmat x = rhs`` after row equilibration, with a condition-number guard.
 
     Rows are scaled to a largest entry of 1 (``|Re| + |Im|``), so ``||B||_1 <= 6``.
@@ -294,8 +294,8 @@ def _solve_guarded(bmat: np.ndarray, rhs: np.ndarray, frequency_hz: np.ndarray,
     a modest factor for the near-singular cases that matter, e.g. coincident roots).
 
     Returns the solution and the estimate per frequency.  Raises
-    :class:`SidewallSingularError` below :data:`SINGULAR_RCOND`; warns below
-    :data:`WARN_RCOND` if ``warn``.
+    :class:`SidewallSingularError` below :data:`SINGULAR_RCOND` unless ``fallback`` (the caller
+    replaces those frequencies, whose rcond it gets back); warns below :data:`WARN_RCOND` if ``warn``.
     """
     mag = np.abs(bmat.real) + np.abs(bmat.imag)
     scale = mag[:, :, 0].copy()
@@ -328,7 +328,7 @@ def _solve_guarded(bmat: np.ndarray, rhs: np.ndarray, frequency_hz: np.ndarray,
     with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
         rcond = 1.0 / (6.0 * inv_norm)
     rcond = np.where(np.isfinite(rcond), rcond, 0.0)
-    if np.any(rcond < SINGULAR_RCOND):
+    if not fallback and np.any(rcond < SINGULAR_RCOND):
         i = int(np.argmax(rcond < SINGULAR_RCOND))
         raise SidewallSingularError(
             f'side-wall boundary matrix (Eq. 23) is numerically singular at {frequency_hz[i]:g} Hz: '
@@ -342,12 +342,12 @@ def _solve_guarded(bmat: np.ndarray, rhs: np.ndarray, frequency_hz: np.ndarray,
 
 
 def _wave_stiffness(m: SidewallModuli, f: np.ndarray, omega: np.ndarray, k: np.ndarray, warn: bool = True,
-                    k_ratio: np.ndarray | None = None):
+                    k_ratio: np.ndarray | None = None, fallback: bool = False):
     bmat, g = _wave_matrices(m, omega, k, k_ratio)
     phi1 = _transforms(m)[0]
     rhs = np.zeros((k.shape[0], 6, 2), dtype=complex)
     rhs[:, 0:2, :] = phi1                                                      # Eq. (13), columns y, z
-    wp, rcond = _solve_guarded(bmat, rhs, f, warn)                             # Eq. (24)
+    wp, rcond = _solve_guarded(bmat, rhs, f, warn, fallback)                   # Eq. (24)
     forces = g @ wp                                                            # Eqs. (33)-(34), (n,4,2)
     k_in = forces[:, 0:2]
     k_tr = forces[:, 2:4]
@@ -518,15 +518,16 @@ def _stiffness_matrices(sw: SidewallParameters, frequency_hz, wavenumbers, lengt
         if dyn.all():
             k = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
                                   m.mass_per_area, m.rotational_inertia, omega)
-            k_in, k_tr, rcond = _wave_stiffness(m, f, omega, k, warn=False)
+            k_in, k_tr, rcond = _wave_stiffness(m, f, omega, k, warn=False, fallback=True)
             poor = rcond < WARN_RCOND
         elif dyn.any():
             k = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
                                   m.mass_per_area, m.rotational_inertia, omega[dyn])
-            k_in[dyn], k_tr[dyn], rcond = _wave_stiffness(m, f[dyn], omega[dyn], k, warn=False)
+            k_in[dyn], k_tr[dyn], rcond = _wave_stiffness(m, f[dyn], omega[dyn], k, warn=False, fallback=True)
             poor[np.flatnonzero(dyn)[rcond < WARN_RCOND]] = True
-        # 0 Hz (degenerate wave basis) and ill-conditioned frequencies (far below 0.1 Hz, where
-        # k_2 l_s -> 0): the state-space solution of the same ODEs, exact and well conditioned.
+        # 0 Hz (degenerate wave basis) and ill-conditioned or numerically singular frequencies (far
+        # below 0.1 Hz, where k_2 l_s -> 0; the reciprocal condition number falls as f): the
+        # state-space solution of the same ODEs, exact and well conditioned.
         fallback = ~dyn | poor
         if fallback.any():
             k_in, k_tr = k_in.copy(), k_tr.copy()
