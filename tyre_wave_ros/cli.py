@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 from collections.abc import Sequence
 
 __all__ = ['CliError', 'ArgumentParser', 'build_parser', 'main']
@@ -23,6 +24,16 @@ SUBCOMMAND_MODULES = (
 )
 
 EXIT_USAGE = 2
+#: Exit code of an unexpected failure (a bug: please report it with TYRE_WAVE_TRACEBACK=1 output).
+EXIT_INTERNAL = 1
+#: Longest error line printed, characters (user text is echoed in messages: never without bound).
+MAX_MESSAGE_CHARS = 2000
+
+
+def one_line(text: str, limit: int = MAX_MESSAGE_CHARS) -> str:
+    """Return ``text`` as one line (line breaks escaped) of at most ``limit`` characters."""
+    text = str(text).replace('\r', '\\r').replace('\n', '\\n')
+    return text if len(text) <= limit else text[:limit] + f'... ({len(text)} characters)'
 
 
 class CliError(Exception):
@@ -33,7 +44,7 @@ class ArgumentParser(argparse.ArgumentParser):
     """An argparse parser whose errors are one line and exit code 2."""
 
     def error(self, message: str) -> None:  # noqa: D102 (argparse API)
-        self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
+        self.exit(EXIT_USAGE, one_line(f'{self.prog}: error: {message} (see {self.prog} --help)') + '\n')
 
 
 def build_parser() -> ArgumentParser:
@@ -57,19 +68,44 @@ def build_parser() -> ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``tyre-wave``; return the exit code."""
+    """Run ``tyre-wave``; return the exit code.
+
+    0 on success; 2 with one line on stderr for every expected failure (bad
+    arguments, files or input, a model without a finite answer); 130 when
+    interrupted; 1 with one line for an unexpected failure (a bug; set
+    ``TYRE_WAVE_TRACEBACK=1`` to see the traceback).  Warnings are printed as
+    one line each, ``tyre-wave CMD: warning: ...``.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args.handler(args) or 0)
-    except CliError as exc:
-        print(f'tyre-wave {args.command}: error: {exc}', file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f'tyre-wave {args.command}: interrupted', file=sys.stderr)
-        return 130
-    except BrokenPipeError:
-        return 0
+    prefix = f'tyre-wave {args.command}'
+
+    def show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
+        print(one_line(f'{prefix}: warning: {message}'), file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show_warning
+        try:
+            return int(args.handler(args) or 0)
+        except CliError as exc:
+            print(one_line(f'{prefix}: error: {exc}'), file=sys.stderr)
+            return EXIT_USAGE
+        except KeyboardInterrupt:
+            print(f'{prefix}: interrupted', file=sys.stderr)
+            return 130
+        except BrokenPipeError:
+            return 0
+        except MemoryError:
+            print(f'{prefix}: error: out of memory (ask for fewer frequencies or messages)', file=sys.stderr)
+            return EXIT_USAGE
+        except Exception as exc:  # noqa: BLE001 - never a traceback unless asked for
+            import os
+
+            if os.environ.get('TYRE_WAVE_TRACEBACK'):
+                raise
+            print(one_line(f'{prefix}: internal error: {type(exc).__name__}: {exc} (a bug: please report it; '
+                           'TYRE_WAVE_TRACEBACK=1 shows the traceback)'), file=sys.stderr)
+            return EXIT_INTERNAL
 
 
 if __name__ == '__main__':

@@ -180,7 +180,9 @@ def _cmd_call_stiffness(args: argparse.Namespace) -> int:
         response = future.result()
     if not response.success:
         raise CliError(f'{service}: {response.message}')
-    values = np.asarray(response.value.real) + 1j * np.asarray(response.value.imag)
+    from .conversions import complex_from_msg
+
+    values = complex_from_msg(response.value, 'value')
     bad = ~np.isfinite(values)
     if bad.any():
         i = int(np.argmax(bad))

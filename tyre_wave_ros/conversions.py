@@ -63,7 +63,10 @@ def complex_from_msg(msg: Any, field: str = 'spectrum') -> np.ndarray:
     im = float_array(msg.imag)
     if re.shape != im.shape:
         raise SpectrumError(f'{field}: real has {re.size} values but imag has {im.size}; they must match')
-    return re + 1j * im
+    out = np.empty(re.shape, dtype=complex)   # not re + 1j * im: 1j * inf is nan + inf j, with a RuntimeWarning
+    out.real = re
+    out.imag = im
+    return out
 
 
 def fill_complex(msg: Any, values: np.ndarray) -> Any:

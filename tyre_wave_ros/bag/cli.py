@@ -8,12 +8,25 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
 
 from ..cli import CliError
 
 __all__ = ['register']
 
 STORAGE_CHOICES = ('sqlite3', 'mcap')
+
+
+@contextmanager
+def _bag_dependencies() -> Iterator[None]:
+    """Turn a missing or broken dependency of the bag tools (rosbags, rclpy, matplotlib) into a :class:`CliError`."""
+    try:
+        yield
+    except ImportError as exc:
+        raise CliError(f'this subcommand needs {exc.name or "a module"}, which is not importable here ({exc}); '
+                       'install the pinned requirements (make setup)') from None
 
 
 def _progress_enabled(args: argparse.Namespace) -> bool:
@@ -24,8 +37,10 @@ def _progress_enabled(args: argparse.Namespace) -> bool:
 
 def _cmd_make_example_bag(args: argparse.Namespace) -> int:
     from ..cli_model import load_config
-    from .errors import BagError
-    from .example import ExampleSettings, write_example_bag
+
+    with _bag_dependencies():
+        from .errors import BagError
+        from .example import ExampleSettings, write_example_bag
 
     tyre = load_config(args.config)
     try:
@@ -39,9 +54,14 @@ def _cmd_make_example_bag(args: argparse.Namespace) -> int:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from ..cli_model import load_config
-    from .errors import BagError
-    from .validate import validate_bag
 
+    with _bag_dependencies():
+        from .errors import BagError
+        from .validate import validate_bag
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CliError(f'--out {args.out} is a file; give a folder for the report (created if needed)')
     tyre = load_config(args.config)
     try:
         result = validate_bag(args.bag, tyre, args.out, topic=args.topic, measured_topic=args.measured_topic,
@@ -64,8 +84,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from .errors import BagError
-    from .replay import ReplayFailed, replay_bag
+    with _bag_dependencies():
+        from .errors import BagError
+        from .replay import ReplayFailed, replay_bag
 
     try:
         summary = replay_bag(args.bag, topic=args.topic, rate=args.rate, loop=args.loop, start_s=args.start,

@@ -72,7 +72,8 @@ def get(name: str) -> Quantity:
     try:
         return _REGISTRY[name]
     except KeyError:
-        raise QuantityError(f'unknown quantity {name!r}; known quantities: {", ".join(names())}') from None
+        shown = repr(name) if len(name) <= 80 else repr(name[:80]) + f'... ({len(name)} characters)'
+        raise QuantityError(f'unknown quantity {shown}; known quantities: {", ".join(names())}') from None
 
 
 #: Lowest non-zero frequency accepted by every quantity, Hz (a period of 11.6 days).
