@@ -43,16 +43,31 @@ SINGULAR_WAVE_BASIS = {'sidewall.shear_modulus_pa': 1e11, 'sidewall.axial_stiffn
                        'sidewall.mass_per_area_kg_per_m2': 1e-3}
 
 
-def run_cli(*args: str, timeout: float = 120.0, env: dict | None = None, pre: str = '') -> subprocess.CompletedProcess:
-    """``tyre-wave ARGS`` in a subprocess; ``pre`` is Python run before ``main`` (e.g. to hide a module)."""
-    code = f'import sys\n{pre}\nfrom tyre_wave_ros.cli import main\nsys.exit(main(sys.argv[1:]))'
+def run_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    """``tyre-wave ARGS`` in a subprocess (real stderr, real exit code)."""
+    code = 'import sys\nfrom tyre_wave_ros.cli import main\nsys.exit(main(sys.argv[1:]))'
     return subprocess.run([sys.executable, '-c', code, *args], capture_output=True, text=True, cwd=REPO,
-                          timeout=timeout, env=env or dict(os.environ))
+                          timeout=timeout, env=dict(os.environ))
+
+
+def run_here(*args: str) -> SimpleNamespace:
+    """``tyre-wave ARGS`` in this process with every warning turned into an error (so none can reach stderr)."""
+    import contextlib
+    import io
+
+    out, err = io.StringIO(), io.StringIO()
+    with warnings.catch_warnings(), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        warnings.simplefilter('error')
+        try:
+            rc = main(list(args))
+        except SystemExit as exc:
+            rc = exc.code
+    return SimpleNamespace(returncode=rc, stdout=out.getvalue(), stderr=err.getvalue())
 
 
 def assert_one_line_error(result: subprocess.CompletedProcess, *fragments: str) -> str:
     assert result.returncode == 2, (result.returncode, result.stderr)
-    assert 'Traceback' not in result.stderr and 'Warning' not in result.stderr, result.stderr
+    assert 'Traceback' not in result.stderr and 'warning' not in result.stderr.lower(), result.stderr
     lines = result.stderr.splitlines()
     assert len(lines) == 1, result.stderr
     for fragment in fragments:
@@ -230,7 +245,7 @@ def test_a_yaml_alias_bomb_is_refused_at_the_first_alias(tmp_path):
     path.write_text(BOMB)
     with pytest.raises(ParameterError, match=r'bomb.yaml:2:\d+: not valid YAML \(YAML alias \*a is not allowed'):
         load_tyre_yaml(path)
-    assert_one_line_error(run_cli('params', '--config', str(path)), 'YAML alias *a is not allowed')
+    assert_one_line_error(run_here('params', '--config', str(path)), 'YAML alias *a is not allowed')
 
 
 def test_a_harmless_alias_is_refused_too_and_plain_files_still_load(tmp_path):
@@ -270,8 +285,8 @@ def test_a_non_utf8_config_is_one_line(tmp_path):
     # Before: UnicodeDecodeError traceback.
     path = tmp_path / 'latin1.yaml'
     path.write_bytes(LATIN1_CONFIG)
-    assert_one_line_error(run_cli('params', '--config', str(path)), str(path), 'not UTF-8 text (byte 0xe9 at offset 56,'
-                                                                                ' line 3)')
+    assert_one_line_error(run_here('params', '--config', str(path)), str(path),
+                          'not UTF-8 text (byte 0xe9 at offset 56, line 3)')
 
 
 def test_a_non_utf8_csv_is_one_line(tmp_path, capsys):
@@ -304,7 +319,7 @@ def test_a_utf8_byte_order_mark_is_fine(tmp_path):
 ], ids=['log_range_inf', 'log_range_nan', 'log_range_1e30', 'bin_1e30'])
 def test_no_runtime_warning_on_stderr(args):
     # Before: "RuntimeWarning: overflow/invalid value" lines before the error or the output.
-    assert_one_line_error(run_cli(*args), 'tyre-wave stiffness: error: ')
+    assert_one_line_error(run_here(*args), 'tyre-wave stiffness: error: ')
 
 
 def test_validate_skips_a_1e30_hz_bin_without_warnings(tmp_path):
@@ -326,11 +341,11 @@ def test_validate_skips_a_1e30_hz_bin_without_warnings(tmp_path):
     bag = write_bag(tmp_path / 'in', '/contact_patch/displacement_spectrum',
                     'tyre_wave_interfaces/msg/DisplacementSpectrum',
                     [(1_000_000_000, message(1, [10.0, 100.0])), (2_000_000_000, message(2, [10.0, 1e30]))])
-    result = run_cli('validate', str(bag), '--out', str(tmp_path / 'report'), '--no-plots', '--no-progress')
+    result = run_here('validate', str(bag), '--out', str(tmp_path / 'report'), '--no-plots', '--no-progress')
     assert 'Warning' not in result.stderr and 'Traceback' not in result.stderr, result.stderr
     assert result.returncode == 0, result.stderr
     assert '1 skipped' in result.stdout, result.stdout
-    strict = run_cli('validate', str(bag), '--out', str(tmp_path / 'report2'), '--no-plots', '--no-progress',
+    strict = run_here('validate', str(bag), '--out', str(tmp_path / 'report2'), '--no-plots', '--no-progress',
                      '--strict')
     assert_one_line_error(strict, '1e+30 Hz is not allowed')
 
@@ -361,8 +376,8 @@ def test_fit_checks_the_output_folder_before_fitting(tmp_path, measured_csv, mon
         rc, _, err = in_process(['fit', '--measured', 'sidewall_vertical_input', str(measured_csv), '--parameter',
                                  'pressure_pa', '--out', out, '--quiet'], capsys)
         assert rc == 2 and needle in err and len(err.splitlines()) == 1, err
-    result = run_cli('fit', '--measured', 'sidewall_vertical_input', str(measured_csv), '--parameter', 'pressure_pa',
-                     '--out', str(tmp_path / 'results' / 'x.yaml'))
+    result = run_here('fit', '--measured', 'sidewall_vertical_input', str(measured_csv), '--parameter', 'pressure_pa',
+                      '--out', str(tmp_path / 'results' / 'x.yaml'))
     assert_one_line_error(result, f'--out {tmp_path / "results" / "x.yaml"}: the folder', 'does not exist')
 
 
@@ -373,18 +388,31 @@ def test_fit_max_evaluations_zero_is_one_line(measured_csv):
     assert_one_line_error(result, 'argument --max-evaluations: expected a whole number >= 1, got 0')
 
 
-@pytest.mark.parametrize('command', [['validate', 'some.bag', '--out', 'r'], ['replay', 'some.bag'],
-                                     ['make-example-bag', 'x']], ids=['validate', 'replay', 'make-example-bag'])
-def test_bag_commands_without_rosbags_are_one_line(command, tmp_path):
-    # Before: ModuleNotFoundError traceback from the handler's import.
-    result = run_cli(*command, pre="sys.modules['rosbags'] = None")
-    assert_one_line_error(result, 'needs rosbags', 'make setup')
+def test_bag_commands_without_rosbags_are_one_line():
+    # Before: ModuleNotFoundError traceback from the handler's import.  One fresh process without rosbags runs
+    # the three bag commands and reports each exit code and stderr.
+    code = """
+import contextlib, io, json, sys
+sys.modules['rosbags'] = None
+from tyre_wave_ros.cli import main
+results = []
+for argv in (['validate', 'some.bag', '--out', 'r'], ['replay', 'some.bag'], ['make-example-bag', 'x']):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main(argv)
+    results.append([rc, err.getvalue()])
+print(json.dumps(results))
+"""
+    child = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert child.returncode == 0 and child.stderr == '', child.stderr
+    for rc, err in json.loads(child.stdout):
+        assert_one_line_error(SimpleNamespace(returncode=rc, stderr=err), 'needs rosbags', 'make setup')
 
 
 def test_validate_out_naming_a_file_is_one_line(tmp_path):
     target = tmp_path / 'afile'
     target.write_text('keep me\n')
-    result = run_cli('validate', str(tmp_path / 'no_bag'), '--out', str(target))
+    result = run_here('validate', str(tmp_path / 'no_bag'), '--out', str(target))
     assert_one_line_error(result, f'--out {target} is a file')
     assert target.read_text() == 'keep me\n'
 

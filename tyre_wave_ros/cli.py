@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 import warnings
 from collections.abc import Sequence
@@ -30,9 +31,13 @@ EXIT_INTERNAL = 1
 MAX_MESSAGE_CHARS = 2000
 
 
+#: Every character str.splitlines() breaks at (\n, \r, \v, \f, \x1c-\x1e, \x85, \u2028, \u2029).
+_LINE_BREAKS = re.compile('[\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029]')
+
+
 def one_line(text: str, limit: int = MAX_MESSAGE_CHARS) -> str:
-    """Return ``text`` as one line (line breaks escaped) of at most ``limit`` characters."""
-    text = str(text).replace('\r', '\\r').replace('\n', '\\n')
+    """Return ``text`` as one line (line breaks escaped as in repr) of at most ``limit`` characters."""
+    text = _LINE_BREAKS.sub(lambda m: repr(m.group())[1:-1], str(text))
     return text if len(text) <= limit else text[:limit] + f'... ({len(text)} characters)'
 
 
