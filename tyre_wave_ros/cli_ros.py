@@ -8,7 +8,7 @@ ROS-free subcommands start without them.  Every expected failure is a
 The CSV of ``send-spectrum`` has a header row naming the columns
 ``frequency_hz,real_m,imag_m`` (any order; other columns are ignored), one
 row per frequency; blank lines and lines starting with ``#`` are skipped.
-``frequency_hz`` in Hz (finite, >= 0), ``real_m`` and ``imag_m`` the complex
+``frequency_hz`` in Hz (0 or 1e-6 to 1e6 Hz), ``real_m`` and ``imag_m`` the complex
 radial belt displacement at the contact-patch centre in metres, positive into
 the tyre, time convention ``exp(+j omega t)``.  Example:
 ``docs/example_displacement_spectrum.csv``.
@@ -298,7 +298,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     'and print it.',
         epilog='CSV: a header row naming the columns frequency_hz,real_m,imag_m (any order, other columns '
                'ignored), then one row per frequency; lines starting with # are skipped. frequency_hz in Hz '
-               '(finite, >= 0); real_m, imag_m: complex radial belt displacement at the contact-patch centre, '
+               '(0 or 1e-6 to 1e6 Hz); real_m, imag_m: complex radial belt displacement at the contact-patch centre, '
                'metres, positive into the tyre. Example: docs/example_displacement_spectrum.csv.')
     p.add_argument('--csv', required=True, metavar='FILE', help='displacement spectrum (columns above)')
     p.add_argument('--namespace', default='', metavar='NS', help=ns_help)
