@@ -141,6 +141,14 @@ def test_sidewall_falls_back_to_the_state_space_solution_where_the_wave_basis_is
     np.testing.assert_allclose(got.transfer_n_per_m2, reference.transfer_n_per_m2, rtol=1e-9)
 
 
+def test_the_state_space_fallback_is_bounded_in_memory():
+    # A 0.1 mm, 1 m side-wall (both admissible) needs about 5000 matrix-exponential pieces at 0 Hz: a 14 GB
+    # block matrix before.  Now a reasoned refusal, at once.
+    tyre = TyreParameters.from_flat({'sidewall.thickness_m': 1e-4, 'sidewall.length_m': 1.0})
+    with pytest.raises(quantities.QuantityEvaluationError, match=r'at 0 Hz: .* would need \d+ pieces'):
+        quantities.evaluate('sidewall_vertical_input', tyre, [0.0, 10.0])
+
+
 @pytest.mark.parametrize(('quantity', 'f'), [('sidewall_vertical_input', '1e-10'), ('sidewall_vertical_input', '1e30'),
                                              ('hub_force_per_displacement', '1e40'),
                                              ('sidewall_horizontal_input', '5e-324')])
@@ -188,6 +196,15 @@ def test_a_model_failure_is_an_evaluation_error_and_one_cli_line(tmp_path, capsy
     rc, out, err = in_process(['stiffness', '--config', str(config), '--quantity', 'hub_force_per_displacement',
                                '--frequencies-hz', '10'], capsys)
     assert rc == 2 and out == '' and len(err.splitlines()) == 1 and 'radial_balance' in err, err
+
+
+def test_figures_for_a_tyre_without_an_answer_is_one_line(tmp_path):
+    from tyre_wave_ros.model.parameters import dump_tyre_yaml
+
+    config = tmp_path / 'odd.yaml'
+    dump_tyre_yaml(TyreParameters.from_flat(INCONSISTENT_TYRE), config)
+    result = run_here('figures', '--config', str(config), '--out', str(tmp_path / 'figs'), '--only', 'tyre', '--quiet')
+    assert_one_line_error(result, 'the model cannot draw the figures for this tyre', 'radial_balance')
 
 
 def hub_force_answer(value: complex) -> SimpleNamespace:

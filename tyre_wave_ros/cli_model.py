@@ -125,7 +125,10 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
     written: list[Path] = []
     for maker in makers:
-        written.extend(maker(tyre, out, progress=progress))
+        try:
+            written.extend(maker(tyre, out, progress=progress))
+        except (ValueError, ArithmeticError) as exc:   # the model has no answer for this tyre (LinAlgError too)
+            raise CliError(f'the model cannot draw the figures for this tyre: {_short(exc)}') from None
     for path in written:
         print(path)
     return 0

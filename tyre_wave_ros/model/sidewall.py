@@ -73,6 +73,11 @@ SINGULAR_RCOND = 1e-13
 WARN_RCOND = 1e-8
 
 
+#: Largest block matrix of the state-space fallback, bytes (it grows as (6 n_sub)^2 per frequency, and
+#: n_sub with frequency): beyond it the fallback is refused rather than exhausting memory.
+STATE_SPACE_MAX_BYTES = 256 * 1024 * 1024
+
+
 class SidewallSingularError(np.linalg.LinAlgError):
     """The side-wall boundary problem is singular at some frequency (e.g. coincident wavenumbers)."""
 
@@ -426,6 +431,11 @@ def _state_space(m: SidewallModuli, f, omega, n_sub=None) -> SidewallStiffness:
     if n_sub is None:
         lam = np.max(np.abs(np.linalg.eigvals(mat)))
         n_sub = max(4, int(math.ceil(lam * ls / 4.0)))
+        size = 6 * (n_sub + 1)
+        if f.size * size * size * 16 > STATE_SPACE_MAX_BYTES:
+            raise SidewallSingularError(
+                f'side-wall boundary problem at {f[0]:g} Hz: the wave basis is ill-conditioned and the state-space '
+                f'solution would need {n_sub} pieces ({f.size * size * size * 16 / 1e6:.0f} MB); no answer')
     h = ls / n_sub
     trans = expm(mat * h)                                                      # (n,6,6)
     r0, rl, forces = _state_rows(m)
