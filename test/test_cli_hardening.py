@@ -207,6 +207,17 @@ def test_figures_for_a_tyre_without_an_answer_is_one_line(tmp_path):
     assert_one_line_error(result, 'the model cannot draw the figures for this tyre', 'radial_balance')
 
 
+def test_example_bag_for_a_tyre_without_an_answer_is_one_line(tmp_path):
+    from tyre_wave_ros.model.parameters import dump_tyre_yaml
+
+    config = tmp_path / 'odd.yaml'
+    dump_tyre_yaml(TyreParameters.from_flat(INCONSISTENT_TYRE), config)
+    result = run_here('make-example-bag', str(tmp_path / 'ex'), '--config', str(config), '--messages', '2',
+                      '--bins', '4')
+    assert_one_line_error(result, 'the model cannot compute the example for this tyre', 'radial_balance')
+    assert not (tmp_path / 'ex').exists()
+
+
 def hub_force_answer(value: complex) -> SimpleNamespace:
     from tyre_wave_ros.conversions import HUB_FORCE_FIELDS
 

@@ -48,6 +48,8 @@ def _cmd_make_example_bag(args: argparse.Namespace) -> int:
         path = write_example_bag(args.out, tyre, storage=args.storage, settings=settings)
     except BagError as exc:
         raise CliError(str(exc)) from None
+    except (ValueError, ArithmeticError) as exc:   # the model has no answer for this tyre
+        raise CliError(f'the model cannot compute the example for this tyre: {exc}') from None
     print(path)
     return 0
 
