@@ -13,7 +13,6 @@ import os
 import subprocess
 import sys
 import warnings
-from contextlib import contextmanager
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -245,17 +244,42 @@ def test_send_spectrum_refuses_a_non_finite_answer(capsys):
     assert json.loads(capsys.readouterr().out)['components']['total_n']['real'] == [1.0, 2.0]
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-def test_send_spectrum_with_a_huge_displacement_exits_non_zero_in_one_line(tmp_path, ros_domain_id):
-    """Against the real node: the answer overflows (or the node refuses it); either way exit 2, one line."""
+@pytest.fixture(scope='module')
+def node(ros_domain_id):
     from node_helpers import managed_node
 
+    yield from managed_node(['--params-file', str(DEFAULT_CONFIG)], '/hardening')
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_node_refuses_frequencies_outside_the_range_with_the_reason(node):
+    """Before: 'internal error' (SidewallSingularError) at 1e-10 Hz, NaN with success=true at 1e300 Hz."""
+    from node_helpers import RosClient
+
+    ros = RosClient('hardening_client')
+    try:
+        for quantity, f in (('sidewall_vertical_input', 1e-10), ('sidewall_vertical_input', 1e30),
+                            ('hub_force_per_displacement', 1e40), ('sidewall_wavenumber_root1', 1e300),
+                            ('sidewall_horizontal_input', 5e-324)):
+            response = ros.stiffness('/hardening', quantity, [10.0, f], node)
+            assert not response.success, (quantity, f)
+            assert response.message.startswith('frequencies_hz[1] = ') and 'from 1e-06 to 1e+06 Hz' in \
+                response.message, response.message
+        inside = ros.stiffness('/hardening', 'sidewall_vertical_input', [0.0, 1e-6, 1e6], node)
+        assert inside.success and np.isfinite(np.asarray(inside.value.real)).all(), inside.message
+    finally:
+        ros.close()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_send_spectrum_with_a_huge_displacement_exits_non_zero_in_one_line(tmp_path, node):
+    """Against the real node: the answer overflows (or the node refuses it); either way exit 2, one line."""
     csv = tmp_path / 'huge.csv'
     csv.write_text('frequency_hz,real_m,imag_m\n10,1e305,1e305\n20,1e305,0\n')
-    with contextmanager(managed_node)(['--params-file', str(DEFAULT_CONFIG)], '/huge'):
-        result = run_cli('send-spectrum', '--csv', str(csv), '--namespace', '/huge', '--timeout', '8')
-        assert_one_line_error(result, 'tyre-wave send-spectrum: error: ')
+    result = run_cli('send-spectrum', '--csv', str(csv), '--namespace', '/hardening', '--timeout', '8')
+    assert_one_line_error(result, 'tyre-wave send-spectrum: error: ')
 
 
 # ---------------------------------------------------------------------------
