@@ -9,6 +9,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ComplexSpectrum.msg"
   "msg/DisplacementSpectrum.msg"
   "msg/HubForceSpectrum.msg"
+  "msg/DisplacementSamples.msg"
+  "msg/DisplacementPsd.msg"
+  "msg/HubForcePsd.msg"
   "srv/GetDynamicStiffness.srv"
   DEPENDENCIES std_msgs
 )

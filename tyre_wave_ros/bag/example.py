@@ -44,6 +44,7 @@ import numpy as np
 
 from ..model.hubforce import hub_force_spectrum, hub_force_transfer
 from ..model.parameters import TyreParameters
+from ..signal.iso8608 import ISO8608_CLASS_GD_N0_M3, road_psd_temporal
 from .errors import BagError
 from .io import atomic_bag_writer, displacement_message, hub_force_message
 from .typestore import DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, typestore
@@ -68,8 +69,7 @@ FRAME_ID = 'synthetic_front_left'
 PERTURBATION = {'pressure_pa': 1.15, 'sidewall.shear_modulus_pa': 1.20}
 NOISE_RELATIVE_RMS = 0.02
 SPEED_M_PER_S = 20.0
-ISO8608_N0_CYCLES_PER_M = 0.1
-ISO8608_CLASS_B_M3 = 64e-6
+ISO8608_CLASS_B_M3 = ISO8608_CLASS_GD_N0_M3['B']
 PERIOD_NS = 100_000_000
 RECORD_DELAY_NS = 5_000_000
 MEASUREMENT_DELAY_NS = 7_000_000
@@ -114,9 +114,7 @@ def road_displacement_amplitude(frequency_hz: np.ndarray, bin_width_hz: float, c
                                 speed_m_per_s: float = SPEED_M_PER_S) -> np.ndarray:
     """Mean displacement amplitude per bin (m) of the documented road at the contact patch."""
     f = np.asarray(frequency_hz, dtype=float)
-    n = f / speed_m_per_s                                                   # spatial frequency, cycle/m
-    g_spatial = ISO8608_CLASS_B_M3 * (n / ISO8608_N0_CYCLES_PER_M) ** -2.0  # ISO 8608, m^3
-    g_temporal = g_spatial / speed_m_per_s                                  # m^2/Hz
+    g_temporal = road_psd_temporal(f, speed_m_per_s, 'B')                  # ISO 8608 class B, m^2/Hz
     envelope = 1.0 / np.sqrt(1.0 + (f * contact_length_m / speed_m_per_s) ** 2)
     return np.sqrt(2.0 * g_temporal * bin_width_hz) * envelope
 

@@ -28,8 +28,11 @@ from .errors import BagError
 
 __all__ = [
     'COMPLEX_SPECTRUM',
+    'DISPLACEMENT_PSD',
+    'DISPLACEMENT_SAMPLES',
     'DISPLACEMENT_SPECTRUM',
     'FLOAT64_MULTI_ARRAY',
+    'HUB_FORCE_PSD',
     'HUB_FORCE_SPECTRUM',
     'MESSAGE_FILES',
     'find_msg_dir',
@@ -41,10 +44,14 @@ PACKAGE = 'tyre_wave_interfaces'
 COMPLEX_SPECTRUM = f'{PACKAGE}/msg/ComplexSpectrum'
 DISPLACEMENT_SPECTRUM = f'{PACKAGE}/msg/DisplacementSpectrum'
 HUB_FORCE_SPECTRUM = f'{PACKAGE}/msg/HubForceSpectrum'
+DISPLACEMENT_SAMPLES = f'{PACKAGE}/msg/DisplacementSamples'
+DISPLACEMENT_PSD = f'{PACKAGE}/msg/DisplacementPsd'
+HUB_FORCE_PSD = f'{PACKAGE}/msg/HubForcePsd'
 FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
 
 #: The message files registered, in dependency order.
-MESSAGE_FILES = ('ComplexSpectrum.msg', 'DisplacementSpectrum.msg', 'HubForceSpectrum.msg')
+MESSAGE_FILES = ('ComplexSpectrum.msg', 'DisplacementSpectrum.msg', 'HubForceSpectrum.msg',
+                 'DisplacementSamples.msg', 'DisplacementPsd.msg', 'HubForcePsd.msg')
 
 _CHECKOUT_MSG_DIR = Path(__file__).resolve().parents[2] / PACKAGE / 'msg'
 

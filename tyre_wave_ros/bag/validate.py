@@ -44,6 +44,7 @@ import numpy as np
 from ..conversions import SpectrumError
 from ..model.hubforce import HubForceCache, hub_force_spectrum
 from ..model.parameters import TyreParameters
+from ..signal.bands import ThirdOctaveBands, third_octave_bands
 from .errors import BagError
 from .io import (
     DISPLACEMENT_TYPES,
@@ -78,27 +79,6 @@ MAX_WARNINGS = 10
 BATCH = 256
 #: A prediction and a measurement pair only if recorded less than this apart (bounds the memory held).
 PAIR_WINDOW_NS = 60_000_000_000
-
-
-@dataclass(frozen=True)
-class ThirdOctaveBands:
-    """Base-10 third-octave bands: exact centre, lower and upper edges (Hz), and the nominal label."""
-
-    centre_hz: np.ndarray
-    lower_hz: np.ndarray
-    upper_hz: np.ndarray
-    nominal: tuple[str, ...]
-
-
-_NOMINAL = ('20', '25', '31.5', '40', '50', '63', '80', '100', '125', '160', '200', '250', '315', '400',
-            '500', '630', '800', '1000', '1250', '1600', '2000', '2500', '3150')
-
-
-def third_octave_bands() -> ThirdOctaveBands:
-    """Return the 23 bands of nominal centre 20 Hz to 3.15 kHz (``f_c = 1000 * 10**(k/10)``, k = -17 .. 5)."""
-    k = np.arange(-17, 6)
-    centre = 1000.0 * 10.0 ** (k / 10.0)
-    return ThirdOctaveBands(centre, centre * 10 ** (-1 / 20), centre * 10 ** (1 / 20), _NOMINAL)
 
 
 def level_db(energy_n2: np.ndarray | float) -> np.ndarray:

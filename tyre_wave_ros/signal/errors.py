@@ -1,0 +1,9 @@
+"""The exception of the signal-processing package."""
+
+from __future__ import annotations
+
+__all__ = ['SignalError']
+
+
+class SignalError(ValueError):
+    """Bad input to a signal-processing function; the message names the argument and its allowed range."""

@@ -1,0 +1,217 @@
+"""A streaming Welch estimator: chunks of samples in, an estimate every ``hop`` samples out.
+
+Used alike by ``spectrum_estimator_node`` and ``tyre-wave estimate``, so that
+a bag processed offline gives what the node publishes.
+
+* The last ``buffer_length = N + (averages - 1) * step`` samples are kept in a
+  ring buffer (stored twice, so the newest ``buffer_length`` samples are
+  always one contiguous slice: no copy per estimate).
+* The first estimate comes when the buffer is full (``averages`` whole
+  segments); then one every ``hop`` samples.  Every estimate averages exactly
+  ``averages`` segments.
+* A chunk's stamp is the time of its first sample.  A chunk whose stamp is
+  off the expected one (previous stamp + previous length / f_s) by more than
+  ``gap_tolerance_samples`` sample periods (a gap, an overlap or a jump back),
+  or whose ``sample_rate_hz`` differs from the run's, starts a new run: the
+  buffer is emptied, and no estimate ever mixes two runs or two rates.
+* A bad chunk (empty, non-finite or absurd samples, bad rate, too long) is
+  refused with :class:`ChunkError` and leaves the buffer as it was; the
+  next good chunk then shows a gap and restarts the run (the refused samples
+  are missing from the record).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SignalError
+from .spectral import WelchSettings, amplitude_spectrum, welch_psd
+
+__all__ = ['MAX_ABS_DISPLACEMENT_M', 'MAX_SAMPLE_RATE_HZ', 'ChunkError', 'Estimate', 'PushResult',
+           'StreamingEstimator']
+
+#: Samples beyond +-1 km are refused as absurd (a sensor fault, not a displacement).
+MAX_ABS_DISPLACEMENT_M = 1e3
+#: Sample rates above 10 MHz are refused.
+MAX_SAMPLE_RATE_HZ = 1e7
+
+
+class ChunkError(SignalError):
+    """A chunk of samples is refused; the message names the field and the allowed range."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One estimate of the newest ``buffer_length`` samples of a run.
+
+    ``stamp_ns`` is the time of the first sample of the newest segment (the
+    phase reference of ``amplitude_m``); ``frequency_hz`` are the bins
+    ``k f_s / N``, ``k = 0 .. N // 2``; ``psd_m2_per_hz`` the one-sided Welch
+    PSD; ``amplitude_m`` the complex amplitude spectrum of the newest segment
+    (:func:`~tyre_wave_ros.signal.spectral.amplitude_spectrum`).
+    """
+
+    stamp_ns: int
+    sample_rate_hz: float
+    frequency_hz: np.ndarray
+    psd_m2_per_hz: np.ndarray
+    averages: int
+    amplitude_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class PushResult:
+    """What one chunk gave: the estimates (oldest first) and, if the chunk started a new run, why."""
+
+    estimates: list[Estimate]
+    restart: str | None = None
+    restart_kind: str | None = None     # 'gap' or 'rate'
+
+
+class StreamingEstimator:
+    """Ring buffer + Welch, fed chunk by chunk (not thread-safe; one stream per instance).
+
+    Parameters
+    ----------
+    settings
+        The Welch settings (segment length, overlap, averages, window, detrend).
+    hop
+        Samples between two estimates, >= 1.
+    gap_tolerance_samples
+        Largest stamp mismatch, in sample periods, still taken as continuous (> 0).
+    max_chunk_samples
+        Longest chunk accepted (>= 1).
+    """
+
+    def __init__(self, settings: WelchSettings, hop: int = 2048, gap_tolerance_samples: float = 0.5,
+                 max_chunk_samples: int = 1 << 20) -> None:
+        if isinstance(hop, bool) or not isinstance(hop, (int, np.integer)) or not 1 <= hop <= 1 << 24:
+            raise SignalError(f'hop = {hop!r} is not allowed; it must be a whole number from 1 to {1 << 24} samples')
+        if not (math.isfinite(gap_tolerance_samples) and 0 < gap_tolerance_samples <= 1e6):
+            raise SignalError(f'gap_tolerance_samples = {gap_tolerance_samples!r} is not allowed; it must be in '
+                              '(0, 1e6] sample periods')
+        if not 1 <= max_chunk_samples <= 1 << 26:
+            raise SignalError(f'max_chunk_samples = {max_chunk_samples!r} is not allowed; 1 .. {1 << 26}')
+        self.settings = settings
+        self.hop = int(hop)
+        self.gap_tolerance_samples = float(gap_tolerance_samples)
+        self.max_chunk_samples = int(max_chunk_samples)
+        self.capacity = settings.buffer_length
+        self._buffer = np.zeros(2 * self.capacity)
+        self._reset()
+
+    # -- state --
+    def _reset(self) -> None:
+        self._pos = 0                     # next write index in [0, capacity)
+        self._filled = 0                  # samples of the current run so far
+        self._next_at = self.capacity     # run sample count at which the next estimate is due
+        self._rate: float | None = None
+        self._run_start_ns = 0
+        self._expected_ns: float | None = None
+
+    @property
+    def sample_rate_hz(self) -> float | None:
+        """Rate of the current run (None before the first chunk)."""
+        return self._rate
+
+    @property
+    def filled(self) -> int:
+        """Samples in the current run so far."""
+        return self._filled
+
+    def reset(self) -> None:
+        """Forget the current run."""
+        self._reset()
+
+    # -- input --
+    def check_chunk(self, sample_rate_hz: float, samples_m: np.ndarray) -> tuple[float, np.ndarray]:
+        """Return ``(rate, samples)`` validated; raise :class:`ChunkError` naming the field otherwise."""
+        fs = float(sample_rate_hz)
+        if not (math.isfinite(fs) and 0 < fs <= MAX_SAMPLE_RATE_HZ):
+            raise ChunkError(f'sample_rate_hz = {sample_rate_hz!r} is not allowed; it must be finite, > 0 and '
+                             f'<= {MAX_SAMPLE_RATE_HZ:g} Hz')
+        x = np.asarray(samples_m, dtype=float).reshape(-1)
+        if x.size == 0:
+            raise ChunkError('displacement_m is empty; a chunk needs at least one sample')
+        if x.size > self.max_chunk_samples:
+            raise ChunkError(f'displacement_m has {x.size} samples; at most max_chunk_samples = '
+                             f'{self.max_chunk_samples} are accepted per chunk')
+        bad = ~(np.abs(x) <= MAX_ABS_DISPLACEMENT_M)         # also NaN
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ChunkError(f'displacement_m[{i}] = {float(x[i])!r} is not allowed; samples must be finite and '
+                             f'within +-{MAX_ABS_DISPLACEMENT_M:g} m')
+        return fs, x
+
+    def push(self, stamp_ns: int, sample_rate_hz: float, samples_m: np.ndarray) -> PushResult:
+        """Add one chunk (``stamp_ns``: time of its first sample); return the estimates it completes.
+
+        Raises
+        ------
+        ChunkError
+            The chunk is refused (the buffer is unchanged).
+        """
+        fs, x = self.check_chunk(sample_rate_hz, samples_m)
+        restart = kind = None
+        if self._rate is not None:
+            if fs != self._rate:
+                restart, kind = (f'sample_rate_hz changed from {self._rate:g} to {fs:g} Hz; buffer restarted',
+                                 'rate')
+            else:
+                mismatch = (stamp_ns - self._expected_ns) * fs * 1e-9        # in sample periods
+                if abs(mismatch) > self.gap_tolerance_samples:
+                    what = 'a gap' if mismatch > 0 else 'an overlap (stamp earlier than expected)'
+                    restart, kind = (f'{what} of {abs(mismatch) / fs:.6g} s ({mismatch:+.4g} samples) in the '
+                                     'stream; buffer restarted', 'gap')
+            if restart:
+                self._reset()
+        if self._rate is None:
+            self._rate = fs
+            self._run_start_ns = int(stamp_ns)
+            self._filled = 0
+        self._expected_ns = stamp_ns + x.size * 1e9 / fs
+        estimates = []
+        i = 0
+        while i < x.size:
+            take = min(x.size - i, self._next_at - self._filled)
+            self._write(x[i:i + take])
+            i += take
+            self._filled += take
+            if self._filled == self._next_at:
+                estimates.append(self._estimate())
+                self._next_at += self.hop
+        return PushResult(estimates, restart, kind)
+
+    def _write(self, values: np.ndarray) -> None:
+        c = self.capacity
+        if values.size >= c:
+            values = values[-c:]
+            self._buffer[:c] = values
+            self._buffer[c:] = values
+            self._pos = 0
+            return
+        p, m = self._pos, values.size
+        first = min(m, c - p)
+        self._buffer[p:p + first] = values[:first]
+        self._buffer[p + c:p + c + first] = values[:first]
+        rest = m - first
+        if rest:
+            self._buffer[:rest] = values[first:]
+            self._buffer[c:c + rest] = values[first:]
+        self._pos = (p + m) % c
+
+    def latest(self) -> np.ndarray:
+        """Return the newest ``capacity`` samples, oldest first (a view; valid once the buffer is full)."""
+        return self._buffer[self._pos:self._pos + self.capacity]
+
+    def _estimate(self) -> Estimate:
+        s = self.settings
+        record = self.latest()
+        f, psd, averages = welch_psd(record, self._rate, s)
+        _, amplitude = amplitude_spectrum(record[-s.segment_length:], self._rate, s.window, s.detrend)
+        newest_start = self._filled - s.segment_length
+        stamp = self._run_start_ns + int(round(newest_start * 1e9 / self._rate))
+        return Estimate(stamp, self._rate, f, psd, averages, amplitude)
