@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'tyre_wave_node = tyre_wave_ros.node:main',
+            'spectrum_estimator_node = tyre_wave_ros.spectrum_estimator_node:main',
             'tyre-wave = tyre_wave_ros.cli:main',
         ],
     },

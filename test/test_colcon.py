@@ -49,6 +49,7 @@ def test_readme_colcon_command_builds_and_imports(tmp_path):
     # ros2 run layout: executables in lib/<package>, data in share/<package>.
     assert (install / 'tyre_wave_ros' / 'lib' / 'tyre_wave_ros' / 'tyre_wave_node').exists()
     assert (install / 'tyre_wave_ros' / 'lib' / 'tyre_wave_ros' / 'tyre-wave').exists()
+    assert (install / 'tyre_wave_ros' / 'lib' / 'tyre_wave_ros' / 'spectrum_estimator_node').exists()
     assert (install / 'tyre_wave_ros' / 'share' / 'tyre_wave_ros' / 'config' / 'default_tyre.yaml').exists()
     assert list((install / 'tyre_wave_ros' / 'share' / 'tyre_wave_ros' / 'launch').glob('*.launch.py'))
     assert (install / 'tyre_wave_interfaces' / 'share' / 'ament_index' / 'resource_index' / 'packages'

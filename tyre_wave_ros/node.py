@@ -47,7 +47,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from tyre_wave_interfaces.msg import DisplacementSpectrum, HubForceSpectrum
+from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSpectrum, HubForcePsd, HubForceSpectrum
 from tyre_wave_interfaces.srv import GetDynamicStiffness
 
 from .conversions import SpectrumError, check_frequencies, displacement_from_msg, fill_complex, fill_hub_force, to_field
@@ -55,6 +55,9 @@ from .model import quantities
 from .model.cache import LruCache
 from .model.hubforce import HubForceCache, hub_force_spectrum
 from .model.parameters import NODE_NAME, PARAMETER_SPECS, ParameterError, ParameterSpec, TyreParameters
+from .psd_conversions import displacement_psd_from_msg, fill_hub_force_psd
+from .signal.errors import SignalError
+from .signal.force_psd import hub_force_psd
 
 __all__ = ['NODE_SETTINGS', 'TyreWaveNode', 'check_params_files', 'main', 'params_files', 'rekey_params_files',
            'spectrum_qos']
@@ -62,6 +65,8 @@ __all__ = ['NODE_SETTINGS', 'TyreWaveNode', 'check_params_files', 'main', 'param
 SERVICE_NAME = 'get_dynamic_stiffness'
 INPUT_TOPIC = 'contact_patch/displacement_spectrum'
 OUTPUT_TOPIC = 'hub/force_spectrum'
+PSD_INPUT_TOPIC = 'contact_patch/displacement_psd'
+PSD_OUTPUT_TOPIC = 'hub/force_psd'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 #: Seconds between two warnings about rejected spectra (the count is on /diagnostics).
 WARNING_THROTTLE_S = 5.0
@@ -135,6 +140,8 @@ class _Counters:
     requests_failed: int = 0
     spectra_processed: int = 0
     spectra_rejected: int = 0
+    psds_processed: int = 0
+    psds_rejected: int = 0
     parameter_updates: int = 0
     parameter_updates_rejected: int = 0
     last_error: str = ''
@@ -143,7 +150,7 @@ class _Counters:
 
     @property
     def failures(self) -> int:
-        return self.requests_failed + self.spectra_rejected
+        return self.requests_failed + self.spectra_rejected + self.psds_rejected
 
 
 class TyreWaveNode(Node):
@@ -187,6 +194,9 @@ class TyreWaveNode(Node):
         self._publisher = self.create_publisher(HubForceSpectrum, OUTPUT_TOPIC, spectrum_qos(depth))
         self._subscription = self.create_subscription(DisplacementSpectrum, INPUT_TOPIC, self._on_spectrum,
                                                       spectrum_qos(depth))
+        self._psd_publisher = self.create_publisher(HubForcePsd, PSD_OUTPUT_TOPIC, spectrum_qos(depth))
+        self._psd_subscription = self.create_subscription(DisplacementPsd, PSD_INPUT_TOPIC, self._on_psd,
+                                                          spectrum_qos(depth))
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._diagnostics_timer = self.create_timer(float(self.get_parameter('diagnostics_period_s').value),
                                                     self._publish_diagnostics)
@@ -286,6 +296,8 @@ class TyreWaveNode(Node):
         with self._lock:
             if kind == 'spectrum':
                 self._counters.spectra_rejected += 1
+            elif kind == 'psd':
+                self._counters.psds_rejected += 1
             else:
                 self._counters.requests_failed += 1
             self._counters.last_error = f'{kind} rejected: {message}'
@@ -345,15 +357,36 @@ class TyreWaveNode(Node):
         with self._lock:
             self._counters.spectra_processed += 1
 
-    def _reject_spectrum(self, msg: Any, reason: str) -> None:
+    def _on_psd(self, msg: DisplacementPsd) -> None:
+        """Publish the hub-force PSD of one displacement PSD, or count and warn; never raises."""
+        try:
+            with self._lock:
+                tyre, max_count, cache = self._tyre, self._max_frequencies, self._hub_cache
+            f, s = displacement_psd_from_msg(msg, max_count)
+            with self._lock:
+                transfer = cache.get(tyre, f)
+            out = fill_hub_force_psd(HubForcePsd(), msg.header, f, hub_force_psd(transfer, s))
+        except (SpectrumError, SignalError) as exc:
+            self._reject_spectrum(msg, str(exc), 'psd')
+            return
+        except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
+            self.get_logger().error(f'{PSD_INPUT_TOPIC}: internal error: {exc!r}')
+            self._reject_spectrum(msg, f'internal error: {exc}', 'psd')
+            return
+        self._psd_publisher.publish(out)
+        with self._lock:
+            self._counters.psds_processed += 1
+
+    def _reject_spectrum(self, msg: Any, reason: str, kind: str = 'spectrum') -> None:
         try:
             stamp = f'{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}'
             frame = msg.header.frame_id
         except AttributeError:  # pragma: no cover - rclpy always delivers a full message
             stamp, frame = '?', '?'
         text = f'stamp {stamp} frame {frame!r}: {reason}'
-        self._count_failure('spectrum', text)
-        self.get_logger().warning(f'{self.qualified_name(INPUT_TOPIC)}: no hub force for spectrum {text} '
+        self._count_failure(kind, text)
+        topic = INPUT_TOPIC if kind == 'spectrum' else PSD_INPUT_TOPIC
+        self.get_logger().warning(f'{self.qualified_name(topic)}: no hub force for {kind} {text} '
                                   '(further warnings throttled; counts on /diagnostics)',
                                   throttle_duration_sec=WARNING_THROTTLE_S)
 
@@ -372,6 +405,8 @@ class TyreWaveNode(Node):
                 'requests_failed': c.requests_failed,
                 'spectra_processed': c.spectra_processed,
                 'spectra_rejected': c.spectra_rejected,
+                'psds_processed': c.psds_processed,
+                'psds_rejected': c.psds_rejected,
                 'parameter_updates': c.parameter_updates,
                 'parameter_updates_rejected': c.parameter_updates_rejected,
                 'last_error': c.last_error,
