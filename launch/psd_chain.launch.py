@@ -1,0 +1,49 @@
+"""Launch the PSD chain per wheel: samples -> spectrum_estimator_node -> tyre_wave_node.
+
+    ros2 launch tyre_wave_ros psd_chain.launch.py \
+        estimator_params:=/path/estimator.yaml front_left_params:=/path/fl.yaml
+
+In each wheel's namespace (front_left, front_right, rear_left, rear_right) a
+``spectrum_estimator_node`` turns ``contact_patch/displacement_samples``
+(DisplacementSamples) into ``contact_patch/displacement_psd`` and
+``contact_patch/displacement_spectrum``, and a ``tyre_wave_node`` answers them
+on ``hub/force_psd`` (HubForcePsd) and ``hub/force_spectrum``.  The estimators
+share ``estimator_params`` (default: the package's
+config/spectrum_estimator.yaml, keyed ``/**/spectrum_estimator_node``); each
+tyre node has its wheel's file (default config/<wheel>.yaml).
+
+Where launch is not available (PyPI installs), docs/signal.md ("The chain
+without ros2 launch") gives the same nodes as plain commands, which the tests
+compare with this file (test/test_psd_launch.py).
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+WHEELS = ('front_left', 'front_right', 'rear_left', 'rear_right')
+
+
+def generate_launch_description():
+    """Return the per-wheel estimator + tyre node launch description."""
+    config_dir = os.path.join(get_package_share_directory('tyre_wave_ros'), 'config')
+    actions = [DeclareLaunchArgument(
+        'estimator_params', default_value=os.path.join(config_dir, 'spectrum_estimator.yaml'),
+        description='spectrum_estimator_node settings (ROS 2 params YAML) for every wheel')]
+    for wheel in WHEELS:
+        argument = f'{wheel}_params'
+        actions.append(DeclareLaunchArgument(
+            argument, default_value=os.path.join(config_dir, f'{wheel}.yaml'),
+            description=f'Tyre parameter file (ROS 2 params YAML) of the {wheel} wheel'))
+        actions.append(Node(
+            package='tyre_wave_ros', executable='spectrum_estimator_node', name='spectrum_estimator_node',
+            namespace=wheel, parameters=[LaunchConfiguration('estimator_params')], output='screen',
+            emulate_tty=True))
+        actions.append(Node(
+            package='tyre_wave_ros', executable='tyre_wave_node', name='tyre_wave_node', namespace=wheel,
+            parameters=[LaunchConfiguration(argument)], output='screen', emulate_tty=True))
+    return LaunchDescription(actions)
