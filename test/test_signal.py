@@ -105,6 +105,8 @@ def test_band_mean_square_of_a_white_psd_is_psd_times_bandwidth():
     np.testing.assert_allclose(ms, 3.0 * (b.upper_hz - b.lower_hz), rtol=0.03)   # bins 0.25 Hz, 20 Hz band 4.6 Hz
     coarse = band_mean_square(np.array([100.0, 1000.0]), np.array([1.0, 1.0]), b)
     assert np.isnan(coarse[0])                           # a band without bins is NaN, not 0
+    partial = band_mean_square(np.arange(0.0, 2048.5, 1.0), np.ones(2049), b)
+    assert np.isfinite(partial[b.nominal.index('1600')]) and np.isnan(partial[b.nominal.index('2000')])
 
 
 # -- scalings --

@@ -20,6 +20,7 @@ __all__ = ['CliError', 'ArgumentParser', 'build_parser', 'main']
 #: imported (for example the bag tools without rosbags) is skipped.
 SUBCOMMAND_MODULES = (
     'tyre_wave_ros.cli_model',
+    'tyre_wave_ros.cli_signal',
     'tyre_wave_ros.cli_ros',
     'tyre_wave_ros.bag.cli',
 )

@@ -88,9 +88,9 @@ def band_mean_square(frequency_hz: np.ndarray, psd: np.ndarray, bands: ThirdOcta
     Returns
     -------
     numpy.ndarray
-        unit^2, shape ``(..., bands)``; NaN for a band that holds no bin (or
-        only a band edge of the grid, whose width is zero).  The rms in a band is
-        the square root.  ``df_k`` are :func:`bin_widths_hz`.
+        unit^2, shape ``(..., bands)``; NaN for a band that the grid does not
+        cover from edge to edge (a partial sum would read low).  The rms in a
+        band is the square root.  ``df_k`` are :func:`bin_widths_hz`.
     """
     bands = bands or third_octave_bands()
     f = np.asarray(frequency_hz, dtype=float)
@@ -100,6 +100,5 @@ def band_mean_square(frequency_hz: np.ndarray, psd: np.ndarray, bands: ThirdOcta
     hi = np.searchsorted(f, bands.upper_hz, side='left')
     cumulative = np.concatenate((np.zeros(p.shape[:-1] + (1,)), np.cumsum(energy, axis=-1)), axis=-1)
     out = cumulative[..., hi] - cumulative[..., lo]
-    widths = np.concatenate(([0.0], np.cumsum(bin_widths_hz(f))))
-    covered = (hi > lo) & ((widths[hi] - widths[lo]) > 0)
+    covered = (hi > lo) & (f.size > 1) & (f[0] <= bands.lower_hz) & (f[-1] >= bands.upper_hz) if f.size else hi > lo
     return np.where(covered, out, np.nan)
