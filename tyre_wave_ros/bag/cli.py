@@ -60,15 +60,17 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     with _bag_dependencies():
         from .errors import BagError
         from .validate import validate_bag
+        from .validate_psd import is_psd_topic, validate_psd_bag
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CliError(f'--out {args.out} is a file; give a folder for the report (created if needed)')
     tyre = load_config(args.config)
+    validate = validate_psd_bag if is_psd_topic(args.bag, args.topic) else validate_bag   # DisplacementPsd input
     try:
-        result = validate_bag(args.bag, tyre, args.out, topic=args.topic, measured_topic=args.measured_topic,
-                              storage=args.storage, strict=args.strict, overwrite=args.overwrite,
-                              progress=_progress_enabled(args), plots=not args.no_plots)
+        result = validate(args.bag, tyre, args.out, topic=args.topic, measured_topic=args.measured_topic,
+                          storage=args.storage, strict=args.strict, overwrite=args.overwrite,
+                          progress=_progress_enabled(args), plots=not args.no_plots)
     except BagError as exc:
         raise CliError(str(exc)) from None
     except OSError as exc:
@@ -147,7 +149,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         'validate', help='predict hub forces for a bag of displacement spectra and compare with measurements',
-        description='Read DisplacementSpectrum messages (or Float64MultiArray, docs/bags.md) from a bag, predict '
+        description='Read DisplacementSpectrum messages (or Float64MultiArray, docs/bags.md; or DisplacementPsd with '
+                    'a measured HubForcePsd topic, docs/signal.md) from a bag, predict '
                     'the hub force with the model, write the predictions as a new bag (same stamps) and a report '
                     '(level errors in dB, overall and in third-octave bands 20 Hz - 3.15 kHz; CSV; PNG plots) '
                     'into DIR. No ROS graph needed. Malformed messages are skipped and counted (see --strict).')

@@ -1,0 +1,211 @@
+"""``tyre-wave validate`` for PSDs: predict a HubForcePsd for every DisplacementPsd, compare with measured PSDs.
+
+The PSD counterpart of :mod:`.validate`, reusing its machinery (the
+:class:`~.validate.Validator` with its cached transfer per grid, band
+bookkeeping, pairing by stamp and frame id, and the report writer): the
+energy of bin ``k`` is ``S_FF,k df_k`` (N^2) instead of ``|F_k|^2``, with
+``df_k`` half the distance to each neighbour
+(:func:`~tyre_wave_ros.signal.bands.bin_widths_hz`), so the level of a
+message is ``10 log10(sum S_FF df / 1 N^2)`` over the bins inside the
+third-octave bands 20 Hz .. 3.15 kHz, and the errors in dB (prediction minus
+measurement, of the total) are defined exactly as for spectra.
+
+Input topic: ``DisplacementPsd``.  Measured topic (optional): ``HubForcePsd``
+(its ``total_n2_per_hz``).  The predictions are written as ``HubForcePsd``
+on ``/hub/force_psd`` into ``DIR/predictions``, with the inputs' stamps.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ..conversions import SpectrumError
+from ..model.parameters import TyreParameters
+from ..psd_conversions import HUB_FORCE_PSD_FIELDS, displacement_psd_from_msg, hub_force_psd_from_msg
+from ..signal.bands import bin_widths_hz
+from ..signal.errors import SignalError
+from ..signal.force_psd import hub_force_psd, level_db_re_1
+from .errors import BagError
+from .io import Bag, Spectrum, _header, atomic_bag_writer, stamp_ns
+from .progress import Progress
+from .typestore import DISPLACEMENT_PSD, HUB_FORCE_PSD, typestore
+from .validate import (
+    MAX_WARNINGS,
+    PAIR_WINDOW_NS,
+    PREDICTIONS_BAG,
+    MessageRow,
+    ValidationResult,
+    Validator,
+    _bag_storage,
+    _pair,
+    _Pending,
+    write_report,
+)
+
+__all__ = ['PSD_PREDICTED_TOPIC', 'is_psd_topic', 'validate_psd_bag']
+
+PSD_PREDICTED_TOPIC = '/hub/force_psd'
+
+
+def is_psd_topic(bag_path: str | Path, topic: str) -> bool:
+    """Whether ``topic`` of the bag holds DisplacementPsd (False if the bag or topic cannot be read)."""
+    try:
+        with Bag(bag_path) as bag:
+            name = topic if topic.startswith('/') else '/' + topic
+            return bag.topics.get(name) == DISPLACEMENT_PSD
+    except BagError:
+        return False
+
+
+def _amplitude(frequency_hz: np.ndarray, psd: np.ndarray) -> np.ndarray:
+    """Return ``sqrt(psd * df)``: a real "spectrum" whose ``|.|^2`` is the bin energy the Validator sums."""
+    order = np.argsort(frequency_hz, kind='stable')
+    widths = np.empty(frequency_hz.size)
+    widths[order] = bin_widths_hz(frequency_hz[order])
+    return np.sqrt(psd * widths)
+
+
+def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path, *, topic: str,
+                     measured_topic: str | None = None, storage: str | None = None, strict: bool = False,
+                     overwrite: bool = False, progress: bool = False, warn: Callable[[str], None] | None = None,
+                     plots: bool = True) -> ValidationResult:
+    """Validate the DisplacementPsd of ``topic`` against ``measured_topic`` (HubForcePsd); write the report.
+
+    Raises
+    ------
+    BagError
+        As :func:`.validate.validate_bag`.
+    """
+    warn = warn or (lambda text: print(text, file=sys.stderr))
+    out_dir = Path(out_dir)
+    bag_path = Path(bag_path)
+    validator = Validator(tyre)
+    store = typestore()
+    warnings = 0
+
+    def skip(kind: str, where: str, reason: str) -> None:
+        nonlocal warnings
+        text = f'bag {bag_path}: {where}: {reason}'
+        if strict:
+            raise BagError(text)
+        warnings += 1
+        if warnings <= MAX_WARNINGS:
+            warn(f'warning: {text}; {kind} skipped')
+        elif warnings == MAX_WARNINGS + 1:
+            warn('warning: further skipped messages are only counted (see the report)')
+
+    with Bag(bag_path) as bag:
+        psd_topic = bag.topic(topic, (DISPLACEMENT_PSD,))
+        meas_topic = bag.topic(measured_topic, (HUB_FORCE_PSD,)) if measured_topic else None
+        result = ValidationResult(str(bag_path), psd_topic.name, meas_topic.name if meas_topic else None,
+                                  tyre.name, validator.bands)
+        storage = storage or _bag_storage(bag_path)
+        predictions = out_dir / PREDICTIONS_BAG
+        if predictions.exists() and not overwrite:
+            raise BagError(f'bag {predictions}: exists already; use --overwrite or another --out folder')
+        bar = Progress('validate', psd_topic.count, progress)
+        pending_pred, pending_meas = _Pending(), _Pending()
+        done = 0
+
+        def unpaired_prediction(item: tuple) -> None:
+            _, row, grid, total = item
+            validator.predicted_level(row, grid, total, False)
+            row.reason = 'no measured PSD with this stamp and frame id'
+
+        def unpaired_measurement(item: tuple) -> None:
+            result.unpaired_measured += 1
+
+        with atomic_bag_writer(predictions, storage, overwrite=overwrite) as writer:
+            writer.set_custom_data('tyre_wave_ros.source_bag', str(bag_path))
+            writer.set_custom_data('tyre_wave_ros.tyre', tyre.name)
+            writer.set_custom_data('tyre_wave_ros.description',
+                                   f'hub-force PSD predictions of "tyre-wave validate" for {psd_topic.name}')
+            conn = writer.add_connection(PSD_PREDICTED_TOPIC, HUB_FORCE_PSD, typestore=store)
+            topics = [psd_topic] + ([meas_topic] if meas_topic else [])
+            for t, index, timestamp, raw in bag.messages(topics):
+                where = f'topic {t.name} message {index}'
+                if t is psd_topic:
+                    done += 1
+                    bar.update(done)
+                    try:
+                        msg = bag.deserialize(raw, t.msgtype)
+                        f, s = displacement_psd_from_msg(msg)
+                        grid = validator.grid(f)
+                        forces = hub_force_psd(grid.transfer, s)
+                    except (SpectrumError, SignalError, ValueError) as exc:
+                        skip('message', where, str(exc))
+                        result.rows.append(MessageRow(index, timestamp, 0, '', 'skipped', str(exc)))
+                        continue
+                    stamp, frame = stamp_ns(msg.header.stamp), str(msg.header.frame_id)
+                    out = store.types[HUB_FORCE_PSD](
+                        header=_header(store, stamp, frame), frequencies_hz=np.ascontiguousarray(f),
+                        total_level_db=np.ascontiguousarray(level_db_re_1(forces['total'])),
+                        **{field: np.ascontiguousarray(forces[c]) for field, c in HUB_FORCE_PSD_FIELDS})
+                    writer.write(conn, timestamp, store.serialize_cdr(out, HUB_FORCE_PSD))
+                    row = MessageRow(index, timestamp, stamp, frame, 'predicted_only')
+                    result.rows.append(row)
+                    total = _amplitude(f, forces['total'])
+                    if meas_topic is None:
+                        validator.predicted_level(row, grid, total, True)
+                        continue
+                    match = pending_meas.pop((stamp, frame))
+                    if match is not None:
+                        _pair(validator, row, grid, total, match[1], skip)
+                    else:
+                        pending_pred.add((stamp, frame), (timestamp, row, grid, total))
+                    pending_pred.expire(timestamp - PAIR_WINDOW_NS, unpaired_prediction)
+                    pending_meas.expire(timestamp - PAIR_WINDOW_NS, unpaired_measurement)
+                else:
+                    try:
+                        msg = bag.deserialize(raw, t.msgtype)
+                        f, fields = hub_force_psd_from_msg(msg)
+                        meas = fields['total_n2_per_hz']
+                        if f.size == 0 or not (np.isfinite(meas).all() and (meas >= 0).all()):
+                            raise SpectrumError('total_n2_per_hz must be non-empty, finite and >= 0')
+                    except (SpectrumError, ValueError) as exc:
+                        skip('measured message', where, str(exc))
+                        result.skipped_measured += 1
+                        continue
+                    m = Spectrum(index, timestamp, stamp_ns(msg.header.stamp), str(msg.header.frame_id), f,
+                                 _amplitude(f, meas))
+                    match = pending_pred.pop(m.key)
+                    if match is not None:
+                        _, row, grid, total = match
+                        _pair(validator, row, grid, total, m, skip)
+                    else:
+                        pending_meas.add(m.key, (timestamp, m))
+            pending_pred.expire(None, unpaired_prediction)
+            pending_meas.expire(None, unpaired_measurement)
+            if not any(r.status != 'skipped' for r in result.rows):
+                raise BagError(f'bag {bag_path}: topic {psd_topic.name}: no usable message '
+                               f'({len(result.rows)} read, all skipped)')
+        bar.close(done)
+    validator.flush()
+    result.predictions_bag = str(predictions)
+    result.band_pred = validator.band_pred
+    result.band_meas = validator.band_meas
+    result.grids = validator._grids
+    write_report(result, out_dir, plots=plots)
+    _relabel_report(out_dir)
+    return result
+
+
+def _relabel_report(out_dir: Path) -> None:
+    """Say in the report that it compares PSDs (the shared writer speaks of spectra)."""
+    note = ('Compared quantity: hub-force PSDs (HubForcePsd total_n2_per_hz); the energy of a bin is S_FF df (N^2), '
+            'so levels are 10 log10(sum S_FF df / 1 N^2) over the bins inside the third-octave bands; '
+            f'predictions on `{PSD_PREDICTED_TOPIC}` (HubForcePsd).')
+    md = out_dir / 'report.md'
+    text = md.read_text(encoding='utf-8').replace('(topic `/hub/force_spectrum`,', f'(topic `{PSD_PREDICTED_TOPIC}`,')
+    head, _, rest = text.partition('\n\n')
+    md.write_text(f'{head}\n\n{note}\n\n{rest}', encoding='utf-8')
+    js = out_dir / 'report.json'
+    summary = json.loads(js.read_text(encoding='utf-8'))
+    summary['definitions'] = note
+    summary['predicted_topic'] = PSD_PREDICTED_TOPIC
+    js.write_text(json.dumps(summary, indent=2) + '\n', encoding='utf-8')
