@@ -1,4 +1,4 @@
-"""Benchmark of the spectrum estimator (not a test): can it keep up with 8 wheels x 10 kHz, losing nothing?
+"""Benchmark of the spectrum estimator (not a test): does it keep up with 8 wheels x 10 kHz, losing nothing.
 
 Two parts, both with the node's defaults (segment 4096, overlap 0.5, 8
 averages, Hann, an estimate every 2048 samples, i.e. about 4.9 estimates/s
@@ -74,7 +74,7 @@ def bench_library(wheels: int, rate_hz: float, seconds: float, chunk: int) -> di
     est = ests[0]
     t0 = time.process_time()
     n = 2000
-    for k in range(n):
+    for _ in range(n):
         est._write(data[0][:chunk])
     t_chunk = (time.process_time() - t0) / n
     t0 = time.process_time()
@@ -202,7 +202,8 @@ def main() -> int:
         r = bench_node(args.wheels, args.rate_hz, args.seconds, args.chunk, args.speed, args.qos_depth)
     lossless = (r['accepted'] == r['sent_samples'] and r['rejected_chunks'] == 0 and r['gap_restarts'] == 0
                 and r['psd_received'] == r['psd_expected'])
-    print(f'node over DDS at {args.speed:g} x real time, qos_depth {args.qos_depth}: {r["accepted"]} of {r["sent_samples"]} samples accepted, {r["rejected_chunks"]} chunks '
+    print(f'node over DDS at {args.speed:g} x real time, qos_depth {args.qos_depth}: {r["accepted"]} of '
+          f'{r["sent_samples"]} samples accepted, {r["rejected_chunks"]} chunks '
           f'refused, {r["gap_restarts"]} gap restarts, {r["psd_received"]} of {r["psd_expected"]} PSDs received '
           f'-> {"LOSSLESS" if lossless else "LOSSES"}; node CPU {r["node_cpu_per_recorded_s"]:.3f} s per recorded s; '
           f'publisher needed {r["publisher_wall_s"]:.2f} s (latest {r["publisher_max_late_s"] * 1e3:.0f} ms behind), '
