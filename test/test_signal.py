@@ -239,6 +239,17 @@ def test_absurd_settings_are_refused_with_the_field_and_range(kwargs, text):
         WelchSettings(**kwargs)
 
 
+def test_gap_detection_is_exact_at_epoch_stamps_and_high_rates():
+    # 10 MHz at an epoch stamp: a float of the stamp is good to 256 ns, the tolerance is 50 ns
+    est = StreamingEstimator(WelchSettings(segment_length=64, averages=1), hop=64)
+    rate = 1e7
+    for k in range(200):
+        r = est.push(START_NS + k * 1_000, rate, np.ones(10))                   # 10 samples = 1 us per chunk
+        assert r.restart is None, (k, r.restart)
+    r = est.push(START_NS + 200 * 1_000 + 100, rate, np.ones(10))               # 100 ns = 1 sample late
+    assert r.restart_kind == 'gap'
+
+
 def test_hop_and_tolerance_are_checked():
     with pytest.raises(SignalError, match='hop = 0'):
         StreamingEstimator(WelchSettings(), hop=0)

@@ -350,8 +350,12 @@ class SpectrumEstimatorNode(Node):
             if rejected:
                 self._counters.chunks_rejected += 1
             self._counters.last_warning = f'{where}: {text}'
-        self.get_logger().warning(f'{self._qualified(SAMPLES_TOPIC)}: {where}: {text} (further warnings throttled; '
-                                  'counts on /diagnostics)', throttle_duration_sec=WARNING_THROTTLE_S)
+        line = f'{self._qualified(SAMPLES_TOPIC)}: {where}: {text} (further warnings throttled; counts on /diagnostics)'
+        # two call sites, so that refused chunks and restarts are throttled separately
+        if rejected:
+            self.get_logger().warning(line, throttle_duration_sec=WARNING_THROTTLE_S)
+        else:
+            self.get_logger().warning(line, throttle_duration_sec=WARNING_THROTTLE_S)
 
     # -- diagnostics --
     def diagnostic_status(self) -> DiagnosticStatus:

@@ -7,8 +7,9 @@
 # (total_n -> total_n2_per_hz, contact_patch_n -> contact_patch_n2_per_hz, ...).
 # The components' PSDs do NOT add up to total_n2_per_hz: the PSD of a sum
 # has cross terms 2 Re(H_a conj(H_b)) S_xx that no single component holds.
-# circumferential_n2_per_hz is all zeros unless the node's
-# coupling.include_circumferential_term parameter is true (as circumferential_n).
+# circumferential_n2_per_hz is the PSD of the side-wall circumferential term of
+# Eq. (50), which the paper drops; it is part of total_n2_per_hz only if the
+# node's coupling.include_circumferential_term parameter is true.
 # total_level_db = 10 log10(total_n2_per_hz / 1 N^2/Hz), for plotting tools;
 #   -inf where the total is 0.
 std_msgs/Header header

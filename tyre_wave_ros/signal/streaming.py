@@ -110,7 +110,8 @@ class StreamingEstimator:
         self._next_at = self.capacity     # run sample count at which the next estimate is due
         self._rate: float | None = None
         self._run_start_ns = 0
-        self._expected_ns: float | None = None
+        self._prev_stamp_ns = 0           # stamp and length of the last chunk accepted
+        self._prev_samples = 0
 
     @property
     def sample_rate_hz(self) -> float | None:
@@ -161,7 +162,8 @@ class StreamingEstimator:
                 restart, kind = (f'sample_rate_hz changed from {self._rate:g} to {fs:g} Hz; buffer restarted',
                                  'rate')
             else:
-                mismatch = (stamp_ns - self._expected_ns) * fs * 1e-9        # in sample periods
+                # exact integer nanoseconds first: a float of an epoch stamp (1.7e18 ns) is only good to 256 ns
+                mismatch = (int(stamp_ns) - self._prev_stamp_ns) * fs * 1e-9 - self._prev_samples   # periods
                 if abs(mismatch) > self.gap_tolerance_samples:
                     what = 'a gap' if mismatch > 0 else 'an overlap (stamp earlier than expected)'
                     restart, kind = (f'{what} of {abs(mismatch) / fs:.6g} s ({mismatch:+.4g} samples) in the '
@@ -172,7 +174,7 @@ class StreamingEstimator:
             self._rate = fs
             self._run_start_ns = int(stamp_ns)
             self._filled = 0
-        self._expected_ns = stamp_ns + x.size * 1e9 / fs
+        self._prev_stamp_ns, self._prev_samples = int(stamp_ns), x.size
         estimates = []
         i = 0
         while i < x.size:
