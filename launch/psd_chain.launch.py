@@ -9,7 +9,7 @@ In each wheel's namespace (front_left, front_right, rear_left, rear_right) a
 ``contact_patch/displacement_spectrum``, and a ``tyre_wave_node`` answers them
 on ``hub/force_psd`` (HubForcePsd) and ``hub/force_spectrum``.  The estimators
 share ``estimator_params`` (default: the package's
-config/spectrum_estimator.yaml, keyed ``/**/spectrum_estimator_node``); each
+config/estimator/spectrum_estimator.yaml, keyed ``/**/spectrum_estimator_node``); each
 tyre node has its wheel's file (default config/<wheel>.yaml).
 
 Where launch is not available (PyPI installs), docs/signal.md ("The chain
@@ -32,7 +32,7 @@ def generate_launch_description():
     """Return the per-wheel estimator + tyre node launch description."""
     config_dir = os.path.join(get_package_share_directory('tyre_wave_ros'), 'config')
     actions = [DeclareLaunchArgument(
-        'estimator_params', default_value=os.path.join(config_dir, 'spectrum_estimator.yaml'),
+        'estimator_params', default_value=os.path.join(config_dir, 'estimator', 'spectrum_estimator.yaml'),
         description='spectrum_estimator_node settings (ROS 2 params YAML) for every wheel')]
     for wheel in WHEELS:
         argument = f'{wheel}_params'

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import json
+import time
 from contextlib import redirect_stdout
 
 import numpy as np
@@ -72,6 +73,30 @@ class Chain:
         # the estimator's input, and the tyre node's PSD input (it has two publishers: us and the estimator)
         ros.spin_until(lambda: self.pub.get_subscription_count() > 0 and self.psd_pub.get_subscription_count() > 1,
                        30.0, 'the estimator and the tyre node to match')
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Stream one buffer on a fresh frame id until all four outputs answer it.
+
+        Matching is per publisher-subscriber pair: the estimator's publishers
+        may meet the tyre node (and us) later than our own endpoints do, and
+        what is published before that is lost (volatile), so wait for the
+        whole chain once.
+        """
+        deadline = time.monotonic() + 60.0
+        k = 0
+        while time.monotonic() < deadline:
+            frame = f'warm_up_{k}'
+            self.stream(np.zeros(18432), sizes=(4096,), start_ns=START_NS + k * 10**10, frame=frame)
+            end = time.monotonic() + 10.0
+            while time.monotonic() < end:
+                self.ros.executor.spin_once(timeout_sec=0.05)
+                if all(any(m.header.frame_id == frame for m in v) for v in self.got.values()):
+                    self.ros.spin_for(0.3)
+                    self.clear()
+                    return
+            k += 1
+        raise AssertionError('the chain did not answer within 60 s')
 
     def clear(self) -> None:
         for v in self.got.values():

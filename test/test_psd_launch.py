@@ -29,7 +29,7 @@ def test_launch_description_starts_an_estimator_and_a_tyre_node_per_wheel(monkey
     arguments = {a.args[0]: a.kwargs for a in actions if a.kind == 'DeclareLaunchArgument'}
     nodes = [a.kwargs for a in actions if a.kind == 'Node']
     default = arguments['estimator_params']['default_value']
-    assert default.endswith('/share/tyre_wave_ros/config/spectrum_estimator.yaml')
+    assert default.endswith('/share/tyre_wave_ros/config/estimator/spectrum_estimator.yaml')
     assert [(n['namespace'], n['executable']) for n in nodes] == [
         (w, exe) for w in WHEELS for exe in ('spectrum_estimator_node', 'tyre_wave_node')]
     for node in nodes:
@@ -39,7 +39,10 @@ def test_launch_description_starts_an_estimator_and_a_tyre_node_per_wheel(monkey
         wanted = 'estimator_params' if estimator else f'{node["namespace"]}_params'
         assert params.args == (wanted,)
     assert {'spectrum_estimator_node', 'tyre_wave_node'} <= _console_scripts()
-    assert (REPO / 'config' / 'spectrum_estimator.yaml').exists()
+    assert (REPO / 'config' / 'estimator' / 'spectrum_estimator.yaml').exists()
+    # installed where the launch file looks (not in config/ itself: every file there is a tyre)
+    assert "('share/' + package_name + '/config/estimator', glob('config/estimator/*.yaml'))" in (
+        REPO / 'setup.py').read_text()
 
 
 def documented_commands() -> list[str]:
@@ -54,17 +57,17 @@ def test_documented_commands_match_the_launch_file():
         (w, exe) for w in WHEELS for exe in ('spectrum_estimator_node', 'tyre_wave_node')]
     for c in commands:
         wheel = re.search(r'__ns:=/(\w+)', c).group(1)
-        expected = 'spectrum_estimator' if c.startswith('spectrum') else wheel
+        expected = 'estimator/spectrum_estimator' if c.startswith('spectrum') else wheel
         assert f'--params-file config/{expected}.yaml' in c
 
 
 @pytest.mark.ros
 def test_documented_estimator_command_reads_its_file_in_a_wheel_namespace(ros_domain_id, tmp_path):
     # The shipped file, with another segment length, must reach /front_left/spectrum_estimator_node.
-    text = (REPO / 'config' / 'spectrum_estimator.yaml').read_text()
+    text = (REPO / 'config' / 'estimator' / 'spectrum_estimator.yaml').read_text()
     assert '\n/**/spectrum_estimator_node:\n' in text and 'segment_length: 4096 ' in text
-    path = tmp_path / 'config' / 'spectrum_estimator.yaml'
-    path.parent.mkdir()
+    path = tmp_path / 'config' / 'estimator' / 'spectrum_estimator.yaml'
+    path.parent.mkdir(parents=True)
     path.write_text(text.replace('segment_length: 4096 ', 'segment_length: 1024 ').replace('averages: 8 ',
                                                                                             'averages: 2 '))
     argv = shlex.split(documented_commands()[0])

@@ -83,3 +83,16 @@ def test_displacement_psd_validation_names_the_field(f, s, text):
         displacement_psd_from_msg(SimpleNamespace(frequencies_hz=f, psd_m2_per_hz=s))
     with pytest.raises(SpectrumError, match='at most 1'):
         displacement_psd_from_msg(SimpleNamespace(frequencies_hz=[1.0, 2.0], psd_m2_per_hz=[1.0, 1.0]), 1)
+
+
+def test_the_tyre_node_and_the_cli_do_not_import_scipy_signal():
+    """scipy.signal costs 1-2 s of start-up; only the estimator and estimate need it."""
+    import subprocess
+    import sys
+
+    code = ('import sys, tyre_wave_ros.node, tyre_wave_ros.bag.validate\n'
+            'from tyre_wave_ros.cli import build_parser\n'
+            'build_parser()\n'
+            'print("scipy.signal" in sys.modules)')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip().splitlines()[-1] == 'False', out.stdout + out.stderr

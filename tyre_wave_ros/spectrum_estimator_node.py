@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+import scipy.signal  # noqa: F401 - at start-up, not at the first estimate (it takes a second or two)
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult

@@ -11,18 +11,35 @@
 numpy and scipy only; no ROS import.  The derivations are in ``docs/signal.md``.
 """
 
-from .bands import ThirdOctaveBands, band_mean_square, bin_widths_hz, third_octave_bands
-from .errors import SignalError
-from .force_psd import HUB_FORCE_PSD_COMPONENTS, hub_force_psd, level_db_re_1
-from .iso8608 import (
-    ISO8608_CLASS_GD_N0_M3,
-    ISO8608_N0_CYCLES_PER_M,
-    road_class_gd_n0,
-    road_psd_spatial,
-    road_psd_temporal,
-)
-from .spectral import DETRENDS, WINDOWS, WelchSettings, amplitude_spectrum, welch_psd, window_values
-from .streaming import ChunkError, Estimate, PushResult, StreamingEstimator
+import importlib
+from typing import Any
+
+#: Public name -> submodule; imported on first use (PEP 562), so that ``import tyre_wave_ros.signal.errors``
+#: (the tyre node, the CLI) does not pay for scipy.signal (about 1-2 s on a busy machine).
+_EXPORTS = {
+    'ThirdOctaveBands': 'bands', 'band_mean_square': 'bands', 'bin_widths_hz': 'bands',
+    'third_octave_bands': 'bands',
+    'SignalError': 'errors',
+    'HUB_FORCE_PSD_COMPONENTS': 'force_psd', 'hub_force_psd': 'force_psd', 'level_db_re_1': 'force_psd',
+    'ISO8608_CLASS_GD_N0_M3': 'iso8608', 'ISO8608_N0_CYCLES_PER_M': 'iso8608', 'road_class_gd_n0': 'iso8608',
+    'road_psd_spatial': 'iso8608', 'road_psd_temporal': 'iso8608',
+    'DETRENDS': 'spectral', 'WINDOWS': 'spectral', 'WelchSettings': 'spectral', 'amplitude_spectrum': 'spectral',
+    'welch_psd': 'spectral', 'window_values': 'spectral',
+    'ChunkError': 'streaming', 'Estimate': 'streaming', 'PushResult': 'streaming', 'StreamingEstimator': 'streaming',
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Import the submodule that defines ``name`` on first use."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    return getattr(importlib.import_module(f'.{module}', __name__), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + list(_EXPORTS))
+
 
 __all__ = [
     'DETRENDS',

@@ -27,7 +27,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal
 
 from .errors import SignalError
 
@@ -116,6 +115,8 @@ def window_values(name: str, length: int) -> np.ndarray:
     """Return the periodic window ``name`` of ``length`` samples (what scipy.signal.welch applies)."""
     if name not in WINDOWS:
         raise SignalError(f'window = {name!r} is not allowed; expected one of {", ".join(WINDOWS)}')
+    import scipy.signal   # here, not at import: scipy.signal takes a second or two to import
+
     return scipy.signal.get_window(name, int(length), fftbins=True)
 
 
@@ -125,6 +126,8 @@ def detrend(segment: np.ndarray, kind: str) -> np.ndarray:
         return np.asarray(segment, dtype=float)
     if kind not in DETRENDS:
         raise SignalError(f'detrend = {kind!r} is not allowed; expected one of {", ".join(DETRENDS)}')
+    import scipy.signal
+
     return scipy.signal.detrend(np.asarray(segment, dtype=float), type=kind, axis=-1)
 
 
@@ -165,6 +168,8 @@ def welch_psd(samples_m: np.ndarray, sample_rate_hz: float,
     if not np.isfinite(x).all():
         i = int(np.argmax(~np.isfinite(x)))
         raise SignalError(f'samples[{i}] = {float(x[i])!r}; samples must be finite')
+    import scipy.signal
+
     averages = 1 + (x.size - n) // settings.step
     used = x[:n + (averages - 1) * settings.step]
     f, p = scipy.signal.welch(used, fs, window=window_values(settings.window, n), nperseg=n,
