@@ -92,18 +92,23 @@ def read_psd_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
         Unreadable, missing columns, not a number, no rows, negative or
         non-finite values, or repeated frequencies; the message names the row.
     """
+    import io
+
+    from .model.safe_files import InputFileError, read_text_file
+
     try:
-        with open(path, newline='', encoding='utf-8') as stream:
-            reader = csv.DictReader(stream)
-            missing = {'frequency_hz', 'psd_m2_per_hz'} - set(reader.fieldnames or ())
-            if missing:
-                raise CliError(f'{path}: missing column(s) {", ".join(sorted(missing))}; expected a header line with '
-                               'frequency_hz,psd_m2_per_hz (as "tyre-wave road-psd --format csv" writes)')
-            rows = [(float(r['frequency_hz']), float(r['psd_m2_per_hz'])) for r in reader]
-    except OSError as exc:
-        raise CliError(f'{path}: cannot read ({exc.strerror})') from None
-    except (TypeError, ValueError) as exc:
-        raise CliError(f'{path}: not a number in the CSV ({exc})') from None
+        text = read_text_file(path, 'PSD CSV')
+    except InputFileError as exc:
+        raise CliError(str(exc)) from None
+    try:
+        reader = csv.DictReader(io.StringIO(text, newline=''))
+        missing = {'frequency_hz', 'psd_m2_per_hz'} - set(reader.fieldnames or ())
+        if missing:
+            raise CliError(f'{path}: missing column(s) {", ".join(sorted(missing))}; expected a header line with '
+                           'frequency_hz,psd_m2_per_hz (as "tyre-wave road-psd --format csv" writes)')
+        rows = [(float(r['frequency_hz']), float(r['psd_m2_per_hz'])) for r in reader]
+    except (TypeError, ValueError, csv.Error) as exc:
+        raise CliError(f'{path}: not a number in the CSV ({" ".join(str(exc).split())[:200]})') from None
     if not rows:
         raise CliError(f'{path}: no data rows')
     f, s = (np.array(c) for c in zip(*rows, strict=True))
@@ -141,12 +146,15 @@ def _cmd_force_psd(args: argparse.Namespace) -> int:
         s = _road_psd(args.road_class, args.speed_kmh, args.waviness, f)
         source = (f'ISO 8608 class {args.road_class.upper()} road at {args.speed_kmh:g} km/h '
                   f'(waviness {args.waviness:g})')
-    if f.size > 1_000_000:
-        raise CliError(f'{f.size} frequencies; at most 1000000')
+    from .model.quantities import QuantityError, validate_frequencies
+
     try:
+        validate_frequencies(f, 1_000_000, f'{args.psd_csv}: frequency_hz' if args.psd_csv else 'frequencies')
         forces = hub_force_psd(hub_force_transfer(tyre, f), s)
-    except SignalError as exc:
+    except (SignalError, QuantityError) as exc:
         raise CliError(str(exc)) from None
+    except (ValueError, ArithmeticError) as exc:   # the model has no answer for this tyre
+        raise CliError(f'the model cannot compute the hub force for this tyre: {exc}') from None
     bands = third_octave_bands()
     band_ms = band_mean_square(f, forces['total'], bands)
     total_ms = float(np.sum(forces['total'] * bin_widths_hz(f)))

@@ -107,8 +107,10 @@ def read_samples_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             rows = [(float(r['time_s']), float(r['displacement_m'])) for r in reader]
     except OSError as exc:
         raise BagError(f'{path}: cannot read ({exc.strerror})') from None
-    except (TypeError, ValueError) as exc:
-        raise BagError(f'{path}: not a number in the CSV ({exc})') from None
+    except UnicodeDecodeError:
+        raise BagError(f'{path}: not a UTF-8 text file') from None
+    except (TypeError, ValueError, csv.Error) as exc:
+        raise BagError(f'{path}: not a number in the CSV ({" ".join(str(exc).split())[:200]})') from None
     if len(rows) < 2:
         raise BagError(f'{path}: {len(rows)} data row(s); at least 2 are needed')
     t, x = (np.array(c) for c in zip(*rows, strict=True))

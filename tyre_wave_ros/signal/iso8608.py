@@ -112,7 +112,12 @@ def road_psd_spatial(spatial_frequency_cycles_per_m: np.ndarray, road_class: str
     g0 = road_class_gd_n0(road_class) if road_class is not None else _check_positive('gd_n0_m3', gd_n0_m3)
     w = _check_positive('waviness', waviness, 10.0)
     n = _check_frequencies('spatial_frequency_cycles_per_m', spatial_frequency_cycles_per_m)
-    out = g0 * (n / ISO8608_N0_CYCLES_PER_M) ** -w
+    with np.errstate(over='ignore', under='ignore'):
+        out = g0 * (n / ISO8608_N0_CYCLES_PER_M) ** -w
+    if not np.isfinite(out).all():
+        i = int(np.argmax(~np.isfinite(out)))
+        raise SignalError(f'the road PSD overflows at spatial frequency {float(n[i])!r} cycles/m (waviness {w:g}); '
+                          'use frequencies nearer to the ISO 8608 range 0.011 .. 2.83 cycles/m')
     return out.reshape(np.shape(spatial_frequency_cycles_per_m))
 
 
@@ -131,5 +136,6 @@ def road_psd_temporal(frequency_hz: np.ndarray, speed_m_per_s: float, road_class
     """
     v = _check_positive('speed_m_per_s', speed_m_per_s)
     f = _check_frequencies('frequency_hz', frequency_hz)
-    return road_psd_spatial(f / v, road_class, gd_n0_m3=gd_n0_m3, waviness=waviness).reshape(
-        np.shape(frequency_hz)) / v
+    with np.errstate(under='ignore'):
+        return road_psd_spatial(f / v, road_class, gd_n0_m3=gd_n0_m3, waviness=waviness).reshape(
+            np.shape(frequency_hz)) / v
