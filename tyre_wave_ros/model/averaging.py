@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from .parameters import SIDEWALL_STIFFNESS_MODELS, SidewallParameters
-from .sidewall import SidewallStiffness, sidewall_stiffness_matrices
-from .strip import belt_wavenumber_modified_stiffness
+from .sidewall import SidewallStiffness, sidewall_stiffness_lengths, sidewall_stiffness_matrices
+from .strip import belt_wavenumber_modified_stiffness, belt_wavenumber_modified_stiffness_lengths
 
 __all__ = ['gauss_hermite_lengths', 'sidewall_stiffness', 'width_averaged_stiffness']
 
@@ -36,7 +36,8 @@ def gauss_hermite_lengths(length_m: float, relative_std: float, samples: int) ->
 
 
 def width_averaged_stiffness(sw: SidewallParameters, frequency_hz, belt_wavenumber_per_m=None,
-                             samples: int | None = None, relative_std: float | None = None) -> SidewallStiffness:
+                             samples: int | None = None, relative_std: float | None = None,
+                             free_wavenumbers=None) -> SidewallStiffness:
     """Return the side-wall stiffness averaged over the width fluctuation (Section 3.3, Fig. 12).
 
     Parameters
@@ -46,25 +47,30 @@ def width_averaged_stiffness(sw: SidewallParameters, frequency_hz, belt_wavenumb
         belt-wavenumber modified stiffness (1/m, scalar or ``(n_freq,)``) is averaged.
     samples, relative_std:
         Override ``sw.width_fluctuation_samples`` and ``sw.width_fluctuation_relative_std``.
+    free_wavenumbers:
+        Optional roots of Eq. (2), ``(n_freq, 3)``, 1/m (:func:`.sidewall.sidewall_wavenumbers`).
+
+    Notes
+    -----
+    Only the boundary problem's length varies between the nodes, so the roots (and their
+    belt-wavenumber modification) are computed once and all nodes are solved in one pass
+    (:func:`.sidewall.sidewall_stiffness_lengths`).
     """
     n = sw.width_fluctuation_samples if samples is None else int(samples)
     sigma = sw.width_fluctuation_relative_std if relative_std is None else float(relative_std)
     lengths, weights = gauss_hermite_lengths(sw.length_m, sigma, n)
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
-    k_in = np.zeros((f.size, 2, 2), dtype=complex)
-    k_tr = np.zeros((f.size, 2, 2), dtype=complex)
-    for length, weight in zip(lengths, weights, strict=True):   # loop over quadrature nodes, not frequencies
-        if belt_wavenumber_per_m is None:
-            s = sidewall_stiffness_matrices(sw, f, length_m=length)
-        else:
-            s = belt_wavenumber_modified_stiffness(sw, f, belt_wavenumber_per_m, length_m=length)
-        k_in += weight * s.input_n_per_m2
-        k_tr += weight * s.transfer_n_per_m2
-    return SidewallStiffness(f, k_in, k_tr)
+    if belt_wavenumber_per_m is None:
+        k_in, k_tr = sidewall_stiffness_lengths(sw, f, lengths, free_wavenumbers=free_wavenumbers)
+    else:
+        k_in, k_tr = belt_wavenumber_modified_stiffness_lengths(sw, f, belt_wavenumber_per_m, lengths,
+                                                                free_wavenumbers)
+    w = weights[:, None, None, None]
+    return SidewallStiffness(f, np.sum(w * k_in, axis=0), np.sum(w * k_tr, axis=0))
 
 
 def sidewall_stiffness(sw: SidewallParameters, frequency_hz, model: str = 'plain',
-                       belt_wavenumber_per_m=None) -> SidewallStiffness:
+                       belt_wavenumber_per_m=None, free_wavenumbers=None) -> SidewallStiffness:
     """Return the side-wall stiffness of the chosen coupling model (schema ``coupling.*``).
 
     Parameters
@@ -75,6 +81,9 @@ def sidewall_stiffness(sw: SidewallParameters, frequency_hz, model: str = 'plain
     belt_wavenumber_per_m:
         Real belt wavenumber ``k_x``, 1/m (scalar or ``(n_freq,)``); required by the
         belt-wavenumber models, e.g. from :func:`.strip.dominant_belt_wavenumber`.
+    free_wavenumbers:
+        Optional roots of Eq. (2) of ``sw`` at ``frequency_hz``, ``(n_freq, 3)``, 1/m
+        (:func:`.sidewall.sidewall_wavenumbers`), if the caller has them: they are not recomputed.
 
     Raises
     ------
@@ -85,10 +94,11 @@ def sidewall_stiffness(sw: SidewallParameters, frequency_hz, model: str = 'plain
         raise ValueError(f'side-wall stiffness model {model!r} is not known; use one of '
                          + ', '.join(repr(m) for m in SIDEWALL_STIFFNESS_MODELS))
     if model == 'plain':
-        return sidewall_stiffness_matrices(sw, frequency_hz)
+        return sidewall_stiffness_matrices(sw, frequency_hz, free_wavenumbers=free_wavenumbers)
     if belt_wavenumber_per_m is None:
         raise ValueError(f'side-wall stiffness model {model!r} needs belt_wavenumber_per_m (1/m), e.g. '
                          'tyre_wave_ros.model.strip.dominant_belt_wavenumber(tyre.belt, tyre.pressure_pa, f)')
     if model == 'belt_wavenumber':
-        return belt_wavenumber_modified_stiffness(sw, frequency_hz, belt_wavenumber_per_m)
-    return width_averaged_stiffness(sw, frequency_hz, belt_wavenumber_per_m)
+        return belt_wavenumber_modified_stiffness(sw, frequency_hz, belt_wavenumber_per_m,
+                                                  free_wavenumbers=free_wavenumbers)
+    return width_averaged_stiffness(sw, frequency_hz, belt_wavenumber_per_m, free_wavenumbers=free_wavenumbers)

@@ -544,7 +544,7 @@ class BeltFoundation:
         return 2.0 * self.radial_input / width_m, 2.0 * self.circumferential_input / width_m
 
 
-def _sidewall_pair(sw: SidewallParameters, f: np.ndarray, model: str, k_x: np.ndarray):
+def _sidewall_pair(sw: SidewallParameters, f: np.ndarray, model: str, k_x: np.ndarray, free_wavenumbers=None):
     """Radial (vertical [0, 0]) input/hub and circumferential input/hub stiffness, N/m^2, each (n,).
 
     Hub sign: :mod:`.sidewall` returns ``F_y2``, the force on the side-wall at the
@@ -552,10 +552,12 @@ def _sidewall_pair(sw: SidewallParameters, f: np.ndarray, model: str, k_x: np.nd
     delivered *to the hub* is ``-K_T[0, 0]``.  The strip's ``K_T`` of Eq. (48b) is
     already the force delivered to the fixed edge (``S_s / l_s`` statically).
     Both hub stiffnesses are therefore positive-real in the static limit (tested).
+    ``free_wavenumbers``: the side-wall roots of Eq. (2) at ``f`` if already computed (not recomputed).
     """
     averaging, strip = _sidewall_modules()
     kx = None if model == 'plain' else k_x
-    stiff = averaging.sidewall_stiffness(sw, f, model=model, belt_wavenumber_per_m=kx)
+    stiff = averaging.sidewall_stiffness(sw, f, model=model, belt_wavenumber_per_m=kx,
+                                         free_wavenumbers=free_wavenumbers)
     k_c_in, k_c_tr = strip.sidewall_circumferential_stiffness(sw, f, belt_wavenumber_per_m=0.0 if kx is None else kx)
     return (np.asarray(stiff.input_n_per_m2)[:, 0, 0], -np.asarray(stiff.transfer_n_per_m2)[:, 0, 0],
             np.asarray(k_c_in), np.asarray(k_c_tr))
@@ -580,12 +582,13 @@ def belt_foundation(tyre: TyreParameters, frequency_hz: np.ndarray) -> BeltFound
     ring = ring_properties(tyre.belt, sw)
     b = tyre.belt.width_m
     zero = np.zeros_like(f)
-    plain = _sidewall_pair(sw, f, 'plain', zero)
+    k_free = _sidewall_modules()[1].sidewall_wavenumbers(sw, f)     # roots of Eq. (2), once for every model
+    plain = _sidewall_pair(sw, f, 'plain', zero, k_free)
     k_x = dominant_belt_wavenumber(ring, f, 2 * plain[0] / b, 2 * plain[2] / b)
     results = {'plain': plain}
     for model in (tyre.coupling.belt_sidewall_stiffness, tyre.coupling.hub_sidewall_stiffness):
         if model not in results:
-            results[model] = _sidewall_pair(sw, f, model, k_x)
+            results[model] = _sidewall_pair(sw, f, model, k_x, k_free)
     on_belt = results[tyre.coupling.belt_sidewall_stiffness]
     on_hub = results[tyre.coupling.hub_sidewall_stiffness]
     return BeltFoundation(on_belt[0], on_belt[2], on_hub[1], on_hub[3], k_x)

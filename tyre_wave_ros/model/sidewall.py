@@ -59,6 +59,7 @@ __all__ = [
     'SidewallSingularError',
     'SidewallStiffness',
     'sidewall_moduli',
+    'sidewall_stiffness_lengths',
     'sidewall_stiffness_matrices',
     'sidewall_wavenumbers',
     'state_space_matrix',
@@ -360,6 +361,176 @@ def _wave_stiffness(m: SidewallModuli, f: np.ndarray, omega: np.ndarray, k: np.n
 
 
 # ---------------------------------------------------------------------------
+# Fast path: 3x3 block (Schur complement) solves, shared by several arc lengths
+# ---------------------------------------------------------------------------
+#
+# With the unknowns ordered (1a, 2a, 3a | 1b, 2b, 3b) and D = diag(alpha_p), the boundary matrix of
+# Eq. (23) is  [[P, Q D], [R D, S]]: the rows at s = 0 (w, u, rotation) see the a waves with
+# weight 1 and the b waves with alpha; the rows at s = l_s (rotation, w, u) the reverse.  P, Q, R, S
+# depend on the roots and the moduli only, not on the arc length, so the width-fluctuation average
+# (Section 3.3) shares them across its nine lengths; only D changes.  Block elimination with the
+# closed-form 3x3 inverse of P gives the Schur complement T = S - R D P^-1 Q D, solved by its
+# closed-form inverse.  Arrays are laid out (row, column, ..., n_freq), so each entry is one
+# contiguous vector and every operation is a plain vectorised product.
+
+#: 1-norm condition number of the belt-end block P (Eq. 23, rows 16-18) above which block elimination
+#: is not trusted and the frequency goes through the guarded LAPACK solve (:func:`_solve_guarded`).
+BLOCK_COND_LIMIT = 1e4
+#: Estimated reciprocal condition number of the whole 6x6 problem (the estimate of
+#: :func:`_solve_guarded`, to a factor sqrt(2)) below which the guarded LAPACK solve is used instead,
+#: so that every warning, error and state-space fallback is decided by the same code as before.
+BLOCK_RCOND_LIMIT = 1e-6
+#: Largest number of frequencies evaluated in one vectorised pass of the block solver.
+BLOCK_CHUNK_FREQUENCIES = 512
+
+
+def _mul3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Product of 3x3 blocks ``a`` (3, 3, ...) and ``b`` (3, m, ...) laid out entry-first."""
+    return a[:, 0, None] * b[0] + a[:, 1, None] * b[1] + a[:, 2, None] * b[2]
+
+
+def _cofactors(mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cofactor matrix ``C`` (3, 3, ...) and determinant of 3x3 blocks ``mat`` (3, 3, ...); ``mat^-1 = C^T / det``."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = mat
+    cof = np.empty_like(mat)
+    np.subtract(m11 * m22, m12 * m21, out=cof[0, 0])
+    np.subtract(m12 * m20, m10 * m22, out=cof[0, 1])
+    np.subtract(m10 * m21, m11 * m20, out=cof[0, 2])
+    np.subtract(m02 * m21, m01 * m22, out=cof[1, 0])
+    np.subtract(m00 * m22, m02 * m20, out=cof[1, 1])
+    np.subtract(m01 * m20, m00 * m21, out=cof[1, 2])
+    np.subtract(m01 * m12, m02 * m11, out=cof[2, 0])
+    np.subtract(m02 * m10, m00 * m12, out=cof[2, 1])
+    np.subtract(m00 * m11, m01 * m10, out=cof[2, 2])
+    det = m00 * cof[0, 0] + m01 * cof[0, 1] + m02 * cof[0, 2]
+    return cof, det
+
+
+def _cof_solve(cof: np.ndarray, det: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Return ``mat^-1 rhs`` = ``C^T rhs / det`` for ``rhs`` (3, m, ...)."""
+    return (cof[0][:, None] * rhs[0] + cof[1][:, None] * rhs[1] + cof[2][:, None] * rhs[2]) / det
+
+
+def _mag(x: np.ndarray) -> np.ndarray:
+    return np.abs(x.real) + np.abs(x.imag)
+
+
+@dataclass(frozen=True)
+class _WaveBlocks:
+    """Length-independent parts of the wave solution at ``n`` frequencies (see the section comment).
+
+    ``mik`` (3, n) ``-i k_p``; ``p, q, r, s`` (3, 3, n) blocks of Eq. (23); ``w = P^-1 Q`` and ``y0 = P^-1 b``
+    for the two right-hand sides of Eq. (13); the end-force rows (2, 3, n) of Eqs. (33)-(34) for the a
+    and b waves at the belt (``g_in_*``) and the hub (``g_tr_*``); ``p_rowmax``, ``s_rowmax`` (3, n)
+    the largest ``|Re| + |Im|`` per row of P and S; ``cond_p`` (n,) the 1-norm condition number of P.
+    """
+
+    mik: np.ndarray
+    r: np.ndarray
+    s: np.ndarray
+    q: np.ndarray
+    p_cof: np.ndarray
+    p_det: np.ndarray
+    w: np.ndarray
+    y0: np.ndarray
+    g_in_a: np.ndarray
+    g_in_b: np.ndarray
+    g_tr_a: np.ndarray
+    g_tr_b: np.ndarray
+    p_rowmax: np.ndarray
+    s_rowmax: np.ndarray
+    cond_p: np.ndarray
+
+
+def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
+                 k_ratio: np.ndarray | None = None) -> _WaveBlocks:
+    """Build the blocks of Eq. (23) and the end-force rows once per frequency (entries as :func:`_wave_matrices`)."""
+    a = m.radius_m
+    const = _constants(m, omega)
+    kr = k if k_ratio is None else k_ratio
+    amp = amplitude_ratio_u_w(kr, a, const.zl2).T                              # Eq. (9), (3, n)
+    e = bending_slope_ratio(kr, a, const.r_bar, const.zs2).T                   # Eq. (11)
+    kt = np.ascontiguousarray(k.T)
+    d_a = -1j * kt
+    beta_a = e * d_a                                                           # beta = E dw/ds, Eq. (11)
+    dbeta = beta_a * d_a
+    one = np.ones_like(amp)
+    rb_a = _rotation_row(m.belt_end_condition, m.belt_end_rotational_stiffness, m.bending, beta_a, dbeta, 'belt')
+    rb_b = _rotation_row(m.belt_end_condition, m.belt_end_rotational_stiffness, m.bending, -beta_a, dbeta, 'belt')
+    rh_a = _rotation_row(m.hub_end_condition, m.hub_end_rotational_stiffness, m.bending, beta_a, dbeta, 'hub')
+    rh_b = _rotation_row(m.hub_end_condition, m.hub_end_rotational_stiffness, m.bending, -beta_a, dbeta, 'hub')
+    p = np.stack([one, amp, np.broadcast_to(rb_a, amp.shape)])                 # Eqs. (16)-(18), a waves at s = 0
+    q = np.stack([one, -amp, np.broadcast_to(rb_b, amp.shape)])                # b waves at s = 0 (times alpha)
+    r = np.stack([np.broadcast_to(rh_a, amp.shape), one, amp])                 # Eqs. (19)-(22), a waves at l_s
+    s = np.stack([np.broadcast_to(rh_b, amp.shape), one, -amp])                # b waves at l_s
+    f_a = (m.shear * (1.0 - e) + m.tension) * d_a - (m.tension / a) * amp     # Eq. (28), K_pa row 1 (Eq. 32)
+    n_a = m.axial * (d_a * amp + 1.0 / a)                                      # Eq. (29), K_pa row 2 (Eq. 32)
+    phi1, phi2 = _transforms(m)
+    c1 = phi1[:, :, None, None]
+    c2 = phi2[:, :, None, None]
+    g_in_a = -(c1[:, 0] * f_a + c1[:, 1] * n_a)                                # Eqs. (14), (33)
+    g_in_b = -(c1[:, 0] * -f_a + c1[:, 1] * n_a)                               # K_pb: D and A_p change sign
+    g_tr_a = c2[:, 0] * f_a + c2[:, 1] * n_a                                   # Eqs. (15), (34)
+    g_tr_b = c2[:, 0] * -f_a + c2[:, 1] * n_a
+    rhs = np.zeros((3, 2, kt.shape[1]), dtype=complex)
+    rhs[0:2] = phi1[:, :, None]                                                # Eq. (13), columns y, z
+    p_rowmax = np.max(_mag(p), axis=1)
+    with np.errstate(all='ignore'):        # a singular P is not certified (cond_p = inf) and solved as before
+        p_cof, p_det = _cofactors(p)
+        w = _cof_solve(p_cof, p_det, q)
+        y0 = _cof_solve(p_cof, p_det, rhs)
+        # Condition of the row-equilibrated block diag(1/p_rowmax) P (rows scaled as in _solve_guarded):
+        # column i of its inverse is p_rowmax_i C[i, :] / det.
+        norm_p = np.max(np.sum(_mag(p) / p_rowmax[:, None], axis=0), axis=0)
+        norm_p_inv = np.max(p_rowmax * np.sum(_mag(p_cof), axis=1), axis=0) / _mag(p_det)
+        cond_p = norm_p * norm_p_inv
+    return _WaveBlocks(d_a, r, s, q, p_cof, p_det, w, y0, g_in_a, g_in_b, g_tr_a, g_tr_b,
+                       p_rowmax, np.max(_mag(s), axis=1), np.where(np.isfinite(cond_p), cond_p, np.inf))
+
+
+#: The +-1 probe of :func:`_solve_guarded` in the block order: rows (w, u, rotation) at s = 0, then at l_s.
+_PROBE_TOP = np.array([1.0, -1.0, 1.0])[:, None]
+_PROBE_BOTTOM = np.array([-1.0, -1.0, 1.0])[:, None]
+
+
+def _block_stiffness(blocks: _WaveBlocks, length_m: float):
+    """Solve Eq. (23) by blocks for the arc length ``length_m`` (m) at the ``n`` frequencies of ``blocks``.
+
+    Returns ``k_in``, ``k_tr`` of shape (2, 2, n) (force row, input column, frequency), the
+    reciprocal condition estimate (n,) of :func:`_solve_guarded` (same row scaling, same probe) and a
+    mask (n,) of the results certified accurate: finite, ``cond_p <= BLOCK_COND_LIMIT`` and estimate
+    ``>= BLOCK_RCOND_LIMIT``.  Uncertified entries must be recomputed by the guarded solve.
+    """
+    b = blocks
+    with np.errstate(all='ignore'):
+        alpha = np.exp(b.mik * length_m)                                       # Eq. (4), (3, n)
+        rd = b.r * alpha                                                       # R D, (3, 3, n)
+        wd = b.w * alpha                                                       # P^-1 Q D
+        t = b.s - _mul3(rd, wd)                                                # Schur complement
+        # Row scales of _solve_guarded (largest |Re| + |Im| per row of the 6x6 matrix), for the probe.
+        scale_top = np.maximum(b.p_rowmax, np.max(_mag(b.q * alpha), axis=1))
+        scale_bot = np.maximum(b.s_rowmax, np.max(_mag(rd), axis=1))
+        n = alpha.shape[1]
+        y = np.empty((3, 3, n), dtype=complex)                                 # P^-1 (top right-hand sides)
+        y[:, 0:2] = b.y0
+        y[:, 2] = _cof_solve(b.p_cof, b.p_det, (scale_top * _PROBE_TOP)[:, None])[:, 0]
+        c = _mul3(rd, y)
+        np.negative(c, out=c)
+        c[:, 2] += scale_bot * _PROBE_BOTTOM
+        t_cof, t_det = _cofactors(t)
+        x_b = _cof_solve(t_cof, t_det, c)                                      # b-wave amplitudes
+        x_a = y - _mul3(wd, x_b)                                               # a-wave amplitudes
+        rcond = 1.0 / (np.sum(_mag(x_a[:, 2]), axis=0) + np.sum(_mag(x_b[:, 2]), axis=0))
+        x_a2, x_b2 = x_a[:, 0:2], x_b[:, 0:2]
+        k_in = _mul3(b.g_in_a, x_a2) + _mul3(b.g_in_b * alpha, x_b2)           # Eqs. (33)-(34)
+        k_tr = _mul3(b.g_tr_a * alpha, x_a2) + _mul3(b.g_tr_b, x_b2)
+        rcond = np.where(np.isfinite(rcond), rcond, 0.0)
+        ok = ((rcond >= BLOCK_RCOND_LIMIT) & (b.cond_p <= BLOCK_COND_LIMIT)
+              & np.isfinite(k_in).all(axis=(0, 1)) & np.isfinite(k_tr).all(axis=(0, 1)))
+    return k_in, k_tr, rcond, ok
+
+
+# ---------------------------------------------------------------------------
 # State-space form of the same ODEs (exact static limit and an independent check)
 # ---------------------------------------------------------------------------
 
@@ -459,7 +630,8 @@ def _state_space(m: SidewallModuli, f, omega, n_sub=None) -> SidewallStiffness:
 
 
 def sidewall_stiffness_matrices(sw: SidewallParameters, frequency_hz, wavenumbers=None,
-                                length_m: float | None = None, ratio_wavenumbers=None) -> SidewallStiffness:
+                                length_m: float | None = None, ratio_wavenumbers=None,
+                                free_wavenumbers=None) -> SidewallStiffness:
     """Return the side-wall input and transfer dynamic stiffness matrices (Section 2.5).
 
     Parameters
@@ -478,6 +650,10 @@ def sidewall_stiffness_matrices(sw: SidewallParameters, frequency_hz, wavenumber
     ratio_wavenumbers:
         Optional ``(n_freq, 3)`` roots at which the displacement ratios ``A_p`` (Eq. 9) and
         ``E_p`` (Eq. 11) are evaluated (only with ``wavenumbers``), e.g. the free roots.
+    free_wavenumbers:
+        Optional ``(n_freq, 3)`` roots of Eq. (2) of ``sw`` at ``frequency_hz``, as returned by
+        :func:`sidewall_wavenumbers`, when the caller has them already (they are not recomputed);
+        ignored with ``wavenumbers``.
 
     Returns
     -------
@@ -495,61 +671,124 @@ def sidewall_stiffness_matrices(sw: SidewallParameters, frequency_hz, wavenumber
     and any frequency whose boundary matrix has a reciprocal condition number
     below :data:`WARN_RCOND` (in practice only far below 0.1 Hz) are taken
     from :func:`state_space_stiffness_matrices`, exact there.  With substituted
-    wavenumbers the guard warns or raises instead.
+    wavenumbers the guard warns or raises instead.  The solution method is that
+    of :func:`sidewall_stiffness_lengths`.
     """
+    lengths = np.array([sw.length_m if length_m is None else float(length_m)])
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1)
-    if f.size <= CHUNK_FREQUENCIES:
-        return _stiffness_matrices(sw, f, wavenumbers, length_m, ratio_wavenumbers)
-    # Long grids in chunks: every (n, 6, 6) temporary then stays in the CPU cache (measured 2.8 against
-    # 3.4 us per frequency on 4096 frequencies). Roots are labelled per frequency, so chunks are independent.
-    parts = []
-    for start in range(0, f.size, CHUNK_FREQUENCIES):
-        sl = slice(start, start + CHUNK_FREQUENCIES)
-        parts.append(_stiffness_matrices(
-            sw, f[sl], None if wavenumbers is None else np.asarray(wavenumbers)[sl], length_m,
-            None if ratio_wavenumbers is None else np.asarray(ratio_wavenumbers)[sl]))
-    return SidewallStiffness(f, np.concatenate([p.input_n_per_m2 for p in parts]),
-                             np.concatenate([p.transfer_n_per_m2 for p in parts]))
+    k_in, k_tr = sidewall_stiffness_lengths(sw, f, lengths, wavenumbers, ratio_wavenumbers, free_wavenumbers)
+    return SidewallStiffness(f, k_in[0], k_tr[0])
 
 
-#: Largest number of frequencies evaluated in one vectorised pass (see sidewall_stiffness_matrices).
+#: Largest number of frequencies evaluated in one vectorised pass of the guarded LAPACK solve.
 CHUNK_FREQUENCIES = 1024
 
 
+def sidewall_stiffness_lengths(sw: SidewallParameters, frequency_hz, lengths_m, wavenumbers=None,
+                               ratio_wavenumbers=None, free_wavenumbers=None) -> tuple[np.ndarray, np.ndarray]:
+    """Return the side-wall stiffness matrices for several arc lengths at once, each ``(n_len, n_freq, 2, 2)``.
+
+    The same boundary problem as :func:`sidewall_stiffness_matrices` (which calls this with one
+    length) for each arc length in ``lengths_m`` (m, shape ``(n_len,)``), with radius, moduli and
+    roots those of ``sw``: the roots of Eq. (2) do not depend on the arc length of the boundary
+    problem (only the phases ``alpha_p = exp(-i k_p l)`` of Eq. 4 do), so they are computed once
+    (or taken from ``free_wavenumbers`` / ``wavenumbers``), and so are the length-independent
+    blocks of Eq. (23).
+
+    Method: block elimination of Eq. (23) with closed-form 3x3 inverses (see the fast-path
+    section of this module).  A result is used where it is certified: the belt-end block is
+    well conditioned (1-norm condition <= :data:`BLOCK_COND_LIMIT`), the estimated reciprocal
+    condition number of the 6x6 problem is >= :data:`BLOCK_RCOND_LIMIT` and everything is finite.
+    Every other frequency is solved by the guarded, row-equilibrated LAPACK solve, which then
+    decides warnings, errors and (plain roots only) the state-space fallback exactly as before.
+
+    Returns
+    -------
+    (input_n_per_m2, transfer_n_per_m2):
+        Complex arrays ``(n_len, n_freq, 2, 2)``, N/m^2, layout as :class:`SidewallStiffness`.
+    """
+    return _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbers, free_wavenumbers,
+                              BLOCK_CHUNK_FREQUENCIES, CHUNK_FREQUENCIES)
+
+
 def _stiffness_matrices(sw: SidewallParameters, frequency_hz, wavenumbers, length_m, ratio_wavenumbers):
-    """Evaluate :func:`sidewall_stiffness_matrices` on one chunk of frequencies."""
-    f, omega = _omega(frequency_hz)
-    m = sidewall_moduli(sw, length_m)
-    k_in = np.empty((f.size, 2, 2), dtype=complex)
-    k_tr = np.empty((f.size, 2, 2), dtype=complex)
+    """Evaluate :func:`sidewall_stiffness_matrices` in one vectorised pass (no chunks; for tests)."""
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1)
+    lengths = np.array([sw.length_m if length_m is None else float(length_m)])
+    chunk = max(1, f.size)
+    k_in, k_tr = _stiffness_lengths(sw, f, lengths, wavenumbers, ratio_wavenumbers, None, chunk, chunk)
+    return SidewallStiffness(f, k_in[0], k_tr[0])
+
+
+def _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbers, free_wavenumbers,
+                       block_chunk: int, lapack_chunk: int):
+    f, omega = _omega(np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1))
+    lengths = np.atleast_1d(np.asarray(lengths_m, dtype=float)).reshape(-1)
+    if lengths.size == 0 or not np.all(np.isfinite(lengths) & (lengths > 0)):
+        raise ValueError(f'lengths_m must be finite arc lengths > 0 m, got {lengths!r}')
+    m = sidewall_moduli(sw)
+    n = f.size
+    kr = None
     if wavenumbers is None:
         dyn = f > 0.0
-        poor = np.zeros(f.size, dtype=bool)
-        if dyn.all():
-            k = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
-                                  m.mass_per_area, m.rotational_inertia, omega)
-            k_in, k_tr, rcond = _wave_stiffness(m, f, omega, k, warn=False, fallback=True)
-            poor = rcond < WARN_RCOND
-        elif dyn.any():
+        if free_wavenumbers is None:
             k = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
                                   m.mass_per_area, m.rotational_inertia, omega[dyn])
-            k_in[dyn], k_tr[dyn], rcond = _wave_stiffness(m, f[dyn], omega[dyn], k, warn=False, fallback=True)
-            poor[np.flatnonzero(dyn)[rcond < WARN_RCOND]] = True
-        # 0 Hz (degenerate wave basis) and ill-conditioned or numerically singular frequencies (far
-        # below 0.1 Hz, where k_2 l_s -> 0; the reciprocal condition number falls as f): the
-        # state-space solution of the same ODEs, exact and well conditioned.
-        fallback = ~dyn | poor
-        if fallback.any():
-            k_in, k_tr = k_in.copy(), k_tr.copy()
-            st = _state_space(m, f[fallback], omega[fallback])
-            k_in[fallback] = st.input_n_per_m2
-            k_tr[fallback] = st.transfer_n_per_m2
+        else:
+            k = np.asarray(free_wavenumbers, dtype=complex)
+            if k.shape != (n, 3):
+                raise ValueError(f'free_wavenumbers must have shape (n_freq, 3) = ({n}, 3), got {k.shape}')
+            k = k[dyn]
     else:
+        dyn = np.ones(n, dtype=bool)
         k = np.asarray(wavenumbers, dtype=complex)
-        if k.shape != (f.size, 3):
-            raise ValueError(f'wavenumbers must have shape (n_freq, 3) = ({f.size}, 3), got {k.shape}')
-        kr = None if ratio_wavenumbers is None else np.asarray(ratio_wavenumbers, dtype=complex)
-        if kr is not None and kr.shape != k.shape:
-            raise ValueError(f'ratio_wavenumbers must have shape {k.shape}, got {kr.shape}')
-        k_in, k_tr, _ = _wave_stiffness(m, f, omega, k, k_ratio=kr)
-    return SidewallStiffness(f, k_in, k_tr)
+        if k.shape != (n, 3):
+            raise ValueError(f'wavenumbers must have shape (n_freq, 3) = ({n}, 3), got {k.shape}')
+        if ratio_wavenumbers is not None:
+            kr = np.asarray(ratio_wavenumbers, dtype=complex)
+            if kr.shape != k.shape:
+                raise ValueError(f'ratio_wavenumbers must have shape {k.shape}, got {kr.shape}')
+    idx = np.flatnonzero(dyn)
+    n_len, nd = lengths.size, idx.size
+    # Block solves on the dynamic frequencies (compact arrays), then scattered into the full grid.
+    kd_in = np.empty((n_len, nd, 2, 2), dtype=complex)
+    kd_tr = np.empty((n_len, nd, 2, 2), dtype=complex)
+    ok = np.zeros((n_len, nd), dtype=bool)
+    for start in range(0, nd, block_chunk):                       # chunks: the temporaries stay in cache
+        sl = slice(start, start + block_chunk)
+        blocks = _wave_blocks(m, omega[idx[sl]], k[sl], None if kr is None else kr[sl])
+        for li, length in enumerate(lengths):
+            ki, kt, _, ok[li, sl] = _block_stiffness(blocks, float(length))
+            kd_in[li, sl] = ki.transpose(2, 0, 1)
+            kd_tr[li, sl] = kt.transpose(2, 0, 1)
+    if nd == n:
+        k_in, k_tr = kd_in, kd_tr
+    else:
+        k_in = np.empty((n_len, n, 2, 2), dtype=complex)
+        k_tr = np.empty((n_len, n, 2, 2), dtype=complex)
+        k_in[:, idx], k_tr[:, idx] = kd_in, kd_tr
+    if nd == n and ok.all():
+        return k_in, k_tr
+    for li, length in enumerate(lengths):
+        redo = np.flatnonzero(~ok[li])                  # positions in idx (and in k) not certified
+        fallback = ~dyn
+        if redo.size == 0 and not fallback.any():
+            continue
+        m_l = sidewall_moduli(sw, length)
+        for start in range(0, redo.size, lapack_chunk):
+            part = redo[start:start + lapack_chunk]
+            c = idx[part]
+            if wavenumbers is None:
+                k_in[li, c], k_tr[li, c], rcond = _wave_stiffness(m_l, f[c], omega[c], k[part], warn=False)
+                fallback = fallback.copy()
+                fallback[c[rcond < WARN_RCOND]] = True
+            else:
+                k_in[li, c], k_tr[li, c], _ = _wave_stiffness(
+                    m_l, f[c], omega[c], k[part], k_ratio=None if kr is None else kr[part])
+        # 0 Hz (degenerate wave basis) and ill-conditioned frequencies (far below 0.1 Hz, where
+        # k_2 l_s -> 0): the state-space solution of the same ODEs, exact and well conditioned.
+        if fallback.any():
+            st = _state_space(m_l, f[fallback], omega[fallback])
+            k_in[li, fallback] = st.input_n_per_m2
+            k_tr[li, fallback] = st.transfer_n_per_m2
+    return k_in, k_tr

@@ -26,11 +26,12 @@ from __future__ import annotations
 import numpy as np
 
 from .parameters import BeltParameters, SidewallParameters
-from .sidewall import SidewallStiffness, sidewall_stiffness_matrices, sidewall_wavenumbers
+from .sidewall import SidewallStiffness, sidewall_stiffness_lengths, sidewall_wavenumbers
 from .wave_equation import select_positive_going, solve_wavenumbers
 
 __all__ = [
     'belt_wavenumber_modified_stiffness',
+    'belt_wavenumber_modified_stiffness_lengths',
     'dominant_belt_wavenumber',
     'free_shear_wavenumber',
     'modified_wavenumber',
@@ -136,7 +137,7 @@ def sidewall_circumferential_stiffness(sw: SidewallParameters, frequency_hz,
 
 
 def belt_wavenumber_modified_stiffness(sw: SidewallParameters, frequency_hz, belt_wavenumber_per_m,
-                                       length_m: float | None = None) -> SidewallStiffness:
+                                       length_m: float | None = None, free_wavenumbers=None) -> SidewallStiffness:
     """Return the side-wall stiffness with all three roots modified by the belt wavenumber (Section 3.3).
 
     Each root ``k_p`` of Eq. (2) is replaced by ``sqrt(k_p^2 - k_x^2)`` (Eq. 38a) and the
@@ -150,23 +151,40 @@ def belt_wavenumber_modified_stiffness(sw: SidewallParameters, frequency_hz, bel
         :func:`dominant_belt_wavenumber`.
     length_m:
         Optional arc length override (width-fluctuation average).
+    free_wavenumbers:
+        Optional roots of Eq. (2), ``(n_freq, 3)``, 1/m (:func:`.sidewall.sidewall_wavenumbers`),
+        if the caller has them already.
+    """
+    lengths = np.array([sw.length_m if length_m is None else float(length_m)])
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    k_in, k_tr = belt_wavenumber_modified_stiffness_lengths(sw, f, belt_wavenumber_per_m, lengths, free_wavenumbers)
+    return SidewallStiffness(f, k_in[0], k_tr[0])
+
+
+def belt_wavenumber_modified_stiffness_lengths(sw: SidewallParameters, frequency_hz, belt_wavenumber_per_m,
+                                               lengths_m, free_wavenumbers=None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`belt_wavenumber_modified_stiffness` for several arc lengths at once, each ``(n_len, n_freq, 2, 2)``.
+
+    The roots of Eq. (2) and their modification by ``k_x`` (Eq. 38a) do not depend on the arc
+    length, so they are computed once for all ``lengths_m`` (m, ``(n_len,)``); the boundary
+    problems are solved by :func:`.sidewall.sidewall_stiffness_lengths`.  Frequencies with
+    ``k_x = 0`` use the unmodified roots through the plain path (which also handles 0 Hz exactly).
     """
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
-    k = sidewall_wavenumbers(sw, f)
+    k = sidewall_wavenumbers(sw, f) if free_wavenumbers is None else np.asarray(free_wavenumbers, dtype=complex)
     kx = np.broadcast_to(np.asarray(belt_wavenumber_per_m, dtype=float), f.shape)
-    k_mod = modified_wavenumber(k, kx[:, None])                              # Eq. (38a), three roots
     plain = kx == 0.0            # unmodified roots: the plain path also handles 0 Hz exactly
     if plain.all():
-        return sidewall_stiffness_matrices(sw, f, length_m=length_m)
-    out = sidewall_stiffness_matrices(sw, f[~plain], wavenumbers=k_mod[~plain], length_m=length_m)
+        return sidewall_stiffness_lengths(sw, f, lengths_m, free_wavenumbers=k)
+    k_mod = modified_wavenumber(k[~plain], kx[~plain, None])                  # Eq. (38a), three roots
+    out = sidewall_stiffness_lengths(sw, f[~plain], lengths_m, wavenumbers=k_mod)
     if not plain.any():
         return out
-    k_in = np.empty((f.size, 2, 2), dtype=complex)
-    k_tr = np.empty((f.size, 2, 2), dtype=complex)
-    k_in[~plain], k_tr[~plain] = out.input_n_per_m2, out.transfer_n_per_m2
-    ref = sidewall_stiffness_matrices(sw, f[plain], length_m=length_m)
-    k_in[plain], k_tr[plain] = ref.input_n_per_m2, ref.transfer_n_per_m2
-    return SidewallStiffness(f, k_in, k_tr)
+    k_in = np.empty(out[0].shape[:1] + (f.size, 2, 2), dtype=complex)
+    k_tr = np.empty_like(k_in)
+    k_in[:, ~plain], k_tr[:, ~plain] = out
+    k_in[:, plain], k_tr[:, plain] = sidewall_stiffness_lengths(sw, f[plain], lengths_m, free_wavenumbers=k[plain])
+    return k_in, k_tr
 
 
 def dominant_belt_wavenumber(belt: BeltParameters, pressure_pa: float, frequency_hz) -> np.ndarray:
