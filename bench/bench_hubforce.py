@@ -1,11 +1,18 @@
-"""Benchmark (not a test): hub-force transfer, all components, 2048 frequencies, cold and warm cache.
+"""Benchmark (not a test): hub-force transfer, all components, cold and warm cache; new vs landed side-wall.
 
-Targets (brief): cold <= 100 ms, warm <= 1 ms.  Run:
-``python bench/bench_hubforce.py [--config config/default_tyre.yaml] [--repeat 7]``.
+Targets: cold <= 100 ms at 2048 frequencies and warm <= 1 ms (issue 4); cold exact transfer at
+1024 frequencies (0-3 kHz) <= 25 ms on a quiet machine (issue 11, point 5; 52 ms with the landed
+side-wall).  Run:
+``python bench/bench_hubforce.py [--config config/default_tyre.yaml] [--repeat 7] [--rounds 15]``.
 Cold = a fresh :class:`HubForceCache` per call (the full model: side-wall
 stiffness for the belt and the hub, belt wavenumbers, free-belt waves,
 acoustics); warm = a repeated ``get`` on the same tyre and grid, plus the
 component-wise multiplication by a displacement spectrum.
+
+A/B: the same cold call with the landed side-wall path (:mod:`tyre_wave_ros.model._sidewall_reference`
+substituted for ``belt._sidewall_pair``), alternating with the new one round by round, so that the
+load of a shared machine hits both; the ratio is the median of the per-round ratios, and the
+largest relative difference of every component is printed.
 """
 
 from __future__ import annotations
@@ -13,13 +20,14 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
-from tyre_wave_ros.model import load_tyre_yaml
+from tyre_wave_ros.model import _sidewall_reference, belt, load_tyre_yaml
 from tyre_wave_ros.model.belt import belt_foundation
-from tyre_wave_ros.model.hubforce import HubForceCache, hub_force_spectrum
+from tyre_wave_ros.model.hubforce import HubForceCache, HubForceTransfer, hub_force_spectrum, hub_force_transfer
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -33,13 +41,52 @@ def _time(fn, repeat: int) -> list[float]:
     return out
 
 
+def _landed_transfer(tyre, f) -> HubForceTransfer:
+    """Return the hub-force transfer with the landed side-wall path (roots per call, LAPACK per length)."""
+    new = belt._sidewall_pair
+    belt._sidewall_pair = _sidewall_reference.sidewall_pair_reference
+    try:
+        return hub_force_transfer(tyre, f)
+    finally:
+        belt._sidewall_pair = new
+
+
+def ab_exact(tyre, n: int, rounds: int) -> None:
+    """Print the cold exact transfer at ``n`` frequencies in 0-3 kHz, new and landed side-wall alternating."""
+    f = np.linspace(0.0, 3000.0, n)
+    new, old = hub_force_transfer(tyre, f), _landed_transfer(tyre, f)
+    t_new, t_old, ratio = [], [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        hub_force_transfer(tyre, f)
+        t1 = time.perf_counter()
+        _landed_transfer(tyre, f)
+        t2 = time.perf_counter()
+        t_new.append(t1 - t0)
+        t_old.append(t2 - t1)
+        ratio.append((t2 - t1) / (t1 - t0))
+    diff = max(float(np.max(np.abs(getattr(new, fl.name) - getattr(old, fl.name))
+                            / np.maximum(np.abs(getattr(old, fl.name)), 1e-300)))
+               for fl in fields(HubForceTransfer) if fl.name != 'frequency_hz')
+    med_new, med_old = statistics.median(t_new), statistics.median(t_old)
+    print(f'cold exact transfer, {n} frequencies 0-3 kHz, {rounds} rounds alternating new / landed side-wall:')
+    print(f'  new    median {med_new * 1e3:8.2f} ms  min {min(t_new) * 1e3:8.2f} ms  = {med_new / n * 1e6:.2f} us per '
+          f'frequency (target <= 25 ms on a quiet machine: {"ok" if med_new <= 0.025 else "MISSED"})')
+    print(f'  landed median {med_old * 1e3:8.2f} ms  min {min(t_old) * 1e3:8.2f} ms  = {med_old / n * 1e6:.2f} us per '
+          'frequency')
+    print(f'  speed-up (median of per-round ratios) {statistics.median(ratio):.2f} x (target >= 2); '
+          f'largest relative difference of any component {diff:.1e}')
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--config', default=str(REPO / 'config' / 'default_tyre.yaml'))
     parser.add_argument('--repeat', type=int, default=7)
     parser.add_argument('--n', type=int, default=2048)
+    parser.add_argument('--rounds', type=int, default=15)
     args = parser.parse_args()
     tyre = load_tyre_yaml(args.config)
+    ab_exact(tyre, 1024, args.rounds)
     f = np.linspace(0.0, 2000.0, args.n)
     x = np.full(args.n, 1e-4 + 0j)
     HubForceCache().get(tyre, f)                       # import and first-call overheads out of the way

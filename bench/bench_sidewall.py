@@ -1,14 +1,22 @@
-"""Benchmark: the four side-wall stiffnesses on 4096 frequencies, vectorised vs a per-frequency loop.
+"""Benchmark: the four side-wall stiffnesses on 4096 frequencies: fast path vs landed path vs a per-frequency loop.
 
 Run from the repository root::
 
     python bench/bench_sidewall.py [config.yaml]
 
-The baseline is the straightforward implementation: for each frequency,
-``np.roots`` on Eq. (2), root selection, the 6x6 boundary matrix of Eq. (23)
-built entry by entry and ``np.linalg.solve``.  Both paths run in the same
-process; the script checks that they agree and prints microseconds per
-frequency and the speed-up.  Not a test: no assertion on timing.
+Three implementations of the same numbers run in one process:
+
+* ``new``: :func:`~tyre_wave_ros.model.sidewall.sidewall_stiffness_matrices` (roots once, closed-form
+  3x3 block (Schur) solves, guarded LAPACK only where the block guard cannot certify);
+* ``landed``: :mod:`tyre_wave_ros.model._sidewall_reference` (the implementation before issue 11
+  point 5: one guarded LAPACK 6x6 solve per frequency);
+* ``loop``: for each frequency, ``np.roots`` on Eq. (2), root selection, the 6x6 boundary matrix of
+  Eq. (23) built entry by entry and ``np.linalg.solve``.
+
+``new`` and ``landed`` are timed alternately (so load changes on a shared machine hit both), the
+ratio is the median of the per-round ratios.  The same is done for the width-fluctuation average
+(nine arc lengths, Section 3.3) with a belt wavenumber, which is what the full tyre evaluates.
+Not a test: no assertion on timing.  Target (issue 11): <= 2 us per frequency, quiet machine.
 """
 
 from __future__ import annotations
@@ -21,7 +29,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from tyre_wave_ros.model import _sidewall_reference as landed  # noqa: E402
 from tyre_wave_ros.model import load_tyre_yaml  # noqa: E402
+from tyre_wave_ros.model.averaging import width_averaged_stiffness  # noqa: E402
 from tyre_wave_ros.model.sidewall import sidewall_moduli, sidewall_stiffness_matrices  # noqa: E402
 
 
@@ -81,6 +91,27 @@ def vectorised(sw, frequency_hz):
     return np.stack([k.vertical_input, k.vertical_transfer, k.horizontal_input, k.horizontal_transfer], axis=1)
 
 
+def landed_path(sw, frequency_hz):
+    """Return (n, 4) complex from the landed vectorised path."""
+    k = landed.sidewall_stiffness_matrices_reference(sw, frequency_hz)
+    return np.stack([k.vertical_input, k.vertical_transfer, k.horizontal_input, k.horizontal_transfer], axis=1)
+
+
+def alternate(fn_new, fn_old, rounds):
+    """Time two functions alternately; return (median new, median old, median of per-round ratios old/new), s."""
+    t_new, t_old, ratio = [], [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        fn_new()
+        t1 = time.perf_counter()
+        fn_old()
+        t2 = time.perf_counter()
+        t_new.append(t1 - t0)
+        t_old.append(t2 - t1)
+        ratio.append((t2 - t1) / (t1 - t0))
+    return float(np.median(t_new)), float(np.median(t_old)), float(np.median(ratio)), min(t_new), min(t_old)
+
+
 def best_of(fn, repeat):
     best = np.inf
     for _ in range(repeat):
@@ -96,15 +127,37 @@ def main() -> None:
     sw = load_tyre_yaml(cfg).sidewall
     f = np.geomspace(0.1, 1e4, 4096)
     vectorised(sw, f[:16])                           # warm-up (imports, caches)
-    t_vec, r_vec = best_of(lambda: vectorised(sw, f), 20)
+    landed_path(sw, f[:16])
+    n = f.size
+    med_new, med_old, ratio, min_new, min_old = alternate(lambda: vectorised(sw, f), lambda: landed_path(sw, f), 21)
+    r_vec, r_landed = vectorised(sw, f), landed_path(sw, f)
     t_loop, r_loop = best_of(lambda: loop_baseline(sw, f), 3)
     err = np.max(np.abs(r_vec - r_loop) / np.abs(r_loop))
-    n = f.size
+    err_landed = np.max(np.abs(r_vec - r_landed) / np.abs(r_landed))
     print(f'config: {cfg.name}, {n} log-spaced frequencies 0.1 Hz - 10 kHz, four stiffnesses')
-    print(f'vectorised : {t_vec * 1e3:8.2f} ms  = {t_vec / n * 1e6:7.3f} us per frequency (best of 20)')
+    print(f'new        : median {med_new * 1e3:8.2f} ms = {med_new / n * 1e6:7.3f} us per frequency '
+          f'(min {min_new / n * 1e6:.3f} us; 21 rounds alternating with landed; target <= 2 us)')
+    print(f'landed     : median {med_old * 1e3:8.2f} ms = {med_old / n * 1e6:7.3f} us per frequency '
+          f'(min {min_old / n * 1e6:.3f} us)')
+    print(f'speed-up new vs landed (median of per-round ratios): {ratio:6.2f} x')
     print(f'loop       : {t_loop * 1e3:8.2f} ms  = {t_loop / n * 1e6:7.3f} us per frequency (best of 3)')
-    print(f'speed-up   : {t_loop / t_vec:8.1f} x')
-    print(f'max relative difference vectorised vs loop: {err:.2e}')
+    print(f'speed-up new vs loop: {t_loop / min_new:8.1f} x (best against best)')
+    print(f'max relative difference new vs loop: {err:.2e}; new vs landed: {err_landed:.2e}')
+    # The full tyre's side-wall: nine width-fluctuation lengths with a belt wavenumber (Section 3.3).
+    fa = np.linspace(1.0, 3000.0, 1024)
+    k_x = np.where(fa > 50.0, 10.0 + fa / 100.0, 0.0)
+    new_avg = lambda: width_averaged_stiffness(sw, fa, k_x)              # noqa: E731
+    old_avg = lambda: landed.width_averaged_stiffness_reference(sw, fa, k_x)  # noqa: E731
+    new_avg()
+    old_avg()
+    med_new, med_old, ratio, min_new, _ = alternate(new_avg, old_avg, 11)
+    a, b = new_avg(), old_avg()
+    err = max(float(np.max(np.abs(x - y) / np.abs(y).max(axis=(1, 2))[:, None, None]))
+              for x, y in ((a.input_n_per_m2, b.input_n_per_m2), (a.transfer_n_per_m2, b.transfer_n_per_m2)))
+    print('width average, 9 lengths, belt wavenumber, 1024 frequencies 1 Hz - 3 kHz:')
+    print(f'  new median {med_new * 1e3:.2f} ms ({med_new / fa.size * 1e6:.2f} us per frequency, min '
+          f'{min_new * 1e3:.2f} ms), landed {med_old * 1e3:.2f} ms, speed-up {ratio:.2f} x, '
+          f'max relative difference {err:.1e}')
 
 
 if __name__ == '__main__':

@@ -231,15 +231,17 @@ def _rotation_row(condition: str, spring: float, bending: complex, beta, dbeta, 
     raise ValueError(f'unknown {end}-end rotational condition {condition!r}')
 
 
-def _wave_matrices(m: SidewallModuli, omega: np.ndarray, k: np.ndarray, k_ratio: np.ndarray | None = None):
+def _wave_matrices(m: SidewallModuli, omega: np.ndarray, k: np.ndarray, k_ratio: np.ndarray | None = None,
+                   lengths_m: np.ndarray | None = None):
     """Build the boundary matrix (n,6,6) and the Cartesian end-force matrix (n,4,6) of the wave solution.
 
     Column order ``[1a, 1b, 2a, 2b, 3a, 3b]`` (Eq. 3); force rows ``(F_y1, F_z1, F_y2, F_z2)``.  Wave ``pa`` is
     ``exp(-i k_p s)``, wave ``pb`` is ``exp(-i k_p (l_s - s))`` (Eq. 4 with
-    ``alpha_p``), so both have modulus <= 1 on the side-wall.
+    ``alpha_p``), so both have modulus <= 1 on the side-wall.  ``lengths_m`` (n,) optionally gives
+    each row its own arc length instead of ``m.length_m``.
     """
     n = k.shape[0]
-    a, ls = m.radius_m, m.length_m
+    a, ls = m.radius_m, (m.length_m if lengths_m is None else np.asarray(lengths_m, dtype=float)[:, None])
     const = _constants(m, omega)
     kr = k if k_ratio is None else k_ratio
     amp = amplitude_ratio_u_w(kr, a, const.zl2)                              # Eq. (9), (n,3)
@@ -348,8 +350,8 @@ def _solve_guarded(bmat: np.ndarray, rhs: np.ndarray, frequency_hz: np.ndarray,
 
 
 def _wave_stiffness(m: SidewallModuli, f: np.ndarray, omega: np.ndarray, k: np.ndarray, warn: bool = True,
-                    k_ratio: np.ndarray | None = None, fallback: bool = False):
-    bmat, g = _wave_matrices(m, omega, k, k_ratio)
+                    k_ratio: np.ndarray | None = None, lengths_m: np.ndarray | None = None):
+    bmat, g = _wave_matrices(m, omega, k, k_ratio, lengths_m)
     phi1 = _transforms(m)[0]
     rhs = np.zeros((k.shape[0], 6, 2), dtype=complex)
     rhs[:, 0:2, :] = phi1                                                      # Eq. (13), columns y, z
@@ -381,7 +383,7 @@ BLOCK_COND_LIMIT = 1e4
 #: so that every warning, error and state-space fallback is decided by the same code as before.
 BLOCK_RCOND_LIMIT = 1e-6
 #: Largest number of frequencies evaluated in one vectorised pass of the block solver.
-BLOCK_CHUNK_FREQUENCIES = 512
+BLOCK_CHUNK_FREQUENCIES = 1024
 
 
 def _mul3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -389,26 +391,21 @@ def _mul3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[:, 0, None] * b[0] + a[:, 1, None] * b[1] + a[:, 2, None] * b[2]
 
 
-def _cofactors(mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cofactor matrix ``C`` (3, 3, ...) and determinant of 3x3 blocks ``mat`` (3, 3, ...); ``mat^-1 = C^T / det``."""
+def _adjugate(mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Adjugate ``adj`` (3, 3, ...) and determinant of 3x3 blocks ``mat`` (3, 3, ...): ``mat^-1 = adj / det``."""
     (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = mat
-    cof = np.empty_like(mat)
-    np.subtract(m11 * m22, m12 * m21, out=cof[0, 0])
-    np.subtract(m12 * m20, m10 * m22, out=cof[0, 1])
-    np.subtract(m10 * m21, m11 * m20, out=cof[0, 2])
-    np.subtract(m02 * m21, m01 * m22, out=cof[1, 0])
-    np.subtract(m00 * m22, m02 * m20, out=cof[1, 1])
-    np.subtract(m01 * m20, m00 * m21, out=cof[1, 2])
-    np.subtract(m01 * m12, m02 * m11, out=cof[2, 0])
-    np.subtract(m02 * m10, m00 * m12, out=cof[2, 1])
-    np.subtract(m00 * m11, m01 * m10, out=cof[2, 2])
-    det = m00 * cof[0, 0] + m01 * cof[0, 1] + m02 * cof[0, 2]
-    return cof, det
-
-
-def _cof_solve(cof: np.ndarray, det: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Return ``mat^-1 rhs`` = ``C^T rhs / det`` for ``rhs`` (3, m, ...)."""
-    return (cof[0][:, None] * rhs[0] + cof[1][:, None] * rhs[1] + cof[2][:, None] * rhs[2]) / det
+    adj = np.empty_like(mat)
+    np.subtract(m11 * m22, m12 * m21, out=adj[0, 0])                          # cofactor (i, j) goes to (j, i)
+    np.subtract(m12 * m20, m10 * m22, out=adj[1, 0])
+    np.subtract(m10 * m21, m11 * m20, out=adj[2, 0])
+    np.subtract(m02 * m21, m01 * m22, out=adj[0, 1])
+    np.subtract(m00 * m22, m02 * m20, out=adj[1, 1])
+    np.subtract(m01 * m20, m00 * m21, out=adj[2, 1])
+    np.subtract(m01 * m12, m02 * m11, out=adj[0, 2])
+    np.subtract(m02 * m10, m00 * m12, out=adj[1, 2])
+    np.subtract(m00 * m11, m01 * m10, out=adj[2, 2])
+    det = m00 * adj[0, 0] + m01 * adj[1, 0] + m02 * adj[2, 0]
+    return adj, det
 
 
 def _mag(x: np.ndarray) -> np.ndarray:
@@ -419,22 +416,23 @@ def _mag(x: np.ndarray) -> np.ndarray:
 class _WaveBlocks:
     """Length-independent parts of the wave solution at ``n`` frequencies (see the section comment).
 
-    ``mik`` (3, n) ``-i k_p``; ``p, q, r, s`` (3, 3, n) blocks of Eq. (23); ``w = P^-1 Q`` and ``y0 = P^-1 b``
-    for the two right-hand sides of Eq. (13); the end-force rows (2, 3, n) of Eqs. (33)-(34) for the a
-    and b waves at the belt (``g_in_*``) and the hub (``g_tr_*``); ``p_rowmax``, ``s_rowmax`` (3, n)
-    the largest ``|Re| + |Im|`` per row of P and S; ``cond_p`` (n,) the 1-norm condition number of P.
+    ``mik`` (3, n) ``-i k_p``; ``p, q, r, s`` (3, 3, n) blocks of Eq. (23), ``p_inv = P^-1``,
+    ``w = P^-1 Q`` and ``y0 = P^-1 b`` for the two right-hand sides of Eq. (13); ``g_tr_a``, ``g_tr_b``
+    (2, 3, n) the hub-force rows of Eqs. (33)-(34) for the a and b waves; at the belt, with
+    ``x_a = y0 - W D x_b`` substituted, ``K_in = k0_in + h_in D x_b`` (``k0_in = G_a y0``,
+    ``h_in = G_b - G_a W``); ``p_rowmax``, ``s_rowmax`` (3, n) the largest ``|Re| + |Im|`` per row
+    of P and S; ``cond_p`` (n,) the 1-norm condition number of the row-equilibrated P.
     """
 
     mik: np.ndarray
     r: np.ndarray
     s: np.ndarray
     q: np.ndarray
-    p_cof: np.ndarray
-    p_det: np.ndarray
+    p_inv: np.ndarray
     w: np.ndarray
     y0: np.ndarray
-    g_in_a: np.ndarray
-    g_in_b: np.ndarray
+    k0_in: np.ndarray
+    h_in: np.ndarray
     g_tr_a: np.ndarray
     g_tr_b: np.ndarray
     p_rowmax: np.ndarray
@@ -476,15 +474,19 @@ def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
     rhs[0:2] = phi1[:, :, None]                                                # Eq. (13), columns y, z
     p_rowmax = np.max(_mag(p), axis=1)
     with np.errstate(all='ignore'):        # a singular P is not certified (cond_p = inf) and solved as before
-        p_cof, p_det = _cofactors(p)
-        w = _cof_solve(p_cof, p_det, q)
-        y0 = _cof_solve(p_cof, p_det, rhs)
+        p_adj, p_det = _adjugate(p)
+        p_inv = p_adj * (1.0 / p_det)
+        w = _mul3(p_inv, q)
+        y0 = _mul3(p_inv, rhs)
         # Condition of the row-equilibrated block diag(1/p_rowmax) P (rows scaled as in _solve_guarded):
-        # column i of its inverse is p_rowmax_i C[i, :] / det.
+        # column i of its inverse is p_rowmax_i P^-1[:, i].
         norm_p = np.max(np.sum(_mag(p) / p_rowmax[:, None], axis=0), axis=0)
-        norm_p_inv = np.max(p_rowmax * np.sum(_mag(p_cof), axis=1), axis=0) / _mag(p_det)
+        norm_p_inv = np.max(p_rowmax * np.sum(_mag(p_inv), axis=0), axis=0)
         cond_p = norm_p * norm_p_inv
-    return _WaveBlocks(d_a, r, s, q, p_cof, p_det, w, y0, g_in_a, g_in_b, g_tr_a, g_tr_b,
+    with np.errstate(all='ignore'):
+        k0_in = _mul3(g_in_a, y0)
+        h_in = g_in_b - _mul3(g_in_a, w)
+    return _WaveBlocks(d_a, r, s, q, p_inv, w, y0, k0_in, h_in, g_tr_a, g_tr_b,
                        p_rowmax, np.max(_mag(s), axis=1), np.where(np.isfinite(cond_p), cond_p, np.inf))
 
 
@@ -513,16 +515,18 @@ def _block_stiffness(blocks: _WaveBlocks, length_m: float):
         n = alpha.shape[1]
         y = np.empty((3, 3, n), dtype=complex)                                 # P^-1 (top right-hand sides)
         y[:, 0:2] = b.y0
-        y[:, 2] = _cof_solve(b.p_cof, b.p_det, (scale_top * _PROBE_TOP)[:, None])[:, 0]
+        y[:, 2] = _mul3(b.p_inv, (scale_top * _PROBE_TOP)[:, None])[:, 0]
         c = _mul3(rd, y)
         np.negative(c, out=c)
         c[:, 2] += scale_bot * _PROBE_BOTTOM
-        t_cof, t_det = _cofactors(t)
-        x_b = _cof_solve(t_cof, t_det, c)                                      # b-wave amplitudes
+        t_adj, t_det = _adjugate(t)
+        x_b = _mul3(t_adj, c)                                                  # b-wave amplitudes
+        x_b *= 1.0 / t_det
         x_a = y - _mul3(wd, x_b)                                               # a-wave amplitudes
         rcond = 1.0 / (np.sum(_mag(x_a[:, 2]), axis=0) + np.sum(_mag(x_b[:, 2]), axis=0))
         x_a2, x_b2 = x_a[:, 0:2], x_b[:, 0:2]
-        k_in = _mul3(b.g_in_a, x_a2) + _mul3(b.g_in_b * alpha, x_b2)           # Eqs. (33)-(34)
+        k_in = _mul3(b.h_in * alpha, x_b2)                                     # Eqs. (33)-(34)
+        k_in += b.k0_in
         k_tr = _mul3(b.g_tr_a * alpha, x_a2) + _mul3(b.g_tr_b, x_b2)
         rcond = np.where(np.isfinite(rcond), rcond, 0.0)
         ok = ((rcond >= BLOCK_RCOND_LIMIT) & (b.cond_p <= BLOCK_COND_LIMIT)
@@ -769,26 +773,25 @@ def _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbe
         k_in[:, idx], k_tr[:, idx] = kd_in, kd_tr
     if nd == n and ok.all():
         return k_in, k_tr
-    for li, length in enumerate(lengths):
-        redo = np.flatnonzero(~ok[li])                  # positions in idx (and in k) not certified
-        fallback = ~dyn
-        if redo.size == 0 and not fallback.any():
-            continue
-        m_l = sidewall_moduli(sw, length)
-        for start in range(0, redo.size, lapack_chunk):
-            part = redo[start:start + lapack_chunk]
-            c = idx[part]
-            if wavenumbers is None:
-                k_in[li, c], k_tr[li, c], rcond = _wave_stiffness(m_l, f[c], omega[c], k[part], warn=False)
-                fallback = fallback.copy()
-                fallback[c[rcond < WARN_RCOND]] = True
-            else:
-                k_in[li, c], k_tr[li, c], _ = _wave_stiffness(
-                    m_l, f[c], omega[c], k[part], k_ratio=None if kr is None else kr[part])
-        # 0 Hz (degenerate wave basis) and ill-conditioned frequencies (far below 0.1 Hz, where
-        # k_2 l_s -> 0): the state-space solution of the same ODEs, exact and well conditioned.
-        if fallback.any():
-            st = _state_space(m_l, f[fallback], omega[fallback])
-            k_in[li, fallback] = st.input_n_per_m2
-            k_tr[li, fallback] = st.transfer_n_per_m2
+    # Not certified: the guarded LAPACK solve of the landed code, all lengths in one batch (rows carry
+    # their own arc length); it raises, warns (substituted roots) or flags the state-space fallback.
+    li_bad, pos_bad = np.nonzero(~ok)
+    fallback = np.broadcast_to(~dyn, (n_len, n)).copy()
+    for start in range(0, li_bad.size, lapack_chunk):
+        rows = slice(start, start + lapack_chunk)
+        li, pos = li_bad[rows], pos_bad[rows]
+        c = idx[pos]
+        ki, kt, rcond = _wave_stiffness(m, f[c], omega[c], k[pos], warn=wavenumbers is not None,
+                                        k_ratio=None if kr is None else kr[pos], lengths_m=lengths[li])
+        k_in[li, c], k_tr[li, c] = ki, kt
+        if wavenumbers is None:
+            fallback[li[rcond < WARN_RCOND], c[rcond < WARN_RCOND]] = True
+    # 0 Hz (degenerate wave basis) and ill-conditioned frequencies (far below 0.1 Hz, where
+    # k_2 l_s -> 0): the state-space solution of the same ODEs, exact and well conditioned.
+    for li in np.flatnonzero(fallback.any(axis=1)):
+        m_l = sidewall_moduli(sw, lengths[li])
+        cols = fallback[li]
+        st = _state_space(m_l, f[cols], omega[cols])
+        k_in[li, cols] = st.input_n_per_m2
+        k_tr[li, cols] = st.transfer_n_per_m2
     return k_in, k_tr
