@@ -446,8 +446,9 @@ def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
     a = m.radius_m
     const = _constants(m, omega)
     kr = k if k_ratio is None else k_ratio
-    amp = amplitude_ratio_u_w(kr, a, const.zl2).T                              # Eq. (9), (3, n)
-    e = bending_slope_ratio(kr, a, const.r_bar, const.zs2).T                   # Eq. (11)
+    # (3, n) contiguous copies: every later operation runs on contiguous vectors.
+    amp = np.ascontiguousarray(amplitude_ratio_u_w(kr, a, const.zl2).T)        # Eq. (9), (3, n)
+    e = np.ascontiguousarray(bending_slope_ratio(kr, a, const.r_bar, const.zs2).T)   # Eq. (11)
     kt = np.ascontiguousarray(k.T)
     d_a = -1j * kt
     beta_a = e * d_a                                                           # beta = E dw/ds, Eq. (11)
@@ -464,8 +465,8 @@ def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
     f_a = (m.shear * (1.0 - e) + m.tension) * d_a - (m.tension / a) * amp     # Eq. (28), K_pa row 1 (Eq. 32)
     n_a = m.axial * (d_a * amp + 1.0 / a)                                      # Eq. (29), K_pa row 2 (Eq. 32)
     phi1, phi2 = _transforms(m)
-    c1 = phi1[:, :, None, None]
-    c2 = phi2[:, :, None, None]
+    c1 = phi1.astype(complex)[:, :, None, None]     # complex: no mixed-type (buffered) broadcasting
+    c2 = phi2.astype(complex)[:, :, None, None]
     g_in_a = -(c1[:, 0] * f_a + c1[:, 1] * n_a)                                # Eqs. (14), (33)
     g_in_b = -(c1[:, 0] * -f_a + c1[:, 1] * n_a)                               # K_pb: D and A_p change sign
     g_tr_a = c2[:, 0] * f_a + c2[:, 1] * n_a                                   # Eqs. (15), (34)
@@ -492,7 +493,7 @@ def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
 
 #: The +-1 probe of :func:`_solve_guarded` in the block order: rows (w, u, rotation) at s = 0, then at l_s.
 _PROBE_TOP = np.array([1.0, -1.0, 1.0])[:, None]
-_PROBE_BOTTOM = np.array([-1.0, -1.0, 1.0])[:, None]
+_PROBE_BOTTOM = np.array([-1.0, -1.0, 1.0], dtype=complex)[:, None]
 
 
 def _block_stiffness(blocks: _WaveBlocks, length_m: float):
@@ -515,7 +516,7 @@ def _block_stiffness(blocks: _WaveBlocks, length_m: float):
         n = alpha.shape[1]
         y = np.empty((3, 3, n), dtype=complex)                                 # P^-1 (top right-hand sides)
         y[:, 0:2] = b.y0
-        y[:, 2] = _mul3(b.p_inv, (scale_top * _PROBE_TOP)[:, None])[:, 0]
+        y[:, 2] = _mul3(b.p_inv, (scale_top * _PROBE_TOP).astype(complex)[:, None])[:, 0]
         c = _mul3(rd, y)
         np.negative(c, out=c)
         c[:, 2] += scale_bot * _PROBE_BOTTOM
@@ -689,7 +690,8 @@ CHUNK_FREQUENCIES = 1024
 
 
 def sidewall_stiffness_lengths(sw: SidewallParameters, frequency_hz, lengths_m, wavenumbers=None,
-                               ratio_wavenumbers=None, free_wavenumbers=None) -> tuple[np.ndarray, np.ndarray]:
+                               ratio_wavenumbers=None, free_wavenumbers=None,
+                               free_rows=None) -> tuple[np.ndarray, np.ndarray]:
     """Return the side-wall stiffness matrices for several arc lengths at once, each ``(n_len, n_freq, 2, 2)``.
 
     The same boundary problem as :func:`sidewall_stiffness_matrices` (which calls this with one
@@ -706,13 +708,24 @@ def sidewall_stiffness_lengths(sw: SidewallParameters, frequency_hz, lengths_m, 
     Every other frequency is solved by the guarded, row-equilibrated LAPACK solve, which then
     decides warnings, errors and (plain roots only) the state-space fallback exactly as before.
 
+    Parameters
+    ----------
+    wavenumbers, ratio_wavenumbers, free_wavenumbers:
+        As for :func:`sidewall_stiffness_matrices`.
+    free_rows:
+        Optional boolean mask ``(n_freq,)``, only with ``wavenumbers``: at these frequencies the
+        plain problem is solved instead (the free roots, from ``free_wavenumbers`` or Eq. (2);
+        0 Hz and ill-conditioned frequencies by the state-space solution), as with
+        ``wavenumbers=None``; their rows of ``wavenumbers`` are not used.  One pass serves both,
+        e.g. the belt-wavenumber model where ``k_x = 0``.
+
     Returns
     -------
     (input_n_per_m2, transfer_n_per_m2):
         Complex arrays ``(n_len, n_freq, 2, 2)``, N/m^2, layout as :class:`SidewallStiffness`.
     """
     return _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbers, free_wavenumbers,
-                              BLOCK_CHUNK_FREQUENCIES, CHUNK_FREQUENCIES)
+                              BLOCK_CHUNK_FREQUENCIES, CHUNK_FREQUENCIES, free_rows)
 
 
 def _stiffness_matrices(sw: SidewallParameters, frequency_hz, wavenumbers, length_m, ratio_wavenumbers):
@@ -725,33 +738,50 @@ def _stiffness_matrices(sw: SidewallParameters, frequency_hz, wavenumbers, lengt
 
 
 def _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbers, free_wavenumbers,
-                       block_chunk: int, lapack_chunk: int):
+                       block_chunk: int, lapack_chunk: int, free_rows=None):
     f, omega = _omega(np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1))
     lengths = np.atleast_1d(np.asarray(lengths_m, dtype=float)).reshape(-1)
     if lengths.size == 0 or not np.all(np.isfinite(lengths) & (lengths > 0)):
         raise ValueError(f'lengths_m must be finite arc lengths > 0 m, got {lengths!r}')
     m = sidewall_moduli(sw)
     n = f.size
-    kr = None
     if wavenumbers is None:
-        dyn = f > 0.0
-        if free_wavenumbers is None:
-            k = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
-                                  m.mass_per_area, m.rotational_inertia, omega[dyn])
-        else:
-            k = np.asarray(free_wavenumbers, dtype=complex)
-            if k.shape != (n, 3):
-                raise ValueError(f'free_wavenumbers must have shape (n_freq, 3) = ({n}, 3), got {k.shape}')
-            k = k[dyn]
+        plain_rows = np.ones(n, dtype=bool)
+    elif free_rows is None:
+        plain_rows = np.zeros(n, dtype=bool)
     else:
-        dyn = np.ones(n, dtype=bool)
-        k = np.asarray(wavenumbers, dtype=complex)
-        if k.shape != (n, 3):
-            raise ValueError(f'wavenumbers must have shape (n_freq, 3) = ({n}, 3), got {k.shape}')
+        plain_rows = np.asarray(free_rows, dtype=bool).reshape(-1)
+        if plain_rows.shape != (n,):
+            raise ValueError(f'free_rows must have shape (n_freq,) = ({n},), got {plain_rows.shape}')
+    dyn = ~plain_rows | (f > 0.0)                 # plain problems at 0 Hz: state space only
+    k_full = np.zeros((n, 3), dtype=complex)
+    kr_full = None
+    sub = ~plain_rows
+    if sub.any():
+        kw = np.asarray(wavenumbers, dtype=complex)
+        if kw.shape != (n, 3):
+            raise ValueError(f'wavenumbers must have shape (n_freq, 3) = ({n}, 3), got {kw.shape}')
+        k_full[sub] = kw[sub]
         if ratio_wavenumbers is not None:
-            kr = np.asarray(ratio_wavenumbers, dtype=complex)
-            if kr.shape != k.shape:
-                raise ValueError(f'ratio_wavenumbers must have shape {k.shape}, got {kr.shape}')
+            krw = np.asarray(ratio_wavenumbers, dtype=complex)
+            if krw.shape != kw.shape:
+                raise ValueError(f'ratio_wavenumbers must have shape {kw.shape}, got {krw.shape}')
+            kr_full = k_full.copy()
+            kr_full[sub] = krw[sub]
+    free = plain_rows & dyn
+    if free.any():
+        if free_wavenumbers is None:
+            k_full[free] = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial,
+                                             m.bending, m.mass_per_area, m.rotational_inertia, omega[free])
+        else:
+            kf = np.asarray(free_wavenumbers, dtype=complex)
+            if kf.shape != (n, 3):
+                raise ValueError(f'free_wavenumbers must have shape (n_freq, 3) = ({n}, 3), got {kf.shape}')
+            k_full[free] = kf[free]
+        if kr_full is not None:
+            kr_full[free] = k_full[free]
+    k = k_full[dyn]
+    kr = None if kr_full is None else kr_full[dyn]
     idx = np.flatnonzero(dyn)
     n_len, nd = lengths.size, idx.size
     # Block solves on the dynamic frequencies (compact arrays), then scattered into the full grid.
@@ -777,15 +807,18 @@ def _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbe
     # their own arc length); it raises, warns (substituted roots) or flags the state-space fallback.
     li_bad, pos_bad = np.nonzero(~ok)
     fallback = np.broadcast_to(~dyn, (n_len, n)).copy()
-    for start in range(0, li_bad.size, lapack_chunk):
-        rows = slice(start, start + lapack_chunk)
-        li, pos = li_bad[rows], pos_bad[rows]
-        c = idx[pos]
-        ki, kt, rcond = _wave_stiffness(m, f[c], omega[c], k[pos], warn=wavenumbers is not None,
-                                        k_ratio=None if kr is None else kr[pos], lengths_m=lengths[li])
-        k_in[li, c], k_tr[li, c] = ki, kt
-        if wavenumbers is None:
-            fallback[li[rcond < WARN_RCOND], c[rcond < WARN_RCOND]] = True
+    for plain_group in (True, False):
+        sel = plain_rows[idx[pos_bad]] == plain_group
+        li_g, pos_g = li_bad[sel], pos_bad[sel]
+        for start in range(0, li_g.size, lapack_chunk):
+            rows = slice(start, start + lapack_chunk)
+            li, pos = li_g[rows], pos_g[rows]
+            c = idx[pos]
+            ki, kt, rcond = _wave_stiffness(m, f[c], omega[c], k[pos], warn=not plain_group,
+                                            k_ratio=None if kr is None else kr[pos], lengths_m=lengths[li])
+            k_in[li, c], k_tr[li, c] = ki, kt
+            if plain_group:
+                fallback[li[rcond < WARN_RCOND], c[rcond < WARN_RCOND]] = True
     # 0 Hz (degenerate wave basis) and ill-conditioned frequencies (far below 0.1 Hz, where
     # k_2 l_s -> 0): the state-space solution of the same ODEs, exact and well conditioned.
     for li in np.flatnonzero(fallback.any(axis=1)):

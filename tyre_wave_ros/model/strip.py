@@ -174,17 +174,9 @@ def belt_wavenumber_modified_stiffness_lengths(sw: SidewallParameters, frequency
     k = sidewall_wavenumbers(sw, f) if free_wavenumbers is None else np.asarray(free_wavenumbers, dtype=complex)
     kx = np.broadcast_to(np.asarray(belt_wavenumber_per_m, dtype=float), f.shape)
     plain = kx == 0.0            # unmodified roots: the plain path also handles 0 Hz exactly
-    if plain.all():
-        return sidewall_stiffness_lengths(sw, f, lengths_m, free_wavenumbers=k)
-    k_mod = modified_wavenumber(k[~plain], kx[~plain, None])                  # Eq. (38a), three roots
-    out = sidewall_stiffness_lengths(sw, f[~plain], lengths_m, wavenumbers=k_mod)
-    if not plain.any():
-        return out
-    k_in = np.empty(out[0].shape[:1] + (f.size, 2, 2), dtype=complex)
-    k_tr = np.empty_like(k_in)
-    k_in[:, ~plain], k_tr[:, ~plain] = out
-    k_in[:, plain], k_tr[:, plain] = sidewall_stiffness_lengths(sw, f[plain], lengths_m, free_wavenumbers=k[plain])
-    return k_in, k_tr
+    k_mod = k.copy()
+    k_mod[~plain] = modified_wavenumber(k[~plain], kx[~plain, None])          # Eq. (38a), three roots
+    return sidewall_stiffness_lengths(sw, f, lengths_m, wavenumbers=k_mod, free_wavenumbers=k, free_rows=plain)
 
 
 def dominant_belt_wavenumber(belt: BeltParameters, pressure_pa: float, frequency_hz) -> np.ndarray:
