@@ -465,15 +465,20 @@ def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
     f_a = (m.shear * (1.0 - e) + m.tension) * d_a - (m.tension / a) * amp     # Eq. (28), K_pa row 1 (Eq. 32)
     n_a = m.axial * (d_a * amp + 1.0 / a)                                      # Eq. (29), K_pa row 2 (Eq. 32)
     phi1, phi2 = _transforms(m)
-    c1 = phi1.astype(complex)[:, :, None, None]     # complex: no mixed-type (buffered) broadcasting
-    c2 = phi2.astype(complex)[:, :, None, None]
-    g_in_a = -(c1[:, 0] * f_a + c1[:, 1] * n_a)                                # Eqs. (14), (33)
-    g_in_b = -(c1[:, 0] * -f_a + c1[:, 1] * n_a)                               # K_pb: D and A_p change sign
-    g_tr_a = c2[:, 0] * f_a + c2[:, 1] * n_a                                   # Eqs. (15), (34)
-    g_tr_b = c2[:, 0] * -f_a + c2[:, 1] * n_a
-    rhs = np.zeros((3, 2, kt.shape[1]), dtype=complex)
+    # End-force rows, Eqs. (14)-(15), (33)-(34): (F_y1, F_z1) = -Phi_1 (F, N), (F_y2, F_z2) = Phi_2 (F, N),
+    # a waves (F, N) = (f_a, n_a), b waves (-f_a, n_a) (K_pb: D and A_p change sign); one product each.
+    # (No BLAS call here: a threaded OpenBLAS on a busy machine makes small products very slow.)
+    ends = np.concatenate([-phi1, phi2]).astype(complex)[:, :, None, None]   # (4, 2, 1, 1), complex
+    n_freq = kt.shape[1]
+    g_n = ends[:, 1] * n_a
+    g_a = ends[:, 0] * f_a + g_n                                               # (4, 3, n)
+    g_b = g_n - ends[:, 0] * f_a
+    g_in_a, g_in_b = g_a[0:2], g_b[0:2]
+    g_tr_a, g_tr_b = g_a[2:4], g_b[2:4]
+    rhs = np.zeros((3, 2, n_freq), dtype=complex)
     rhs[0:2] = phi1[:, :, None]                                                # Eq. (13), columns y, z
-    p_rowmax = np.max(_mag(p), axis=1)
+    mag_p = _mag(p)
+    p_rowmax = np.max(mag_p, axis=1)
     with np.errstate(all='ignore'):        # a singular P is not certified (cond_p = inf) and solved as before
         p_adj, p_det = _adjugate(p)
         p_inv = p_adj * (1.0 / p_det)
@@ -481,10 +486,9 @@ def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
         y0 = _mul3(p_inv, rhs)
         # Condition of the row-equilibrated block diag(1/p_rowmax) P (rows scaled as in _solve_guarded):
         # column i of its inverse is p_rowmax_i P^-1[:, i].
-        norm_p = np.max(np.sum(_mag(p) / p_rowmax[:, None], axis=0), axis=0)
+        norm_p = np.max(np.sum(mag_p / p_rowmax[:, None], axis=0), axis=0)
         norm_p_inv = np.max(p_rowmax * np.sum(_mag(p_inv), axis=0), axis=0)
         cond_p = norm_p * norm_p_inv
-    with np.errstate(all='ignore'):
         k0_in = _mul3(g_in_a, y0)
         h_in = g_in_b - _mul3(g_in_a, w)
     return _WaveBlocks(d_a, r, s, q, p_inv, w, y0, k0_in, h_in, g_tr_a, g_tr_b,
