@@ -12,6 +12,8 @@ of the mean side-wall, as for the paper's plate strip.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .parameters import SIDEWALL_STIFFNESS_MODELS, SidewallParameters
@@ -31,8 +33,17 @@ def gauss_hermite_lengths(length_m: float, relative_std: float, samples: int) ->
         raise ValueError(f'samples must be >= 1, got {samples}')
     if relative_std == 0 or samples == 1:
         return np.array([float(length_m)]), np.array([1.0])
-    x, w = np.polynomial.hermite_e.hermegauss(samples)
+    x, w = _hermegauss(int(samples))
     return length_m * (1.0 + relative_std * x), w / w.sum()
+
+
+@functools.lru_cache(maxsize=16)
+def _hermegauss(samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Hermite (probabilists') nodes and weights, computed once per ``samples`` (read-only)."""
+    x, w = np.polynomial.hermite_e.hermegauss(samples)
+    x.setflags(write=False)
+    w.setflags(write=False)
+    return x, w
 
 
 def width_averaged_stiffness(sw: SidewallParameters, frequency_hz, belt_wavenumber_per_m=None,
