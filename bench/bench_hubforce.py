@@ -55,16 +55,18 @@ def ab_exact(tyre, n: int, rounds: int) -> None:
     """Print the cold exact transfer at ``n`` frequencies in 0-3 kHz, new and landed side-wall alternating."""
     f = np.linspace(0.0, 3000.0, n)
     new, old = hub_force_transfer(tyre, f), _landed_transfer(tyre, f)
-    t_new, t_old, ratio = [], [], []
+    t_new, t_old, ratio, cpu_new, cpu_old = [], [], [], [], []
     for _ in range(rounds):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         hub_force_transfer(tyre, f)
-        t1 = time.perf_counter()
+        c1, t1 = time.process_time(), time.perf_counter()
         _landed_transfer(tyre, f)
-        t2 = time.perf_counter()
+        c2, t2 = time.process_time(), time.perf_counter()
         t_new.append(t1 - t0)
         t_old.append(t2 - t1)
         ratio.append((t2 - t1) / (t1 - t0))
+        cpu_new.append(c1 - c0)
+        cpu_old.append(c2 - c1)
     diff = max(float(np.max(np.abs(getattr(new, fl.name) - getattr(old, fl.name))
                             / np.maximum(np.abs(getattr(old, fl.name)), 1e-300)))
                for fl in fields(HubForceTransfer) if fl.name != 'frequency_hz')
@@ -76,6 +78,8 @@ def ab_exact(tyre, n: int, rounds: int) -> None:
           'frequency')
     print(f'  speed-up (median of per-round ratios) {statistics.median(ratio):.2f} x (target >= 2); '
           f'largest relative difference of any component {diff:.1e}')
+    print(f'  process CPU time: new median {statistics.median(cpu_new) * 1e3:.2f} ms, landed '
+          f'{statistics.median(cpu_old) * 1e3:.2f} ms (less sensitive to other jobs on a shared machine)')
 
 
 def main() -> None:

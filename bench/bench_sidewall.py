@@ -98,17 +98,22 @@ def landed_path(sw, frequency_hz):
 
 
 def alternate(fn_new, fn_old, rounds):
-    """Time two functions alternately; return (median new, median old, median of per-round ratios old/new), s."""
-    t_new, t_old, ratio = [], [], []
+    """Time two functions alternately; return (median new, median old, median ratio old/new, min new, min old), s.
+
+    Also prints the same ratio from process CPU time (less sensitive to other jobs on a shared machine).
+    """
+    t_new, t_old, ratio, cpu_ratio = [], [], [], []
     for _ in range(rounds):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         fn_new()
-        t1 = time.perf_counter()
+        c1, t1 = time.process_time(), time.perf_counter()
         fn_old()
-        t2 = time.perf_counter()
+        c2, t2 = time.process_time(), time.perf_counter()
         t_new.append(t1 - t0)
         t_old.append(t2 - t1)
         ratio.append((t2 - t1) / (t1 - t0))
+        cpu_ratio.append((c2 - c1) / max(c1 - c0, 1e-9))
+    print(f'  (CPU-time ratio old/new, median of {rounds} rounds: {np.median(cpu_ratio):.2f} x)')
     return float(np.median(t_new)), float(np.median(t_old)), float(np.median(ratio)), min(t_new), min(t_old)
 
 
