@@ -98,9 +98,10 @@ def landed_path(sw, frequency_hz):
 
 
 def alternate(fn_new, fn_old, rounds):
-    """Time two functions alternately; return (median new, median old, median ratio old/new, min new, min old), s.
+    """Time two functions alternately.
 
-    Also prints the same ratio from process CPU time (less sensitive to other jobs on a shared machine).
+    Returns (median new, median old, median ratio old/new, min new, min old) in s, and the median
+    ratio of process CPU times (less sensitive to other jobs on a shared machine).
     """
     t_new, t_old, ratio, cpu_ratio = [], [], [], []
     for _ in range(rounds):
@@ -113,8 +114,8 @@ def alternate(fn_new, fn_old, rounds):
         t_old.append(t2 - t1)
         ratio.append((t2 - t1) / (t1 - t0))
         cpu_ratio.append((c2 - c1) / max(c1 - c0, 1e-9))
-    print(f'  (CPU-time ratio old/new, median of {rounds} rounds: {np.median(cpu_ratio):.2f} x)')
-    return float(np.median(t_new)), float(np.median(t_old)), float(np.median(ratio)), min(t_new), min(t_old)
+    return (float(np.median(t_new)), float(np.median(t_old)), float(np.median(ratio)), min(t_new), min(t_old),
+            float(np.median(cpu_ratio)))
 
 
 def best_of(fn, repeat):
@@ -134,7 +135,8 @@ def main() -> None:
     vectorised(sw, f[:16])                           # warm-up (imports, caches)
     landed_path(sw, f[:16])
     n = f.size
-    med_new, med_old, ratio, min_new, min_old = alternate(lambda: vectorised(sw, f), lambda: landed_path(sw, f), 21)
+    med_new, med_old, ratio, min_new, min_old, cpu = alternate(lambda: vectorised(sw, f), lambda: landed_path(sw, f),
+                                                               21)
     r_vec, r_landed = vectorised(sw, f), landed_path(sw, f)
     t_loop, r_loop = best_of(lambda: loop_baseline(sw, f), 3)
     err = np.max(np.abs(r_vec - r_loop) / np.abs(r_loop))
@@ -144,7 +146,7 @@ def main() -> None:
           f'(min {min_new / n * 1e6:.3f} us; 21 rounds alternating with landed; target <= 2 us)')
     print(f'landed     : median {med_old * 1e3:8.2f} ms = {med_old / n * 1e6:7.3f} us per frequency '
           f'(min {min_old / n * 1e6:.3f} us)')
-    print(f'speed-up new vs landed (median of per-round ratios): {ratio:6.2f} x')
+    print(f'speed-up new vs landed (median of per-round ratios): {ratio:6.2f} x (CPU time: {cpu:.2f} x)')
     print(f'loop       : {t_loop * 1e3:8.2f} ms  = {t_loop / n * 1e6:7.3f} us per frequency (best of 3)')
     print(f'speed-up new vs loop: {t_loop / min_new:8.1f} x (best against best)')
     print(f'max relative difference new vs loop: {err:.2e}; new vs landed: {err_landed:.2e}')
@@ -155,14 +157,14 @@ def main() -> None:
     old_avg = lambda: landed.width_averaged_stiffness_reference(sw, fa, k_x)  # noqa: E731
     new_avg()
     old_avg()
-    med_new, med_old, ratio, min_new, _ = alternate(new_avg, old_avg, 11)
+    med_new, med_old, ratio, min_new, _, cpu = alternate(new_avg, old_avg, 11)
     a, b = new_avg(), old_avg()
     err = max(float(np.max(np.abs(x - y) / np.abs(y).max(axis=(1, 2))[:, None, None]))
               for x, y in ((a.input_n_per_m2, b.input_n_per_m2), (a.transfer_n_per_m2, b.transfer_n_per_m2)))
     print('width average, 9 lengths, belt wavenumber, 1024 frequencies 1 Hz - 3 kHz:')
     print(f'  new median {med_new * 1e3:.2f} ms ({med_new / fa.size * 1e6:.2f} us per frequency, min '
-          f'{min_new * 1e3:.2f} ms), landed {med_old * 1e3:.2f} ms, speed-up {ratio:.2f} x, '
-          f'max relative difference {err:.1e}')
+          f'{min_new * 1e3:.2f} ms), landed {med_old * 1e3:.2f} ms, speed-up {ratio:.2f} x '
+          f'(CPU time {cpu:.2f} x), max relative difference {err:.1e}')
 
 
 if __name__ == '__main__':
