@@ -16,7 +16,7 @@ from scipy.signal import argrelmin
 
 from tyre_wave_ros.model import _sidewall_reference as ref
 from tyre_wave_ros.model import belt, load_tyre_yaml, quantities, sidewall, sidewall_quantities, tyre_quantities
-from tyre_wave_ros.model.averaging import sidewall_stiffness, width_averaged_stiffness
+from tyre_wave_ros.model.averaging import sidewall_stiffness, vertical_sidewall_stiffness, width_averaged_stiffness
 from tyre_wave_ros.model.hubforce import HubForceCache
 from tyre_wave_ros.model.strip import belt_wavenumber_modified_stiffness
 
@@ -150,3 +150,18 @@ def test_lengths_batch_equals_one_length_at_a_time():
         sidewall.sidewall_stiffness_lengths(sw, f, [0.1, -0.1])
     with pytest.raises(ValueError, match='free_wavenumbers must have shape'):
         sidewall.sidewall_stiffness_matrices(sw, f, free_wavenumbers=np.zeros((2, 3)))
+
+
+def test_vertical_only_gives_the_same_vertical_entries(case):
+    """The belt foundation's vertical-only evaluation is the [0, 0] entry of the full one, bit for bit."""
+    tyre, f, k_x = case
+    sw = tyre.sidewall
+    for model in ('plain', 'belt_wavenumber', 'belt_wavenumber_averaged'):
+        full = sidewall_stiffness(sw, f, model, k_x)
+        k_in, k_tr = vertical_sidewall_stiffness(sw, f, model, k_x)
+        np.testing.assert_array_equal(k_in, full.input_n_per_m2[:, 0, 0], err_msg=model)
+        np.testing.assert_array_equal(k_tr, full.transfer_n_per_m2[:, 0, 0], err_msg=model)
+    with pytest.raises(ValueError, match='needs belt_wavenumber_per_m'):
+        vertical_sidewall_stiffness(sw, f, 'belt_wavenumber')
+    with pytest.raises(ValueError, match='is not known'):
+        vertical_sidewall_stiffness(sw, f, 'no_such_model')

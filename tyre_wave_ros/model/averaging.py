@@ -20,7 +20,8 @@ from .parameters import SIDEWALL_STIFFNESS_MODELS, SidewallParameters
 from .sidewall import SidewallStiffness, sidewall_stiffness_lengths, sidewall_stiffness_matrices
 from .strip import belt_wavenumber_modified_stiffness, belt_wavenumber_modified_stiffness_lengths
 
-__all__ = ['gauss_hermite_lengths', 'sidewall_stiffness', 'width_averaged_stiffness']
+__all__ = ['gauss_hermite_lengths', 'sidewall_stiffness', 'vertical_sidewall_stiffness',
+           'width_averaged_stiffness']
 
 
 def gauss_hermite_lengths(length_m: float, relative_std: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
@@ -101,15 +102,51 @@ def sidewall_stiffness(sw: SidewallParameters, frequency_hz, model: str = 'plain
     ValueError
         Unknown model, or a belt-wavenumber model without ``belt_wavenumber_per_m``.
     """
-    if model not in SIDEWALL_STIFFNESS_MODELS:
-        raise ValueError(f'side-wall stiffness model {model!r} is not known; use one of '
-                         + ', '.join(repr(m) for m in SIDEWALL_STIFFNESS_MODELS))
+    _check_model(model, belt_wavenumber_per_m)
     if model == 'plain':
         return sidewall_stiffness_matrices(sw, frequency_hz, free_wavenumbers=free_wavenumbers)
-    if belt_wavenumber_per_m is None:
-        raise ValueError(f'side-wall stiffness model {model!r} needs belt_wavenumber_per_m (1/m), e.g. '
-                         'tyre_wave_ros.model.strip.dominant_belt_wavenumber(tyre.belt, tyre.pressure_pa, f)')
     if model == 'belt_wavenumber':
         return belt_wavenumber_modified_stiffness(sw, frequency_hz, belt_wavenumber_per_m,
                                                   free_wavenumbers=free_wavenumbers)
     return width_averaged_stiffness(sw, frequency_hz, belt_wavenumber_per_m, free_wavenumbers=free_wavenumbers)
+
+
+def vertical_sidewall_stiffness(sw: SidewallParameters, frequency_hz, model: str = 'plain',
+                                belt_wavenumber_per_m=None, free_wavenumbers=None) -> tuple[np.ndarray, np.ndarray]:
+    """Return the vertical input and transfer stiffness ``[:, 0, 0]`` of :func:`sidewall_stiffness`, N/m^2.
+
+    The same numbers (same operations on the vertical column), without computing the horizontal
+    column and rows: what the belt foundation (:func:`.belt.belt_foundation`) needs.  Arguments and
+    errors as for :func:`sidewall_stiffness`.
+
+    Returns
+    -------
+    (input_n_per_m2, transfer_n_per_m2):
+        Complex, shape ``(n_freq,)``; the transfer with the sign of Eq. (15).
+    """
+    _check_model(model, belt_wavenumber_per_m)
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    if model == 'belt_wavenumber_averaged':
+        lengths, weights = gauss_hermite_lengths(sw.length_m, sw.width_fluctuation_relative_std,
+                                                 sw.width_fluctuation_samples)
+    else:
+        lengths, weights = np.array([sw.length_m]), None
+    if model == 'plain':
+        k_in, k_tr = sidewall_stiffness_lengths(sw, f, lengths, free_wavenumbers=free_wavenumbers, vertical_only=True)
+    else:
+        k_in, k_tr = belt_wavenumber_modified_stiffness_lengths(sw, f, belt_wavenumber_per_m, lengths,
+                                                                free_wavenumbers, vertical_only=True)
+    k_in, k_tr = k_in[:, :, 0, 0], k_tr[:, :, 0, 0]
+    if weights is None:
+        return k_in[0], k_tr[0]
+    w = weights[:, None]
+    return np.sum(w * k_in, axis=0), np.sum(w * k_tr, axis=0)
+
+
+def _check_model(model: str, belt_wavenumber_per_m) -> None:
+    if model not in SIDEWALL_STIFFNESS_MODELS:
+        raise ValueError(f'side-wall stiffness model {model!r} is not known; use one of '
+                         + ', '.join(repr(m) for m in SIDEWALL_STIFFNESS_MODELS))
+    if model != 'plain' and belt_wavenumber_per_m is None:
+        raise ValueError(f'side-wall stiffness model {model!r} needs belt_wavenumber_per_m (1/m), e.g. '
+                         'tyre_wave_ros.model.strip.dominant_belt_wavenumber(tyre.belt, tyre.pressure_pa, f)')

@@ -556,11 +556,10 @@ def _sidewall_pair(sw: SidewallParameters, f: np.ndarray, model: str, k_x: np.nd
     """
     averaging, strip = _sidewall_modules()
     kx = None if model == 'plain' else k_x
-    stiff = averaging.sidewall_stiffness(sw, f, model=model, belt_wavenumber_per_m=kx,
-                                         free_wavenumbers=free_wavenumbers)
+    k_in, k_tr = averaging.vertical_sidewall_stiffness(sw, f, model=model, belt_wavenumber_per_m=kx,
+                                                       free_wavenumbers=free_wavenumbers)
     k_c_in, k_c_tr = strip.sidewall_circumferential_stiffness(sw, f, belt_wavenumber_per_m=0.0 if kx is None else kx)
-    return (np.asarray(stiff.input_n_per_m2)[:, 0, 0], -np.asarray(stiff.transfer_n_per_m2)[:, 0, 0],
-            np.asarray(k_c_in), np.asarray(k_c_tr))
+    return k_in, -k_tr, np.asarray(k_c_in), np.asarray(k_c_tr)
 
 
 def belt_foundation(tyre: TyreParameters, frequency_hz: np.ndarray) -> BeltFoundation:

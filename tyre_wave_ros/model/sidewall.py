@@ -38,6 +38,7 @@ Corrections to the transcribed equations (derivations in ``docs/sidewall.md``)
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass
@@ -441,8 +442,12 @@ class _WaveBlocks:
 
 
 def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
-                 k_ratio: np.ndarray | None = None) -> _WaveBlocks:
-    """Build the blocks of Eq. (23) and the end-force rows once per frequency (entries as :func:`_wave_matrices`)."""
+                 k_ratio: np.ndarray | None = None, vertical_only: bool = False) -> _WaveBlocks:
+    """Build the blocks of Eq. (23) and the end-force rows once per frequency (entries as :func:`_wave_matrices`).
+
+    ``vertical_only``: only the vertical input (right-hand side y) and the vertical end forces
+    (``F_y1``, ``F_y2``) are prepared, so :func:`_block_stiffness` returns 1x1 matrices.
+    """
     a = m.radius_m
     const = _constants(m, omega)
     kr = k if k_ratio is None else k_ratio
@@ -473,10 +478,11 @@ def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
     g_n = ends[:, 1] * n_a
     g_a = ends[:, 0] * f_a + g_n                                               # (4, 3, n)
     g_b = g_n - ends[:, 0] * f_a
-    g_in_a, g_in_b = g_a[0:2], g_b[0:2]
-    g_tr_a, g_tr_b = g_a[2:4], g_b[2:4]
-    rhs = np.zeros((3, 2, n_freq), dtype=complex)
-    rhs[0:2] = phi1[:, :, None]                                                # Eq. (13), columns y, z
+    rows_in, rows_tr, n_rhs = (slice(0, 1), slice(2, 3), 1) if vertical_only else (slice(0, 2), slice(2, 4), 2)
+    g_in_a, g_in_b = g_a[rows_in], g_b[rows_in]
+    g_tr_a, g_tr_b = g_a[rows_tr], g_b[rows_tr]
+    rhs = np.zeros((3, n_rhs, n_freq), dtype=complex)
+    rhs[0:2] = phi1[:, :n_rhs, None]                                           # Eq. (13), columns y, z
     mag_p = _mag(p)
     p_rowmax = np.max(mag_p, axis=1)
     with np.errstate(all='ignore'):        # a singular P is not certified (cond_p = inf) and solved as before
@@ -503,7 +509,8 @@ _PROBE_BOTTOM = np.array([-1.0, -1.0, 1.0], dtype=complex)[:, None]
 def _block_stiffness(blocks: _WaveBlocks, length_m: float):
     """Solve Eq. (23) by blocks for the arc length ``length_m`` (m) at the ``n`` frequencies of ``blocks``.
 
-    Returns ``k_in``, ``k_tr`` of shape (2, 2, n) (force row, input column, frequency), the
+    Returns ``k_in``, ``k_tr`` of shape (2, 2, n) (force row, input column, frequency; (1, 1, n) for
+    blocks built with ``vertical_only``), the
     reciprocal condition estimate (n,) of :func:`_solve_guarded` (same row scaling, same probe) and a
     mask (n,) of the results certified accurate: finite, ``cond_p <= BLOCK_COND_LIMIT`` and estimate
     ``>= BLOCK_RCOND_LIMIT``.  Uncertified entries must be recomputed by the guarded solve.
@@ -518,18 +525,19 @@ def _block_stiffness(blocks: _WaveBlocks, length_m: float):
         scale_top = np.maximum(b.p_rowmax, np.max(_mag(b.q * alpha), axis=1))
         scale_bot = np.maximum(b.s_rowmax, np.max(_mag(rd), axis=1))
         n = alpha.shape[1]
-        y = np.empty((3, 3, n), dtype=complex)                                 # P^-1 (top right-hand sides)
-        y[:, 0:2] = b.y0
-        y[:, 2] = _mul3(b.p_inv, (scale_top * _PROBE_TOP).astype(complex)[:, None])[:, 0]
+        nc = b.y0.shape[1]                                                     # 2 (y, z) or 1 (y only)
+        y = np.empty((3, nc + 1, n), dtype=complex)                            # P^-1 (top right-hand sides)
+        y[:, 0:nc] = b.y0
+        y[:, nc] = _mul3(b.p_inv, (scale_top * _PROBE_TOP).astype(complex)[:, None])[:, 0]
         c = _mul3(rd, y)
         np.negative(c, out=c)
-        c[:, 2] += scale_bot * _PROBE_BOTTOM
+        c[:, nc] += scale_bot * _PROBE_BOTTOM
         t_adj, t_det = _adjugate(t)
         x_b = _mul3(t_adj, c)                                                  # b-wave amplitudes
         x_b *= 1.0 / t_det
         x_a = y - _mul3(wd, x_b)                                               # a-wave amplitudes
-        rcond = 1.0 / (np.sum(_mag(x_a[:, 2]), axis=0) + np.sum(_mag(x_b[:, 2]), axis=0))
-        x_a2, x_b2 = x_a[:, 0:2], x_b[:, 0:2]
+        rcond = 1.0 / (np.sum(_mag(x_a[:, nc]), axis=0) + np.sum(_mag(x_b[:, nc]), axis=0))
+        x_a2, x_b2 = x_a[:, 0:nc], x_b[:, 0:nc]
         k_in = _mul3(b.h_in * alpha, x_b2)                                     # Eqs. (33)-(34)
         k_in += b.k0_in
         k_tr = _mul3(b.g_tr_a * alpha, x_a2) + _mul3(b.g_tr_b, x_b2)
@@ -695,7 +703,7 @@ CHUNK_FREQUENCIES = 1024
 
 def sidewall_stiffness_lengths(sw: SidewallParameters, frequency_hz, lengths_m, wavenumbers=None,
                                ratio_wavenumbers=None, free_wavenumbers=None,
-                               free_rows=None) -> tuple[np.ndarray, np.ndarray]:
+                               free_rows=None, vertical_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Return the side-wall stiffness matrices for several arc lengths at once, each ``(n_len, n_freq, 2, 2)``.
 
     The same boundary problem as :func:`sidewall_stiffness_matrices` (which calls this with one
@@ -722,6 +730,9 @@ def sidewall_stiffness_lengths(sw: SidewallParameters, frequency_hz, lengths_m, 
         0 Hz and ill-conditioned frequencies by the state-space solution), as with
         ``wavenumbers=None``; their rows of ``wavenumbers`` are not used.  One pass serves both,
         e.g. the belt-wavenumber model where ``k_x = 0``.
+    vertical_only:
+        Compute only the vertical entries ``[..., 0, 0]`` (what the belt foundation needs); the
+        other entries are NaN.  The vertical entries are the same numbers as without it.
 
     Returns
     -------
@@ -729,7 +740,7 @@ def sidewall_stiffness_lengths(sw: SidewallParameters, frequency_hz, lengths_m, 
         Complex arrays ``(n_len, n_freq, 2, 2)``, N/m^2, layout as :class:`SidewallStiffness`.
     """
     return _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbers, free_wavenumbers,
-                              BLOCK_CHUNK_FREQUENCIES, CHUNK_FREQUENCIES, free_rows)
+                              BLOCK_CHUNK_FREQUENCIES, CHUNK_FREQUENCIES, free_rows, vertical_only)
 
 
 def _stiffness_matrices(sw: SidewallParameters, frequency_hz, wavenumbers, length_m, ratio_wavenumbers):
@@ -742,7 +753,7 @@ def _stiffness_matrices(sw: SidewallParameters, frequency_hz, wavenumbers, lengt
 
 
 def _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbers, free_wavenumbers,
-                       block_chunk: int, lapack_chunk: int, free_rows=None):
+                       block_chunk: int, lapack_chunk: int, free_rows=None, vertical_only: bool = False):
     f, omega = _omega(np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1))
     lengths = np.atleast_1d(np.asarray(lengths_m, dtype=float)).reshape(-1)
     if lengths.size == 0 or not np.all(np.isfinite(lengths) & (lengths > 0)):
@@ -789,21 +800,23 @@ def _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbe
     idx = np.flatnonzero(dyn)
     n_len, nd = lengths.size, idx.size
     # Block solves on the dynamic frequencies (compact arrays), then scattered into the full grid.
-    kd_in = np.empty((n_len, nd, 2, 2), dtype=complex)
-    kd_tr = np.empty((n_len, nd, 2, 2), dtype=complex)
+    new = functools.partial(np.full, fill_value=np.nan + 0j) if vertical_only else np.empty
+    kd_in = new((n_len, nd, 2, 2), dtype=complex)
+    kd_tr = new((n_len, nd, 2, 2), dtype=complex)
+    nr = 1 if vertical_only else 2
     ok = np.zeros((n_len, nd), dtype=bool)
     for start in range(0, nd, block_chunk):                       # chunks: the temporaries stay in cache
         sl = slice(start, start + block_chunk)
-        blocks = _wave_blocks(m, omega[idx[sl]], k[sl], None if kr is None else kr[sl])
+        blocks = _wave_blocks(m, omega[idx[sl]], k[sl], None if kr is None else kr[sl], vertical_only)
         for li, length in enumerate(lengths):
             ki, kt, _, ok[li, sl] = _block_stiffness(blocks, float(length))
-            kd_in[li, sl] = ki.transpose(2, 0, 1)
-            kd_tr[li, sl] = kt.transpose(2, 0, 1)
+            kd_in[li, sl, :nr, :nr] = ki.transpose(2, 0, 1)
+            kd_tr[li, sl, :nr, :nr] = kt.transpose(2, 0, 1)
     if nd == n:
         k_in, k_tr = kd_in, kd_tr
     else:
-        k_in = np.empty((n_len, n, 2, 2), dtype=complex)
-        k_tr = np.empty((n_len, n, 2, 2), dtype=complex)
+        k_in = new((n_len, n, 2, 2), dtype=complex)
+        k_tr = new((n_len, n, 2, 2), dtype=complex)
         k_in[:, idx], k_tr[:, idx] = kd_in, kd_tr
     if nd == n and ok.all():
         return k_in, k_tr

@@ -162,13 +162,15 @@ def belt_wavenumber_modified_stiffness(sw: SidewallParameters, frequency_hz, bel
 
 
 def belt_wavenumber_modified_stiffness_lengths(sw: SidewallParameters, frequency_hz, belt_wavenumber_per_m,
-                                               lengths_m, free_wavenumbers=None) -> tuple[np.ndarray, np.ndarray]:
+                                               lengths_m, free_wavenumbers=None,
+                                               vertical_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """:func:`belt_wavenumber_modified_stiffness` for several arc lengths at once, each ``(n_len, n_freq, 2, 2)``.
 
     The roots of Eq. (2) and their modification by ``k_x`` (Eq. 38a) do not depend on the arc
     length, so they are computed once for all ``lengths_m`` (m, ``(n_len,)``); the boundary
     problems are solved by :func:`.sidewall.sidewall_stiffness_lengths`.  Frequencies with
     ``k_x = 0`` use the unmodified roots through the plain path (which also handles 0 Hz exactly).
+    ``vertical_only`` as for :func:`.sidewall.sidewall_stiffness_lengths`.
     """
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
     k = sidewall_wavenumbers(sw, f) if free_wavenumbers is None else np.asarray(free_wavenumbers, dtype=complex)
@@ -176,7 +178,8 @@ def belt_wavenumber_modified_stiffness_lengths(sw: SidewallParameters, frequency
     plain = kx == 0.0            # unmodified roots: the plain path also handles 0 Hz exactly
     k_mod = k.copy()
     k_mod[~plain] = modified_wavenumber(k[~plain], kx[~plain, None])          # Eq. (38a), three roots
-    return sidewall_stiffness_lengths(sw, f, lengths_m, wavenumbers=k_mod, free_wavenumbers=k, free_rows=plain)
+    return sidewall_stiffness_lengths(sw, f, lengths_m, wavenumbers=k_mod, free_wavenumbers=k, free_rows=plain,
+                                      vertical_only=vertical_only)
 
 
 def dominant_belt_wavenumber(belt: BeltParameters, pressure_pa: float, frequency_hz) -> np.ndarray:
