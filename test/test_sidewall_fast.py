@@ -165,3 +165,20 @@ def test_vertical_only_gives_the_same_vertical_entries(case):
         vertical_sidewall_stiffness(sw, f, 'belt_wavenumber')
     with pytest.raises(ValueError, match='is not known'):
         vertical_sidewall_stiffness(sw, f, 'no_such_model')
+
+
+@pytest.mark.parametrize('ends', [
+    {'sidewall__belt_end_condition': 'clamped'},
+    {'sidewall__hub_end_condition': 'pinned'},
+    {'sidewall__belt_end_condition': 'elastic', 'sidewall__belt_end_rotational_stiffness_n_per_rad': 30.0,
+     'sidewall__hub_end_condition': 'elastic', 'sidewall__hub_end_rotational_stiffness_n_per_rad': 300.0},
+])
+def test_other_end_conditions_equal_reference(ends):
+    """The blocks P, Q, R, S hold the rotational boundary rows (Eqs. 18-20): every end condition."""
+    tyre = TYRES['default'].replace(**ends)
+    sw = tyre.sidewall
+    f = np.concatenate([[0.0], np.geomspace(0.5, 3000.0, 600)])
+    _assert_matrices_close(sidewall.sidewall_stiffness_matrices(sw, f),
+                           ref.sidewall_stiffness_matrices_reference(sw, f))
+    k_x = np.where(f > 50.0, 8.0 + f / 200.0, 0.0)
+    _assert_matrices_close(width_averaged_stiffness(sw, f, k_x), ref.width_averaged_stiffness_reference(sw, f, k_x))
