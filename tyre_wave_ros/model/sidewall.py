@@ -409,6 +409,20 @@ def _adjugate(mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return adj, det
 
 
+def _adjugate_ones_row(row1: np.ndarray, row2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_adjugate` of ``[[1, 1, 1], row1, row2]`` (the belt-end block P, whose w row is all ones).
+
+    The same operations as :func:`_adjugate` without the multiplications by 1, so the same numbers.
+    """
+    i1, i2 = [1, 2, 0], [2, 0, 1]
+    adj = np.empty((3, 3) + row1.shape[1:], dtype=complex)
+    adj[:, 0] = row1[i1] * row2[i2] - row1[i2] * row2[i1]
+    adj[:, 1] = row2[i1] - row2[i2]
+    adj[:, 2] = row1[i2] - row1[i1]
+    det = adj[0, 0] + adj[1, 0] + adj[2, 0]
+    return adj, det
+
+
 def _mag(x: np.ndarray) -> np.ndarray:
     return np.abs(x.real) + np.abs(x.imag)
 
@@ -449,12 +463,22 @@ def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
     (``F_y1``, ``F_y2``) are prepared, so :func:`_block_stiffness` returns 1x1 matrices.
     """
     a = m.radius_m
-    const = _constants(m, omega)
-    kr = k if k_ratio is None else k_ratio
-    # (3, n) contiguous copies: every later operation runs on contiguous vectors.
-    amp = np.ascontiguousarray(amplitude_ratio_u_w(kr, a, const.zl2).T)        # Eq. (9), (3, n)
-    e = np.ascontiguousarray(bending_slope_ratio(kr, a, const.r_bar, const.zs2).T)   # Eq. (11)
+    # Constants of Eq. (2) as in normalised_constants (same expressions, so the same numbers), and the
+    # ratios of amplitude_ratio_u_w and bending_slope_ratio, in the (3, n) layout of the blocks.
+    aw2 = (a * omega) ** 2
+    axial = complex(m.axial)
+    bend = complex(m.bending)
+    zl2 = aw2 * m.mass_per_area / axial
+    zs2 = aw2 * m.rotational_inertia / bend
+    r_bar = a ** 2 * m.shear / bend
     kt = np.ascontiguousarray(k.T)
+    z = kt * a if k_ratio is None else np.ascontiguousarray(k_ratio.T) * a
+    zz = z * z
+    den = zz - zl2
+    with np.errstate(divide='ignore', invalid='ignore'):
+        amp = -1j * z / den                                                    # Eq. (9), (3, n)
+    amp = np.where(den == 0, np.inf + 0j, amp)
+    e = (1.0 + r_bar) / (zz - zs2 + r_bar)                                     # Eq. (11)
     d_a = -1j * kt
     beta_a = e * d_a                                                           # beta = E dw/ds, Eq. (11)
     dbeta = beta_a * d_a
@@ -486,7 +510,7 @@ def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
     mag_p = _mag(p)
     p_rowmax = np.max(mag_p, axis=1)
     with np.errstate(all='ignore'):        # a singular P is not certified (cond_p = inf) and solved as before
-        p_adj, p_det = _adjugate(p)
+        p_adj, p_det = _adjugate_ones_row(p[1], p[2])
         p_inv = p_adj * (1.0 / p_det)
         w = _mul3(p_inv, q)
         y0 = _mul3(p_inv, rhs)
