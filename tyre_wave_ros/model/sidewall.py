@@ -388,8 +388,16 @@ BLOCK_CHUNK_FREQUENCIES = 1024
 
 
 def _mul3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Product of 3x3 blocks ``a`` (3, 3, ...) and ``b`` (3, m, ...) laid out entry-first."""
-    return a[:, 0, None] * b[0] + a[:, 1, None] * b[1] + a[:, 2, None] * b[2]
+    """Product of 3x3 blocks ``a`` (k, 3, ...) and ``b`` (3, m, ...) laid out entry-first, shape (k, m, ...).
+
+    ``a0 b0 + a1 b1 + a2 b2`` summed left to right into one buffer (fewer temporaries, same numbers).
+    """
+    out = a[:, 0, None] * b[0]
+    tmp = np.multiply(a[:, 1, None], b[1])
+    out += tmp
+    np.multiply(a[:, 2, None], b[2], out=tmp)
+    out += tmp
+    return out
 
 
 def _adjugate(mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
