@@ -64,12 +64,13 @@ def _stiffness_matrices(sw, frequency_hz, wavenumbers, length_m, ratio_wavenumbe
         if dyn.all():
             k = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
                                   m.mass_per_area, m.rotational_inertia, omega)
-            k_in, k_tr, rcond = _wave_stiffness(m, f, omega, k, warn=False)
+            k_in, k_tr, rcond = _wave_stiffness(m, f, omega, k, warn=False, fallback=True)
             poor = rcond < WARN_RCOND
         elif dyn.any():
             k = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
                                   m.mass_per_area, m.rotational_inertia, omega[dyn])
-            k_in[dyn], k_tr[dyn], rcond = _wave_stiffness(m, f[dyn], omega[dyn], k, warn=False)
+            k_in[dyn], k_tr[dyn], rcond = _wave_stiffness(m, f[dyn], omega[dyn], k, warn=False,
+                                                          fallback=True)
             poor[np.flatnonzero(dyn)[rcond < WARN_RCOND]] = True
         fallback = ~dyn | poor
         if fallback.any():

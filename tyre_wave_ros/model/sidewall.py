@@ -351,7 +351,7 @@ def _solve_guarded(bmat: np.ndarray, rhs: np.ndarray, frequency_hz: np.ndarray,
 
 
 def _wave_stiffness(m: SidewallModuli, f: np.ndarray, omega: np.ndarray, k: np.ndarray, warn: bool = True,
-                    k_ratio: np.ndarray | None = None, lengths_m: np.ndarray | None = None):
+                    k_ratio: np.ndarray | None = None, fallback: bool = False, lengths_m: np.ndarray | None = None):
     bmat, g = _wave_matrices(m, omega, k, k_ratio, lengths_m)
     phi1 = _transforms(m)[0]
     rhs = np.zeros((k.shape[0], 6, 2), dtype=complex)
@@ -863,13 +863,16 @@ def _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbe
             rows = slice(start, start + lapack_chunk)
             li, pos = li_g[rows], pos_g[rows]
             c = idx[pos]
+            # plain roots: numerically singular frequencies go to the state space instead of raising
             ki, kt, rcond = _wave_stiffness(m, f[c], omega[c], k[pos], warn=not plain_group,
-                                            k_ratio=None if kr is None else kr[pos], lengths_m=lengths[li])
+                                            k_ratio=None if kr is None else kr[pos], fallback=plain_group,
+                                            lengths_m=lengths[li])
             k_in[li, c], k_tr[li, c] = ki, kt
             if plain_group:
                 fallback[li[rcond < WARN_RCOND], c[rcond < WARN_RCOND]] = True
-    # 0 Hz (degenerate wave basis) and ill-conditioned frequencies (far below 0.1 Hz, where
-    # k_2 l_s -> 0): the state-space solution of the same ODEs, exact and well conditioned.
+    # 0 Hz (degenerate wave basis) and ill-conditioned or numerically singular frequencies (far
+    # below 0.1 Hz, where k_2 l_s -> 0; the reciprocal condition number falls as f): the
+    # state-space solution of the same ODEs, exact and well conditioned.
     for li in np.flatnonzero(fallback.any(axis=1)):
         m_l = sidewall_moduli(sw, lengths[li])
         cols = fallback[li]
