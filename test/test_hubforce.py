@@ -111,7 +111,9 @@ def test_total_is_sum_of_included_components():
         if include:
             expected = expected + h.circumferential
         np.testing.assert_allclose(h.total, expected, rtol=1e-14)
-        assert all(getattr(h, fl.name).shape == f.shape for fl in dataclasses.fields(h))
+        assert all(getattr(h, fl.name).shape == f.shape for fl in dataclasses.fields(h)
+                   if fl.name != 'includes_circumferential')
+        assert h.includes_circumferential is include
 
 
 def test_cache_and_spectrum():

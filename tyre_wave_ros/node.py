@@ -42,7 +42,9 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -58,6 +60,7 @@ from .model.parameters import NODE_NAME, PARAMETER_SPECS, ParameterError, Parame
 from .psd_conversions import displacement_psd_from_msg, fill_hub_force_psd
 from .signal.errors import SignalError
 from .signal.force_psd import hub_force_psd
+from .node_runtime import ECHO_LIMIT, TEXT_LIMIT, Refused, SequenceGaps, clip, first_non_finite, quoted
 
 __all__ = ['NODE_SETTINGS', 'TyreWaveNode', 'check_params_files', 'main', 'params_files', 'rekey_params_files',
            'spectrum_qos']
@@ -70,6 +73,13 @@ PSD_OUTPUT_TOPIC = 'hub/force_psd'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 #: Seconds between two warnings about rejected spectra (the count is on /diagnostics).
 WARNING_THROTTLE_S = 5.0
+#: Largest ``max_frequencies``: a cold request of the slowest quantity at this many frequencies takes about
+#: 3.5 s and 15 MB of working memory on the 2-core reference machine (docs/node.md, "Limits").
+MAX_FREQUENCIES_LIMIT = 65536
+#: Frequencies evaluated at a time in the service and for a hub-force transfer (bounds the working memory).
+EVALUATION_CHUNK = 4096
+#: Executor threads: the service, the spectra and the parameter services/diagnostics each have their own group.
+EXECUTOR_THREADS = 3
 
 
 @dataclass(frozen=True)
@@ -96,8 +106,9 @@ class NodeSetting:
 #: Node settings that are not tyre parameters.
 NODE_SETTINGS: dict[str, NodeSetting] = {
     'max_frequencies': NodeSetting(
-        65536, 'Largest number of frequencies accepted in one service request or one displacement spectrum.',
-        1, 10_000_000),
+        65536, 'Largest number of frequencies accepted in one service request or one displacement spectrum '
+               f'(at most {MAX_FREQUENCIES_LIMIT}, which the node serves within seconds; see docs/node.md).',
+        1, MAX_FREQUENCIES_LIMIT),
     'cache_size': NodeSetting(
         16, 'Number of frequency grids whose transfer functions are kept (each for the hub force and for the '
             'service); least recently used first out. A change empties the caches.', 1, 4096),
@@ -142,6 +153,10 @@ class _Counters:
     spectra_rejected: int = 0
     psds_processed: int = 0
     psds_rejected: int = 0
+    # Input spectra lost before the node took them: gaps in the publishers' sequence numbers, and the
+    # middleware's own message-lost events (Fast DDS 2.14 does not report a reader's KEEP_LAST overflow).
+    spectra_lost: int = 0
+    spectra_lost_reported_by_dds: int = 0
     parameter_updates: int = 0
     parameter_updates_rejected: int = 0
     last_error: str = ''
@@ -150,7 +165,8 @@ class _Counters:
 
     @property
     def failures(self) -> int:
-        return self.requests_failed + self.spectra_rejected + self.psds_rejected
+        return (self.requests_failed + self.spectra_rejected + self.psds_rejected + self.spectra_lost
+                + self.spectra_lost_reported_by_dds)
 
 
 class TyreWaveNode(Node):
@@ -178,6 +194,10 @@ class TyreWaveNode(Node):
         check_params_files(params_files(argv or ()), self.get_fully_qualified_name())
         self._lock = threading.Lock()
         self._counters = _Counters()
+        self._gaps = SequenceGaps()
+        # One group each: a long service request never holds up spectra (and the reverse); spectra stay in order.
+        self._service_group = MutuallyExclusiveCallbackGroup()
+        self._spectrum_group = MutuallyExclusiveCallbackGroup()
         self._check_overrides()
         for spec in PARAMETER_SPECS:
             self._declare(spec.name, spec.default, _descriptor(spec))
@@ -190,13 +210,16 @@ class TyreWaveNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
 
         depth = int(self.get_parameter('qos_depth').value)
-        self._service = self.create_service(GetDynamicStiffness, SERVICE_NAME, self._on_get_dynamic_stiffness)
+        self._service = self.create_service(GetDynamicStiffness, SERVICE_NAME, self._on_get_dynamic_stiffness,
+                                            callback_group=self._service_group)
         self._publisher = self.create_publisher(HubForceSpectrum, OUTPUT_TOPIC, spectrum_qos(depth))
-        self._subscription = self.create_subscription(DisplacementSpectrum, INPUT_TOPIC, self._on_spectrum,
-                                                      spectrum_qos(depth))
+        self._subscription = self.create_subscription(
+            DisplacementSpectrum, INPUT_TOPIC, self._on_spectrum, spectrum_qos(depth),
+            callback_group=self._spectrum_group,
+            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost))
         self._psd_publisher = self.create_publisher(HubForcePsd, PSD_OUTPUT_TOPIC, spectrum_qos(depth))
         self._psd_subscription = self.create_subscription(DisplacementPsd, PSD_INPUT_TOPIC, self._on_psd,
-                                                          spectrum_qos(depth))
+                                                          spectrum_qos(depth), callback_group=self._spectrum_group)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._diagnostics_timer = self.create_timer(float(self.get_parameter('diagnostics_period_s').value),
                                                     self._publish_diagnostics)
@@ -269,7 +292,7 @@ class TyreWaveNode(Node):
     def _new_caches(self) -> None:
         """Replace both caches by empty ones of size ``cache_size`` (caller holds the lock or is __init__)."""
         size = int(self.get_parameter('cache_size').value)
-        self._hub_cache = HubForceCache(maxsize=size)
+        self._hub_cache = HubForceCache(maxsize=size, chunk_size=EVALUATION_CHUNK)
         self._service_cache = LruCache(size)
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
@@ -300,35 +323,55 @@ class TyreWaveNode(Node):
                 self._counters.psds_rejected += 1
             else:
                 self._counters.requests_failed += 1
-            self._counters.last_error = f'{kind} rejected: {message}'
+            self._counters.last_error = clip(f'{kind} rejected: {message}', TEXT_LIMIT)
+
+    def _cached(self, cache: Any, key: Any, compute: Any, what: str) -> Any:
+        """Return the cached value or :class:`Refused` of ``key``, else ``compute()`` it outside the lock.
+
+        An exception of ``compute`` is stored as an internal :class:`Refused` (logged as an error, throttled),
+        so a failing grid is computed once; the caller refuses non-finite results the same way.
+        """
+        with self._lock:
+            hit = cache.lookup(key)
+        if hit is not None:
+            return hit
+        try:
+            with np.errstate(all='ignore'):
+                value = compute()
+        except (quantities.QuantityError, SpectrumError, ValueError) as exc:
+            value = Refused(clip(str(exc), TEXT_LIMIT))
+        except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
+            self.get_logger().error(clip(f'{what}: internal error: {exc!r} (further errors throttled; '
+                                         'counts on /diagnostics)', TEXT_LIMIT),
+                                    throttle_duration_sec=WARNING_THROTTLE_S)
+            value = Refused(clip(f'internal error: {exc}', TEXT_LIMIT), internal=True)
+        with self._lock:
+            cache.store(key, value)
+        return value
 
     # -- service --
     def _on_get_dynamic_stiffness(self, request: GetDynamicStiffness.Request,
                                   response: GetDynamicStiffness.Response) -> GetDynamicStiffness.Response:
-        """Answer one request; never raises (errors come back as success=false)."""
-        with self._lock:
+        """Answer one request; never raises (errors and non-finite results come back as success=false)."""
+        with self._lock:   # one snapshot: a parameter update during the evaluation does not mix tyres
             tyre, max_count, cache = self._tyre, self._max_frequencies, self._service_cache
             self._counters.requests += 1
         name = request.quantity
         try:
+            if len(name) > ECHO_LIMIT:
+                raise quantities.QuantityError(f'unknown quantity {quoted(name)}; known quantities: '
+                                               f'{", ".join(quantities.names())}')
             quantities.get(name)
             f = check_frequencies(request.frequencies_hz, max_count)
-            with self._lock:
-                values, unit = cache.get((name, tyre, f.tobytes()),
-                                         lambda: quantities.evaluate(name, tyre, f, max_count))
         except (quantities.QuantityError, SpectrumError) as exc:
-            self._count_failure('request', str(exc))
-            response.success = False
-            response.message = str(exc)
-            return response
+            return self._refuse_request(response, clip(str(exc), TEXT_LIMIT))
         except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
-            self.get_logger().error(f'{SERVICE_NAME}: {name!r} failed: {exc!r}')
-            self._count_failure('request', f'internal error evaluating {name!r}: {exc}')
-            response.success = False
-            response.message = f'internal error evaluating {name!r}: {exc}'
-            return response
-        if not np.isfinite(values).all():
-            self.get_logger().warning(f'{SERVICE_NAME}: {name!r} has non-finite values')
+            return self._refuse_request(response, clip(f'internal error reading the request: {exc}', TEXT_LIMIT))
+        answer = self._cached(cache, (name, tyre, f.tobytes()), lambda: _evaluate_checked(name, tyre, f),
+                              f'{SERVICE_NAME} {name!r}')
+        if isinstance(answer, Refused):
+            return self._refuse_request(response, f'{name}: {answer.reason}')
+        values, unit = answer
         response.success = True
         response.message = ''
         response.frequencies_hz = to_field(f)
@@ -336,21 +379,53 @@ class TyreWaveNode(Node):
         response.unit = unit
         return response
 
+    def _refuse_request(self, response: GetDynamicStiffness.Response, reason: str) -> GetDynamicStiffness.Response:
+        self._count_failure('request', reason)
+        response.success = False
+        response.message = reason
+        return response
+
     # -- spectra --
-    def _on_spectrum(self, msg: DisplacementSpectrum) -> None:
+    def _on_message_lost(self, info: Any) -> None:
+        """Count the input spectra the middleware reports lost (a DDS message-lost event)."""
+        with self._lock:
+            self._counters.spectra_lost_reported_by_dds += int(info.total_count_change)
+            self._counters.last_error = f'{info.total_count_change} input spectra lost (reported by DDS)'
+
+    def _on_spectrum(self, msg: DisplacementSpectrum, message_info: dict[str, Any]) -> None:
         """Publish the hub force of one displacement spectrum, or count and warn; never raises."""
         try:
+            lost = self._gaps.add(message_info.get('publication_sequence_number'))
             with self._lock:
                 tyre, max_count, cache = self._tyre, self._max_frequencies, self._hub_cache
+                if lost:
+                    self._counters.spectra_lost += lost
+                    self._counters.last_error = (f'{lost} input spectra lost before the node took them '
+                                                 '(publisher faster than the node; see qos_depth)')
+            if lost:
+                self.get_logger().warning(f'{self.qualified_name(INPUT_TOPIC)}: {lost} spectra lost before the node '
+                                          'took them (further warnings throttled; counts on /diagnostics)',
+                                          throttle_duration_sec=WARNING_THROTTLE_S)
             f, x = displacement_from_msg(msg, max_count)
-            with self._lock:
-                transfer = cache.get(tyre, f)
-            out = fill_hub_force(HubForceSpectrum(), msg.header, f, hub_force_spectrum(transfer, x))
+            f = HubForceCache.grid(f)
+            transfer = self._cached(cache, HubForceCache.key(tyre, f), lambda: _transfer_checked(cache, tyre, f),
+                                    INPUT_TOPIC)
+            if isinstance(transfer, Refused):
+                raise SpectrumError(transfer.reason)
+            with np.errstate(all='ignore'):
+                forces = hub_force_spectrum(transfer, x)
+            bad = first_non_finite(getattr(forces, a) for a in ('total', 'contact_patch', 'free_belt',
+                                                                'free_acoustic', 'forced_acoustic', 'circumferential'))
+            if bad is not None:
+                raise SpectrumError(f'the hub force at frequencies_hz[{bad}] = {float(f[bad])!r} Hz overflows the '
+                                    f'float64 range (displacement_m[{bad}] = {complex(x[bad])!r} m is too large)')
+            out = fill_hub_force(HubForceSpectrum(), msg.header, f, forces)
         except SpectrumError as exc:
             self._reject_spectrum(msg, str(exc))
             return
         except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
-            self.get_logger().error(f'{INPUT_TOPIC}: internal error: {exc!r}')
+            self.get_logger().error(clip(f'{INPUT_TOPIC}: internal error: {exc!r}', TEXT_LIMIT),
+                                    throttle_duration_sec=WARNING_THROTTLE_S)
             self._reject_spectrum(msg, f'internal error: {exc}')
             return
         self._publisher.publish(out)
@@ -363,14 +438,19 @@ class TyreWaveNode(Node):
             with self._lock:
                 tyre, max_count, cache = self._tyre, self._max_frequencies, self._hub_cache
             f, s = displacement_psd_from_msg(msg, max_count)
-            with self._lock:
-                transfer = cache.get(tyre, f)
+            f = HubForceCache.grid(f)
+            # Computed outside the lock (the service runs in another thread); a failing grid is cached as refused.
+            transfer = self._cached(cache, HubForceCache.key(tyre, f), lambda: _transfer_checked(cache, tyre, f),
+                                    PSD_INPUT_TOPIC)
+            if isinstance(transfer, Refused):
+                raise SpectrumError(transfer.reason)
             out = fill_hub_force_psd(HubForcePsd(), msg.header, f, hub_force_psd(transfer, s))
         except (SpectrumError, SignalError) as exc:
             self._reject_spectrum(msg, str(exc), 'psd')
             return
         except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
-            self.get_logger().error(f'{PSD_INPUT_TOPIC}: internal error: {exc!r}')
+            self.get_logger().error(clip(f'{PSD_INPUT_TOPIC}: internal error: {exc!r}', TEXT_LIMIT),
+                                    throttle_duration_sec=WARNING_THROTTLE_S)
             self._reject_spectrum(msg, f'internal error: {exc}', 'psd')
             return
         self._psd_publisher.publish(out)
@@ -383,7 +463,7 @@ class TyreWaveNode(Node):
             frame = msg.header.frame_id
         except AttributeError:  # pragma: no cover - rclpy always delivers a full message
             stamp, frame = '?', '?'
-        text = f'stamp {stamp} frame {frame!r}: {reason}'
+        text = clip(f'stamp {stamp} frame {quoted(frame)}: {reason}', TEXT_LIMIT)
         self._count_failure(kind, text)
         topic = INPUT_TOPIC if kind == 'spectrum' else PSD_INPUT_TOPIC
         self.get_logger().warning(f'{self.qualified_name(topic)}: no hub force for {kind} {text} '
@@ -399,7 +479,7 @@ class TyreWaveNode(Node):
             new_failures = c.failures - c.reported_failures
             c.reported_failures = c.failures
             values = {
-                'tyre': tyre.summary(),
+                'tyre': clip(tyre.summary(), TEXT_LIMIT),
                 'namespace': self.get_namespace(),
                 'requests': c.requests,
                 'requests_failed': c.requests_failed,
@@ -407,6 +487,8 @@ class TyreWaveNode(Node):
                 'spectra_rejected': c.spectra_rejected,
                 'psds_processed': c.psds_processed,
                 'psds_rejected': c.psds_rejected,
+                'spectra_lost': c.spectra_lost,
+                'spectra_lost_reported_by_dds': c.spectra_lost_reported_by_dds,
                 'parameter_updates': c.parameter_updates,
                 'parameter_updates_rejected': c.parameter_updates_rejected,
                 'last_error': c.last_error,
@@ -421,10 +503,11 @@ class TyreWaveNode(Node):
         status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: tyre model', hardware_id=tyre.name)
         if new_failures:
             status.level = DiagnosticStatus.WARN
-            status.message = f'{new_failures} bad request(s)/spectra since the last report; last: {last_error}'
+            status.message = (f'{new_failures} bad or lost request(s)/spectra since the last report; '
+                              f'last: {last_error}')
         else:
             status.level = DiagnosticStatus.OK
-            status.message = f'serving {tyre.name}'
+            status.message = f'serving {clip(tyre.name)}'
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         return status
 
@@ -435,6 +518,31 @@ class TyreWaveNode(Node):
             self._diagnostics.publish(array)
         except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
             self.get_logger().error(f'diagnostics failed: {exc!r}', throttle_duration_sec=WARNING_THROTTLE_S)
+
+
+def _evaluate_checked(name: str, tyre: TyreParameters, f: np.ndarray) -> tuple[np.ndarray, str] | Refused:
+    """Evaluate quantity ``name`` in chunks of :data:`EVALUATION_CHUNK`; a non-finite value is a refusal."""
+    parts, unit = [], ''
+    for i in range(0, f.size, EVALUATION_CHUNK):
+        values, unit = quantities.evaluate(name, tyre, f[i:i + EVALUATION_CHUNK])
+        parts.append(np.asarray(values, dtype=complex))
+    values = np.concatenate(parts)
+    bad = first_non_finite([values])
+    if bad is not None:
+        return Refused(f'the model gives a non-finite value (inf or NaN) at frequencies_hz[{bad}] = '
+                       f'{float(f[bad])!r} Hz; no answer for this grid')
+    return values, unit
+
+
+def _transfer_checked(cache: HubForceCache, tyre: TyreParameters, f: np.ndarray) -> Any:
+    """Return the hub-force transfer of ``tyre`` on ``f``, or a :class:`Refused` if any part is not finite."""
+    transfer = cache.compute(tyre, f)
+    bad = first_non_finite(getattr(transfer, a) for a in ('total', 'contact_patch', 'free_belt', 'free_acoustic',
+                                                          'forced_acoustic', 'circumferential'))
+    if bad is not None:
+        return Refused(f'the model gives a non-finite hub force (inf or NaN) at frequencies_hz[{bad}] = '
+                       f'{float(f[bad])!r} Hz; no hub force for this grid')
+    return transfer
 
 
 def _params_file_indices(argv: Sequence[str]) -> list[int]:
@@ -539,7 +647,7 @@ def main(args: Sequence[str] | None = None) -> int:
         rclpy.init(args=argv)
         try:
             node = TyreWaveNode(argv=argv)
-            rclpy.spin(node)
+            rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=EXECUTOR_THREADS))
         except ParameterError as exc:
             print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
             return 2

@@ -38,6 +38,26 @@ class LruCache:
             self._store.popitem(last=False)
         return value
 
+    def lookup(self, key: Hashable) -> Any:
+        """Return the value of ``key`` (counted as a hit) or None (counted as a miss).
+
+        For callers that compute outside their lock and :meth:`store` the result afterwards.
+        """
+        hit = self._store.get(key)
+        if hit is None:
+            self.misses += 1
+            return None
+        self._store.move_to_end(key)
+        self.hits += 1
+        return hit
+
+    def store(self, key: Hashable, value: Any) -> None:
+        """Store ``value`` under ``key`` (not None), dropping the least recently used entry beyond ``maxsize``."""
+        self._store[key] = value
+        self._store.move_to_end(key)
+        if len(self._store) > self.maxsize:
+            self._store.popitem(last=False)
+
     def clear(self) -> None:
         """Drop every entry (the counts are kept)."""
         self._store.clear()

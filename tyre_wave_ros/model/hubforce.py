@@ -67,8 +67,9 @@ class HubForceTransfer:
     """Hub force per contact-patch displacement, N/m, complex arrays of shape (n,).
 
     ``total`` is the sum of ``contact_patch``, ``free_belt``, ``free_acoustic``,
-    ``forced_acoustic`` and, only if ``coupling.include_circumferential_term``,
-    ``circumferential`` (always computed so its size can be reported).
+    ``forced_acoustic`` and, only if ``coupling.include_circumferential_term``
+    (``includes_circumferential``), ``circumferential`` (always computed so its
+    size can be reported).
     """
 
     frequency_hz: np.ndarray
@@ -78,11 +79,19 @@ class HubForceTransfer:
     forced_acoustic: np.ndarray
     circumferential: np.ndarray
     total: np.ndarray
+    includes_circumferential: bool = False
 
 
 @dataclass(frozen=True)
 class HubForceSpectrum:
-    """Hub force spectra, N, component-wise (same fields as :class:`HubForceTransfer`)."""
+    """Hub force spectra, N, component-wise, complex arrays of shape (n,).
+
+    Unlike :class:`HubForceTransfer`, ``circumferential`` is the circumferential
+    term only when it is part of the total (``coupling.include_circumferential_term``)
+    and zeros otherwise, and ``total`` is exactly (bit for bit)
+    ``contact_patch + free_belt + free_acoustic + forced_acoustic + circumferential``
+    summed in that order, so a consumer of the message can rely on that sum.
+    """
 
     frequency_hz: np.ndarray
     contact_patch: np.ndarray
@@ -151,19 +160,28 @@ def _components(tyre: TyreParameters, f: np.ndarray) -> HubForceTransfer:
     total = contact + free_belt + free_ac + forced
     if tyre.coupling.include_circumferential_term:
         total = total + circ
-    return HubForceTransfer(f, contact, free_belt, free_ac, forced, circ, total)
+    return HubForceTransfer(f, contact, free_belt, free_ac, forced, circ, total,
+                            bool(tyre.coupling.include_circumferential_term))
 
 
-def hub_force_transfer(tyre: TyreParameters, frequency_hz) -> HubForceTransfer:
+def hub_force_transfer(tyre: TyreParameters, frequency_hz, chunk_size: int | None = None) -> HubForceTransfer:
     """Hub force per contact-patch displacement of ``tyre`` at ``frequency_hz`` (Hz, >= 0), N/m.
 
     At 0 Hz the static limit is returned (the structural parts are evaluated
     at :data:`.belt.STATIC_FREQUENCY_HZ`; the acoustic parts vanish as omega**2).
+    ``chunk_size``, if given, evaluates at most that many frequencies at a time
+    (each frequency is independent), which bounds the working memory of a long
+    grid (about 2.5 kB per frequency in one pass).
     """
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1)
     if f.size and (not np.all(np.isfinite(f)) or np.any(f < 0)):
         raise ValueError('frequency_hz must be finite and >= 0 Hz')
-    return _components(tyre, f)
+    if chunk_size is None or f.size <= chunk_size:
+        return _components(tyre, f)
+    parts = [_components(tyre, f[i:i + chunk_size]) for i in range(0, f.size, chunk_size)]
+    arrays = {fl.name: np.concatenate([getattr(p, fl.name) for p in parts])
+              for fl in fields(HubForceTransfer) if fl.name != 'includes_circumferential'}
+    return HubForceTransfer(**arrays, includes_circumferential=parts[0].includes_circumferential)
 
 
 def hub_force_spectrum(transfer: HubForceTransfer, displacement_m) -> HubForceSpectrum:
@@ -171,8 +189,12 @@ def hub_force_spectrum(transfer: HubForceTransfer, displacement_m) -> HubForceSp
     x = np.asarray(displacement_m)
     if x.shape != transfer.frequency_hz.shape:
         raise ValueError(f'displacement_m has shape {x.shape}; the transfer has {transfer.frequency_hz.shape}')
-    values = {fl.name: getattr(transfer, fl.name) * x for fl in fields(HubForceTransfer) if fl.name != 'frequency_hz'}
-    return HubForceSpectrum(frequency_hz=transfer.frequency_hz, **values)
+    contact, belt, free_ac, forced = (getattr(transfer, name) * x for name in
+                                      ('contact_patch', 'free_belt', 'free_acoustic', 'forced_acoustic'))
+    circ = transfer.circumferential * x if transfer.includes_circumferential else np.zeros_like(contact)
+    total = contact + belt + free_ac + forced + circ        # the exact sum the message documents
+    return HubForceSpectrum(frequency_hz=transfer.frequency_hz, contact_patch=contact, free_belt=belt,
+                            free_acoustic=free_ac, forced_acoustic=forced, circumferential=circ, total=total)
 
 
 class HubForceCache(LruCache):
@@ -182,19 +204,33 @@ class HubForceCache(LruCache):
     ----------
     maxsize : int
         Number of (tyre, grid) entries kept; the least recently used is dropped.
+    chunk_size : int or None
+        Passed to :func:`hub_force_transfer` (bounded working memory on long grids).
     """
 
-    def __init__(self, maxsize: int = 16) -> None:
+    def __init__(self, maxsize: int = 16, chunk_size: int | None = None) -> None:
         super().__init__(maxsize)
+        self.chunk_size = chunk_size
+
+    @staticmethod
+    def grid(frequency_hz) -> np.ndarray:
+        """Return ``frequency_hz`` as the contiguous 1-D float array the cache keys on."""
+        return np.ascontiguousarray(np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1))
+
+    @staticmethod
+    def key(tyre: TyreParameters, f: np.ndarray) -> tuple:
+        """Return the cache key of ``tyre`` on the grid ``f`` (from :meth:`grid`)."""
+        return (tyre, f.shape, f.tobytes())
+
+    def compute(self, tyre: TyreParameters, f: np.ndarray) -> HubForceTransfer:
+        """Compute the transfer of ``tyre`` on ``f`` with read-only arrays (not stored; see :meth:`get`)."""
+        value = hub_force_transfer(tyre, f, self.chunk_size)
+        for fl in fields(value):
+            if fl.name != 'includes_circumferential':
+                getattr(value, fl.name).setflags(write=False)   # shared between callers: read-only
+        return value
 
     def get(self, tyre: TyreParameters, frequency_hz) -> HubForceTransfer:
         """Return the transfer of ``tyre`` on ``frequency_hz``, computing it only on the first request."""
-        f = np.ascontiguousarray(np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1))
-
-        def compute() -> HubForceTransfer:
-            value = hub_force_transfer(tyre, f)
-            for fl in fields(value):
-                getattr(value, fl.name).setflags(write=False)   # shared between callers: read-only
-            return value
-
-        return super().get((tyre, f.shape, f.tobytes()), compute)
+        f = self.grid(frequency_hz)
+        return super().get(self.key(tyre, f), lambda: self.compute(tyre, f))
