@@ -9,7 +9,9 @@ Measures, against the node executable started in a subprocess:
   throughput with 1024 bins on one grid: spectra are published at a fixed
   rate for a few seconds, and a rate counts as sustained only if every
   spectrum is answered, in order (zero loss); the rate is raised until that
-  fails or the node falls behind.
+  fails or the node falls behind; beside the losses seen by the benchmark, the
+  table gives the node's own count of lost input spectra (``spectra_lost`` on
+  ``/diagnostics``: gaps in the publisher's sequence numbers).
 
 Like the test suite, it reserves a ROS domain of its own (``domain_coordinator``)
 with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` before rclpy starts, so it
@@ -143,6 +145,26 @@ def bench_throughput(client: Client, node_pid: int, rates: list[float], seconds:
         if time.monotonic() > deadline:
             raise SystemExit('bench: spectrum topics not matched within 30 s')
         client.executor.spin_once(timeout_sec=0.05)
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    diagnostics: dict[str, str] = {}
+
+    def on_diagnostics(msg) -> None:
+        for status in msg.status:
+            if status.name.startswith('/tyre_wave_node:'):
+                diagnostics.clear()
+                diagnostics.update({kv.key: kv.value for kv in status.values})
+
+    client.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+
+    def node_lost() -> int:
+        """Return the node's own count of lost input spectra, from a /diagnostics message published from now on."""
+        diagnostics.clear()
+        end = time.monotonic() + 5.0
+        while not diagnostics and time.monotonic() < end:
+            client.executor.spin_once(timeout_sec=0.05)
+        return int(diagnostics.get('spectra_lost', -1))
+
     f = np.linspace(1.0, 1024.0, BINS)
     x = 1e-4 * np.exp(-1j * f / 300.0)
     template = fill_displacement(DisplacementSpectrum(), f, x)
@@ -166,6 +188,7 @@ def bench_throughput(client: Client, node_pid: int, rates: list[float], seconds:
         client.executor.spin_once(timeout_sec=0.05)
 
     rows = []
+    lost_before = node_lost()
     for rate in rates:
         received.clear()
         first = seq + 1
@@ -198,8 +221,11 @@ def bench_throughput(client: Client, node_pid: int, rates: list[float], seconds:
         send_rate = (count - 1) / (sent_at[-1] - sent_at[0]) if count > 1 else float('nan')
         recv_rate = ((len(received) - 1) / (received[-1][1] - received[0][1])) if len(received) > 1 else 0.0
         lag_ms = (received[-1][1] - sent_at[-1]) * 1e3 if received else float('nan')
+        lost_now = node_lost()
+        counted, lost_before = lost_now - lost_before, lost_now
         rows.append({'target_per_s': rate, 'sent': count, 'received': len(stamps), 'lost': lost,
-                     'in_order': in_order, 'sent_per_s': send_rate, 'received_per_s': recv_rate,
+                     'node_counted_lost': counted, 'in_order': in_order, 'sent_per_s': send_rate,
+                     'received_per_s': recv_rate,
                      'last_answer_after_last_send_ms': lag_ms, 'node_rss_mb': rss_mb(node_pid)})
         # Sustained means: nothing lost, and the node keeps pace with the publisher (a backlog would grow).
         if lost or not in_order or recv_rate < 0.95 * send_rate or send_rate < 0.95 * rate:
@@ -254,11 +280,12 @@ def main() -> int:
         print(f'{r["frequencies"]:>11} {r["mode"]:>5} {r["calls"]:>6} {r["p50_ms"]:>9.2f} {r["p99_ms"]:>9.2f} '
               f'{r["max_ms"]:>9.2f}')
     print(f'\nspectra, {BINS} bins, one grid, {seconds:g} s per rate (reliable, depth 1000)')
-    print(f'{"target/s":>9} {"sent":>6} {"recv":>6} {"lost":>5} {"order":>6} {"sent/s":>8} {"recv/s":>8} '
-          f'{"lag ms":>8} {"node RSS MB":>11}')
+    print(f'{"target/s":>9} {"sent":>6} {"recv":>6} {"lost":>5} {"counted":>7} {"order":>6} {"sent/s":>8} '
+          f'{"recv/s":>8} {"lag ms":>8} {"node RSS MB":>11}')
     for r in throughput:
         print(f'{r["target_per_s"]:>9.0f} {r["sent"]:>6} {r["received"]:>6} {r["lost"]:>5} '
-              f'{"ok" if r["in_order"] else "BAD":>6} {r["sent_per_s"]:>8.1f} {r["received_per_s"]:>8.1f} '
+              f'{r["node_counted_lost"]:>7} {"ok" if r["in_order"] else "BAD":>6} {r["sent_per_s"]:>8.1f} '
+              f'{r["received_per_s"]:>8.1f} '
               f'{r["last_answer_after_last_send_ms"]:>8.1f} {r["node_rss_mb"]:>11.1f}')
     sustained = [r for r in throughput if not r['lost'] and r['in_order'] and
                  r['received_per_s'] >= 0.95 * r['sent_per_s'] and r['sent_per_s'] >= 0.95 * r['target_per_s']]

@@ -1,0 +1,238 @@
+"""Soak benchmark of the real ``tyre_wave_node`` (not a test): RSS, latency p50/p99 per minute and losses.
+
+A long stream of spectra with service calls and parameter flips.
+
+Against the node executable in a subprocess (a ROS domain of its own, LOCALHOST
+discovery, like ``bench_node.py``):
+
+* ``--count`` displacement spectra (default 100 000, 1024 bins on one grid) are
+  published at ``--rate`` per second (default 400) from a thread; each answer's
+  latency is the time from its publication to its arrival here;
+* ten times a second a ``get_dynamic_stiffness`` call, alternating a repeated
+  grid (warm) and a new 64-frequency grid (cold), with its round-trip time;
+* every ``--flip-s`` seconds (default 5) a ``SetParameters`` call flips
+  ``pressure_pa`` between 2.0e5 and 2.1e5 Pa, which empties the node's caches
+  (the next spectrum recomputes its transfer function);
+* once a minute, and at the end: spectra sent, answered and lost as seen
+  here, the node's own loss count (``spectra_lost`` on /diagnostics), the
+  node's resident memory, and latency p50/p99 of spectra and service calls.
+
+Usage: ``.venv/bin/python bench/bench_soak.py [--count N] [--rate R] [--json FILE]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_node import CONFIG, Client, reserve_domain, rss_mb, start_node  # noqa: E402
+
+BINS = 1024
+
+
+def percentiles_ms(values: list[float]) -> tuple[float, float]:
+    """Return (p50, p99) of ``values`` (seconds) in milliseconds, NaN if empty."""
+    if not values:
+        return float('nan'), float('nan')
+    p50, p99 = np.percentile(np.asarray(values) * 1e3, [50, 99])
+    return float(p50), float(p99)
+
+
+def soak(client: Client, node_pid: int, count: int, rate: float, flip_s: float) -> dict:
+    from builtin_interfaces.msg import Time
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    from tyre_wave_interfaces.msg import DisplacementSpectrum, HubForceSpectrum
+    from tyre_wave_interfaces.srv import GetDynamicStiffness
+    from tyre_wave_ros.conversions import fill_displacement
+    from tyre_wave_ros.node import spectrum_qos
+
+    node, executor = client.node, client.executor
+    qos = spectrum_qos(1000)
+    sent_at = np.full(count + 1, np.nan)
+    latencies: list[float] = []
+    answered = np.zeros(count + 1, dtype=bool)
+
+    def on_answer(msg) -> None:
+        k = msg.header.stamp.sec
+        if 0 < k <= count and not answered[k]:
+            answered[k] = True
+            latencies.append(time.perf_counter() - sent_at[k])
+
+    diagnostics: dict[str, str] = {}
+
+    def on_diagnostics(msg) -> None:
+        for status in msg.status:
+            if status.name.startswith('/tyre_wave_node:'):
+                diagnostics.update({kv.key: kv.value for kv in status.values})
+
+    pub = node.create_publisher(DisplacementSpectrum, '/contact_patch/displacement_spectrum', qos)
+    node.create_subscription(HubForceSpectrum, '/hub/force_spectrum', on_answer, qos)
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+    service = node.create_client(GetDynamicStiffness, '/get_dynamic_stiffness')
+    params = node.create_client(SetParameters, '/tyre_wave_node/set_parameters')
+    deadline = time.monotonic() + 30.0
+    while not (pub.get_subscription_count() and node.count_publishers('/hub/force_spectrum')
+               and service.service_is_ready() and params.service_is_ready() and diagnostics):
+        if time.monotonic() > deadline:
+            raise SystemExit('bench: the node is not matched within 30 s')
+        executor.spin_once(timeout_sec=0.05)
+
+    f = np.linspace(1.0, 1024.0, BINS)
+    template = fill_displacement(DisplacementSpectrum(), f, 1e-4 * np.exp(-1j * f / 300.0))
+    template.header.frame_id = 'soak'
+    # The stamp 0 message warms the cache; the soak numbers messages 1..count in the stamp's seconds.
+    template.header.stamp = Time(sec=0, nanosec=0)
+    pub.publish(template)
+    executor.spin_once(timeout_sec=0.5)
+    lost_at_start = int(diagnostics.get('spectra_lost', 0))
+
+    def producer() -> None:
+        t0 = time.perf_counter()
+        for k in range(1, count + 1):
+            delay = t0 + k / rate - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            template.header.stamp = Time(sec=k, nanosec=0)
+            sent_at[k] = time.perf_counter()
+            pub.publish(template)
+
+    rng = np.random.default_rng(3)
+    warm_grid = np.geomspace(5.0, 2000.0, 64).tolist()
+    service_times: list[float] = []
+    service_failures = 0
+    pending: tuple | None = None
+    pressures = (2.0e5, 2.1e5)
+    flips = flip_failures = 0
+    flip_pending = None
+    minutes: list[dict] = []
+    minute_start = time.perf_counter()
+    mark = {'latencies': 0, 'service': 0}
+
+    def report(final: bool = False) -> None:
+        nonlocal minute_start
+        lat = latencies[mark['latencies']:]
+        svc = service_times[mark['service']:]
+        mark['latencies'], mark['service'] = len(latencies), len(service_times)
+        sent = int(np.count_nonzero(~np.isnan(sent_at[1:])))
+        row = {'minute': len(minutes) + 1, 'seconds': time.perf_counter() - minute_start, 'sent': sent,
+               'answered': int(answered.sum()), 'node_counted_lost': int(diagnostics.get('spectra_lost', 0))
+               - lost_at_start, 'node_rss_mb': rss_mb(node_pid), 'service_calls': len(service_times),
+               'service_failures': service_failures, 'parameter_flips': flips, 'flip_failures': flip_failures}
+        row['spectrum_p50_ms'], row['spectrum_p99_ms'] = percentiles_ms(lat)
+        row['service_p50_ms'], row['service_p99_ms'] = percentiles_ms(svc)
+        row['final'] = final
+        minutes.append(row)
+        print(f'{row["minute"]:>3} {row["sent"]:>7} {row["answered"]:>7} {row["node_counted_lost"]:>5} '
+              f'{row["spectrum_p50_ms"]:>8.2f} {row["spectrum_p99_ms"]:>8.2f} {row["service_p50_ms"]:>8.2f} '
+              f'{row["service_p99_ms"]:>8.2f} {row["service_calls"]:>6} {row["parameter_flips"]:>5} '
+              f'{row["node_rss_mb"]:>8.1f}', flush=True)
+        minute_start = time.perf_counter()
+
+    print(f'{"min":>3} {"sent":>7} {"answered":>7} {"lost":>5} {"spec p50":>8} {"spec p99":>8} {"svc p50":>8} '
+          f'{"svc p99":>8} {"calls":>6} {"flips":>5} {"RSS MB":>8}  (ms; cumulative counts)', flush=True)
+    thread = threading.Thread(target=producer, daemon=True)
+    t_start = time.perf_counter()
+    thread.start()
+    next_call = next_flip = time.perf_counter()
+    next_flip += flip_s
+    cold = False
+    while thread.is_alive() or (not answered[1:].all() and time.perf_counter() - sent_at[count] < 10.0):
+        executor.spin_once(timeout_sec=0.005)
+        now = time.perf_counter()
+        if pending is None and now >= next_call and thread.is_alive():
+            grid = np.sort(rng.uniform(5.0, 2000.0, 64)).tolist() if cold else warm_grid
+            cold = not cold
+            pending = (service.call_async(GetDynamicStiffness.Request(frequencies_hz=grid,
+                                                                      quantity='hub_force_per_displacement')), now)
+            next_call = now + 0.1
+        if pending is not None and pending[0].done():
+            if pending[0].result().success:
+                service_times.append(time.perf_counter() - pending[1])
+            else:
+                service_failures += 1
+            pending = None
+        if flip_pending is None and now >= next_flip and thread.is_alive():
+            value = pressures[flips % 2 == 0]
+            flip_pending = params.call_async(SetParameters.Request(
+                parameters=[Parameter('pressure_pa', value=value).to_parameter_msg()]))
+            next_flip = now + flip_s
+        if flip_pending is not None and flip_pending.done():
+            flips += 1
+            flip_failures += not flip_pending.result().results[0].successful
+            flip_pending = None
+        if now - minute_start >= 60.0:
+            report()
+    end = time.monotonic() + 2.5                       # one more /diagnostics message
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    report(final=True)
+    total_s = time.perf_counter() - t_start
+    p50, p99 = percentiles_ms(latencies)
+    s50, s99 = percentiles_ms(service_times)
+    return {'count': count, 'rate_per_s': rate, 'seconds': total_s, 'answered': int(answered.sum()),
+            'lost_seen_here': count - int(answered.sum()), 'node_counted_lost': minutes[-1]['node_counted_lost'],
+            'spectrum_p50_ms': p50, 'spectrum_p99_ms': p99, 'service_calls': len(service_times),
+            'service_failures': service_failures, 'service_p50_ms': s50, 'service_p99_ms': s99,
+            'parameter_flips': flips, 'flip_failures': flip_failures,
+            'rss_first_mb': minutes[0]['node_rss_mb'], 'rss_last_mb': minutes[-1]['node_rss_mb'],
+            'minutes': minutes}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--count', type=int, default=100_000, help='spectra to send (default 100000)')
+    parser.add_argument('--rate', type=float, default=400.0, help='spectra per second (default 400)')
+    parser.add_argument('--flip-s', type=float, default=5.0, help='seconds between parameter flips (default 5)')
+    parser.add_argument('--json', metavar='FILE', help='also write the results as JSON')
+    args = parser.parse_args()
+    load_before = os.getloadavg()[0]
+    with contextlib.ExitStack() as stack:
+        domain = reserve_domain(stack)
+        log = Path(tempfile.mkstemp(prefix='tyre_wave_bench_soak_', suffix='.log')[1])
+        proc = start_node(log)
+        client = Client()
+        print(f'tyre_wave_node soak: {platform.node()}, {os.cpu_count()} cores, Python {platform.python_version()}, '
+              f'ROS_DOMAIN_ID {domain} (LOCALHOST), {args.count} spectra of {BINS} bins at {args.rate:g}/s, '
+              f'params {CONFIG.name}', flush=True)
+        try:
+            result = soak(client, proc.pid, args.count, args.rate, args.flip_s)
+        finally:
+            client.close()
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        log.unlink(missing_ok=True)
+    r = result
+    print(f'\n1-minute load average before / after: {load_before:.2f} / {os.getloadavg()[0]:.2f}')
+    print(f'{r["count"]} spectra in {r["seconds"]:.0f} s: {r["answered"]} answered, {r["lost_seen_here"]} lost '
+          f'(node counted {r["node_counted_lost"]}); spectrum latency p50 {r["spectrum_p50_ms"]:.2f} ms, '
+          f'p99 {r["spectrum_p99_ms"]:.2f} ms')
+    print(f'{r["service_calls"]} service calls ({r["service_failures"]} failed): p50 {r["service_p50_ms"]:.2f} ms, '
+          f'p99 {r["service_p99_ms"]:.2f} ms; {r["parameter_flips"]} parameter flips '
+          f'({r["flip_failures"]} refused); node RSS {r["rss_first_mb"]:.1f} -> {r["rss_last_mb"]:.1f} MB')
+    if args.json:
+        Path(args.json).write_text(json.dumps(r, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
