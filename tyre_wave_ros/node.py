@@ -11,8 +11,10 @@ Offers, relative to the node's namespace unless marked absolute:
   ``hub/force_spectrum`` (``tyre_wave_interfaces/msg/HubForceSpectrum``): one
   hub force spectrum per valid displacement spectrum, with the input's header
   and frequencies, each component = transfer (N/m) x displacement (m) from
-  :mod:`tyre_wave_ros.model.hubforce`; an invalid spectrum gives no output, a
-  throttled warning and a count on diagnostics;
+  :mod:`tyre_wave_ros.model.hubforce`; an invalid spectrum, or one whose force
+  would not be finite, gives no output, a throttled warning and a count on
+  diagnostics, and so do spectra lost before the node took them (gaps in the
+  publishers' sequence numbers);
 * ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, absolute): the tyre in
   force, counts of requests, spectra processed and rejected, the last error;
 * one ROS parameter per tyre parameter of the schema
@@ -22,7 +24,12 @@ Offers, relative to the node's namespace unless marked absolute:
   atomically, or rejected with a reason and nothing changed.
 
 Transfer functions are cached per (tyre, frequency grid), so repeated spectra
-on one grid cost a multiplication; a parameter change drops the caches.
+on one grid cost a multiplication; a parameter change drops the caches.  A
+grid the model cannot serve is cached as a refusal.  The service, the spectra
+and the parameter services run in separate callback groups on a
+multi-threaded executor, so one long request holds up neither spectra nor
+parameter updates; each request and spectrum uses the tyre in force when it
+arrived.  Client strings are echoed at most 200 characters long.
 
 It adds no physics: every number comes from the model library.
 """
