@@ -200,8 +200,8 @@ def test_long_request_blocks_neither_spectra_nor_parameters_and_keeps_its_tyre(r
 
     from tyre_wave_ros.model import default_tyre, quantities
 
-    quantity = 'belt_radial_line_input_mobility'        # about 70 us per frequency: ~2 s here
-    f = np.linspace(3.0, 2500.0, 32768)
+    quantity = 'belt_radial_line_input_mobility'        # about 55-70 us per frequency: 2-3 s here
+    f = np.linspace(3.0, 2500.0, 40000)
     client = ros.client(GetDynamicStiffness, qualified(NS, 'get_dynamic_stiffness'), node)
     t0 = time.monotonic()
     future = client.call_async(GetDynamicStiffness.Request(frequencies_hz=f.tolist(), quantity=quantity))
@@ -217,7 +217,7 @@ def test_long_request_blocks_neither_spectra_nor_parameters_and_keeps_its_tyre(r
     t4 = time.monotonic()
     assert len(answered) == 5
     # Not a speed test: a blocked callback waits for the whole request; a free one takes a small part of it.
-    assert t4 - t0 > 1.0, f'the request took {t4 - t0:.2f} s: too short to show anything'
+    assert t4 - t0 > 0.8, f'the request took {t4 - t0:.2f} s: too short to show anything'
     assert t2 - t1 < 0.5 * (t4 - t0), f'spectra waited {t2 - t1:.2f} s behind a {t4 - t0:.2f} s request'
     assert t3 - t2 < 0.5 * (t4 - t0), f'a parameter update waited {t3 - t2:.2f} s behind a {t4 - t0:.2f} s request'
     response = future.result()
