@@ -113,10 +113,12 @@ def test_validate_recovers_the_known_perturbation(tmp_path, storage, transfers):
         assert t_in == t_out and stamp(pred) == stamp(msg) and pred.header.frame_id == msg.header.frame_id
         x = cplx(msg.displacement_m)
         for field, attr in (('total_n', 'total'), ('contact_patch_n', 'contact_patch'), ('free_belt_n', 'free_belt'),
-                            ('free_acoustic_n', 'free_acoustic'), ('forced_acoustic_n', 'forced_acoustic'),
-                            ('circumferential_n', 'circumferential')):
+                            ('free_acoustic_n', 'free_acoustic'), ('forced_acoustic_n', 'forced_acoustic')):
             np.testing.assert_allclose(cplx(getattr(pred, field)), getattr(nominal, attr) * x, rtol=1e-12,
                                        atol=1e-300)
+        # Not in the nominal tyre's total, so all zeros (HubForceSpectrum.msg).
+        assert not nominal.includes_circumferential
+        np.testing.assert_array_equal(cplx(pred.circumferential_n), np.zeros(x.size))
 
 
 def test_validate_against_the_perturbed_tyre_itself_is_noise_only(tmp_path):
