@@ -156,26 +156,34 @@ def test_huge_client_strings_are_not_echoed_whole(ros, link, node):
 
 
 # -- issue 10 point 11: internal errors are logged throttled, failing grids are not recomputed --
-def test_failing_grid_is_computed_once_and_logged_at_most_once(ros, link, node):
-    grid = [1e40]                  # the side-wall is singular there (or the model refuses it by its range)
+#: A tyre whose parameters are each valid but for which the belt model has no answer (radial balance fails).
+UNSERVABLE_TYRE = {'sidewall.length_m': 0.215, 'sidewall.half_angle_rad': 0.07, 'belt.radius_m': 0.501,
+                   'belt.axial_stiffness_circumferential_n_per_m': 1.96e4, 'cavity.adiabatic_index': 1.96}
+
+
+def test_failing_grid_is_computed_once_and_logged_at_most_once(ros, link, node, restore_tyre):
+    [accepted] = ros.set_parameters(NS, UNSERVABLE_TYRE, atomically=True)
+    assert accepted.successful, accepted.reason
     before = ros.current_diagnostics(NS)
     log_before = len(node.output().splitlines())
     for _ in range(8):             # paced, so that the node's 10-deep input history never overflows
         for _ in range(5):
-            link.pub.publish(link.message(grid, [1e-4]))
+            link.pub.publish(link.message(GRID, np.full(GRID.size, 1e-4 + 0j)))
         ros.spin_for(0.1)
-    _exchange(link, [], link.message([10.0], [1e-4]))
     for _ in range(20):
-        assert not ros.stiffness(NS, 'sidewall_vertical_input', [1e-10, 1e40], node).success
+        response = ros.stiffness(NS, 'hub_force_per_displacement', GRID, node)
+        assert not response.success and 'radial_balance' in response.message, response.message
+
     def delta(values, key):
-        return int(values[key]) - int(before[key])
+        return int(values.get(key, 0)) - int(before.get(key, 0))
 
     after = ros.wait_diagnostics(
         NS, lambda v: delta(v, 'spectra_rejected') + delta(v, 'spectra_lost') >= 40
         and delta(v, 'requests_failed') >= 20)[1]
     assert delta(after, 'spectra_lost') == 0, after
-    assert int(after['hub_force_cache_misses']) - int(before['hub_force_cache_misses']) <= 2   # 1e40 and 10 Hz
-    assert int(after['service_cache_misses']) - int(before['service_cache_misses']) <= 1
+    assert delta(after, 'spectra_rejected') == 40 and 'radial_balance' in after['last_error']
+    assert delta(after, 'hub_force_cache_misses') == 1, 'the failing grid was computed again'
+    assert delta(after, 'service_cache_misses') == 1, 'the failing request was computed again'
     new_lines = node.output().splitlines()[log_before:]
     noisy = [line for line in new_lines if '[ERROR]' in line or '[WARN]' in line]
     assert len(noisy) <= 3, '\n'.join(noisy[:10])

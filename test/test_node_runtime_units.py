@@ -71,3 +71,20 @@ def test_spectrum_total_is_the_exact_sum_and_circumferential_only_when_included(
         np.testing.assert_allclose(s.circumferential, transfer.circumferential * 1e-3 * np.exp(1j * f / 100.0))
     else:
         np.testing.assert_array_equal(s.circumferential, np.zeros(f.size))
+
+
+def test_a_non_finite_model_value_is_a_refusal_naming_the_frequency(monkeypatch):
+    pytest.importorskip('rclpy')
+    from tyre_wave_ros import node
+    from tyre_wave_ros.model import quantities
+    from tyre_wave_ros.node_runtime import Refused
+
+    def evaluate(name, tyre, f, max_count=None):
+        return np.where(f > 150.0, np.nan, 1.0) + 0j, 'N/m'
+
+    monkeypatch.setattr(quantities, 'evaluate', evaluate)
+    f = np.array([10.0, 100.0, 200.0])
+    refused = node._evaluate_checked('any', default_tyre(), f)
+    assert isinstance(refused, Refused) and 'frequencies_hz[2] = 200.0 Hz' in refused.reason
+    values, unit = node._evaluate_checked('any', default_tyre(), f[:2])
+    assert unit == 'N/m' and np.isfinite(values).all()
