@@ -23,6 +23,7 @@ SUBCOMMAND_MODULES = (
     'tyre_wave_ros.cli_signal',
     'tyre_wave_ros.cli_ros',
     'tyre_wave_ros.bag.cli',
+    'tyre_wave_ros.bag.cli_campaign',
 )
 
 EXIT_USAGE = 2

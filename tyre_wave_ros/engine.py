@@ -1,0 +1,136 @@
+"""The Dask engine of ``tyre-wave campaign`` and ``tyre-wave fit --starts``: a client on a local or existing cluster.
+
+This module, :mod:`tyre_wave_ros.bag.campaign` and :mod:`tyre_wave_ros.fit_campaign`
+are the only ones that import Dask; the model, the node and ``validate`` never do.
+
+* Without an address, :func:`dask_client` starts a ``dask.distributed.LocalCluster``
+  of ``workers`` processes (default: the number of CPUs) with one thread each, so
+  that every task (one bag, one fit start) has a core and numpy's own threads do
+  not compete.
+* With ``scheduler='tcp://host:port'`` it connects to a cluster started with the
+  standard ``dask scheduler`` and ``dask worker`` commands.  Those workers must run
+  the same ``tyre_wave_ros`` (the same venv) and see the same files under the same
+  absolute paths; :func:`check_workers` asks every worker and names what it lacks.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import logging
+import os
+import re
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+__all__ = ['EngineError', 'check_workers', 'cpu_count', 'dashboard_line', 'dask_client']
+
+#: Seconds to wait for the scheduler to answer and for the first worker to join.
+CONNECT_TIMEOUT_S = 30.0
+_ADDRESS = re.compile(r'^(tcp|tls|inproc|ucx|ws|wss)://\S+$')
+
+
+class EngineError(Exception):
+    """The cluster cannot be used: unreachable scheduler, no worker, a worker that cannot see the inputs."""
+
+
+def cpu_count() -> int:
+    """Return the CPUs this process may use (the default number of local workers)."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:  # not on Linux
+        return max(os.cpu_count() or 1, 1)
+
+
+def check_scheduler_address(address: str) -> str:
+    """Return ``address`` if it looks like ``tcp://host:port`` (or another Dask protocol), else raise EngineError."""
+    if not _ADDRESS.match(address):
+        raise EngineError(f'--scheduler {address!r}: expected a Dask scheduler address such as tcp://host:8786')
+    return address
+
+
+@contextmanager
+def dask_client(workers: int | None = None, scheduler: str | None = None, *,
+                dashboard_address: str | None = ':8787') -> Iterator[Any]:
+    """Yield a ``dask.distributed.Client``: on a new LocalCluster of ``workers`` processes, or on ``scheduler``.
+
+    Raises
+    ------
+    EngineError
+        The scheduler does not answer within :data:`CONNECT_TIMEOUT_S`, or no worker joins it in that time.
+    """
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
+        try:
+            client = Client(scheduler, timeout=f'{CONNECT_TIMEOUT_S}s')
+        except (OSError, TimeoutError) as exc:
+            raise EngineError(f'cannot connect to the Dask scheduler at {scheduler}: {exc}') from None
+        try:
+            try:
+                client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError):
+                raise EngineError(f'no Dask worker joined the scheduler at {scheduler} within '
+                                  f'{CONNECT_TIMEOUT_S:.0f} s (start some with "dask worker {scheduler}")') from None
+            yield client
+        finally:
+            client.close()
+        return
+    n = workers or cpu_count()
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=dashboard_address, silence_logs=logging.ERROR)
+    try:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+
+
+def _has_bokeh() -> bool:
+    return importlib.util.find_spec('bokeh') is not None
+
+
+def dashboard_line(client: Any) -> str:
+    """Return ``dashboard: URL``, or why there is none (the scheduler needs bokeh to serve it)."""
+    try:
+        served = client.run_on_scheduler(_has_bokeh)
+    except Exception:  # noqa: BLE001 (a scheduler refusing run_on_scheduler: say so, never fail on it)
+        served = None
+    link = client.dashboard_link
+    if served is False:
+        return 'dashboard: not available (the scheduler has no bokeh; pip install bokeh==3.9.0 where it runs)'
+    if served is None:
+        return f'dashboard: {link} (if the scheduler serves one)'
+    return f'dashboard: {link}'
+
+
+def _stat_paths(paths: Sequence[str], writable: Sequence[str]) -> list[str]:
+    """On a worker: return the paths it cannot see, and the folders it cannot write to."""
+    missing = [p for p in paths if not os.path.exists(p)]
+    missing += [f'{p} (not writable)' for p in writable if not os.access(p, os.W_OK | os.X_OK)]
+    return missing
+
+
+def check_workers(client: Any, paths: Sequence[str], writable: Sequence[str] = ()) -> None:
+    """Ask every worker whether it sees ``paths`` and can write into ``writable``; raise EngineError if not.
+
+    The check runs as a small function on each worker (``Client.run``), so a
+    worker on another machine without the shared file system, or without
+    ``tyre_wave_ros`` installed, is named before any task is submitted.
+    """
+    try:
+        answers = client.run(_stat_paths, list(paths), list(writable))
+    except Exception as exc:  # noqa: BLE001 (typically the worker cannot import tyre_wave_ros)
+        raise EngineError(f'the Dask workers cannot run tyre_wave_ros ({type(exc).__name__}: {exc}); start them '
+                          'from the same environment, e.g. ".venv/bin/dask worker ADDRESS"') from None
+    bad = {worker: missing for worker, missing in answers.items() if missing}
+    if bad:
+        worker, missing = sorted(bad.items())[0]
+        more = f' and {len(missing) - 1} more' if len(missing) > 1 else ''
+        others = f' ({len(bad) - 1} other worker(s) too)' if len(bad) > 1 else ''
+        raise EngineError(f'Dask worker {worker} cannot see {missing[0]}{more}{others}: the workers must see the '
+                          'bags and the --out folder under the same absolute paths (a shared file system)')
