@@ -68,7 +68,7 @@ class BagJob:
     plots: bool = True
 
     def settings(self) -> dict[str, Any]:
-        """What decides the result of the bag: compared on resume with the settings of the folder's row."""
+        """Return what decides the result of the bag (compared on resume with the settings of the folder's row)."""
         tyre = json.dumps(self.tyre.to_flat(), sort_keys=True, default=str)
         return {'bag': self.bag, 'topic': self.topic, 'measured_topic': self.measured_topic,
                 'tyre_sha256': hashlib.sha256(tyre.encode()).hexdigest()}
@@ -415,7 +415,8 @@ def _markdown(result: CampaignResult, figures: Sequence[str]) -> str:
             lines.append(f'| `{r["bag"]}` | `{r["output"]}/` | {r["overall_level_error_db"]:+.3f} | '
                          f'{r["messages"]} | {r["skipped"]} |')
         lines += ['', '## Third-octave bands across bags', '',
-                  '| band (Hz) | bags | mean (dB) | std (dB) | min (dB) | max (dB) |', '|---:|---:|---:|---:|---:|---:|']
+                  '| band (Hz) | bags | mean (dB) | std (dB) | min (dB) | max (dB) |',
+                  '|---:|---:|---:|---:|---:|---:|']
         for s in band_statistics(rows):
             if s['bags']:
                 lines.append(f'| {s["band_hz"]} | {s["bags"]} | {s["mean_db"]:+.3f} | {s["std_db"]:.3f} | '

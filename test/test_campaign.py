@@ -1,0 +1,312 @@
+"""``tyre-wave campaign`` on real Dask clusters: rows, identical numbers to ``validate``, faults, resume.
+
+The cluster is real: a ``dask scheduler`` and two ``dask worker`` processes on
+127.0.0.1 (free ports, one thread each, no dashboard), started from this venv
+with their working folder elsewhere (so only absolute paths can work), and
+the default LocalCluster of the CLI.  The bags are small (8-16 messages of 256
+bins) so that the file stays around a minute on a busy 2-core machine.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from bag_helpers import cli, make_bag, one_line_error, run_cli
+from conftest import REPO
+
+from tyre_wave_ros.bag.campaign import BAND_COLUMNS, ROW_FILE, BagJob, find_bags
+from tyre_wave_ros.bag.errors import BagError
+from tyre_wave_ros.bag.validate import third_octave_bands
+from tyre_wave_ros.model.parameters import default_tyre
+
+pytestmark = pytest.mark.slow
+
+BIN = Path(sys.executable).parent
+GOOD = ('speed_60/run1', 'speed_60/run2', 'speed_80/run1', 'speed_80/run2')
+NAMES = tuple(g.replace('/', '__') for g in GOOD)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def _example(path: Path, seed: int, messages: int = 8) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    assert cli('make-example-bag', path, '--messages', str(messages), '--bins', '256', '--seed', str(seed)) == 0
+    return path
+
+
+@pytest.fixture(scope='module')
+def campaign_dir(tmp_path_factory):
+    """Four good bags in sub-folders, one corrupt (truncated sqlite3), and single-bag validate references."""
+    root = tmp_path_factory.mktemp('campaign')
+    bags = root / 'bags'
+    for seed, rel in enumerate(GOOD, start=1):
+        _example(bags / rel, seed)
+    bad = bags / 'zz_corrupt'
+    shutil.copytree(bags / GOOD[0], bad)
+    db3 = next(bad.glob('*.db3'))
+    db3.write_bytes(db3.read_bytes()[:3000])
+    reference = root / 'reference'
+    for rel, name in zip(GOOD, NAMES, strict=True):
+        assert cli('validate', bags / rel, '--out', reference / name, '--no-plots') == 0
+    return root
+
+
+@pytest.fixture(scope='module')
+def cluster(tmp_path_factory):
+    """Start ``dask scheduler`` + two ``dask worker`` on 127.0.0.1; yield (address, workers, their cwd)."""
+    elsewhere = tmp_path_factory.mktemp('worker_cwd')
+    port = _free_port()
+    address = f'tcp://127.0.0.1:{port}'
+    procs = [subprocess.Popen([str(BIN / 'dask'), 'scheduler', '--host', '127.0.0.1', '--port', str(port),
+                               '--no-dashboard', '--no-show'], cwd=elsewhere, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]
+    workers = {}
+    try:
+        for i in range(2):
+            workers[i] = _start_worker(address, elsewhere, f'w{i}')
+            procs.append(workers[i][1])
+        from dask.distributed import Client
+
+        with Client(address, timeout='60s') as client:
+            client.wait_for_workers(2, timeout=60)
+        yield address, workers, elsewhere
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def _start_worker(address: str, cwd: Path, name: str) -> tuple[str, subprocess.Popen]:
+    port = _free_port()
+    proc = subprocess.Popen([str(BIN / 'dask'), 'worker', address, '--nthreads', '1', '--no-nanny',
+                             '--no-dashboard', '--host', '127.0.0.1', '--worker-port', str(port), '--name', name],
+                            cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return f'tcp://127.0.0.1:{port}', proc
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    with (out / 'campaign.csv').open(newline='', encoding='utf-8') as fh:
+        return list(csv.DictReader(fh))
+
+
+def _check_against_validate(row: dict[str, str], reference: Path) -> None:
+    """Check that the campaign row carries exactly the numbers of ``tyre-wave validate`` on that bag alone."""
+    report = json.loads((reference / 'report.json').read_text())
+    assert int(row['messages']) == report['counts']['inputs']
+    assert int(row['skipped']) == report['counts']['skipped']
+    assert float(row['overall_level_error_db']) == report['overall']['level_diff_db']   # exact: repr round trip
+    bands = report['overall']['band_diff_db']
+    for col, name in zip(BAND_COLUMNS, third_octave_bands().nominal, strict=True):
+        assert (float(row[col]) if row[col] else None) == bands[name], col
+    assert row['error'] == ''
+
+
+def _check_outputs_equal(out: Path, reference: Path) -> None:
+    """Check that OUT/<name>/ holds what validate writes: the same per-message and per-band tables."""
+    for name in ('messages.csv', 'bands.csv'):
+        assert (out / name).read_bytes() == (reference / name).read_bytes(), name
+    assert (out / 'predictions' / 'metadata.yaml').is_file()
+    assert (out / ROW_FILE).is_file()
+
+
+def test_campaign_on_a_real_dask_cluster(campaign_dir, cluster, tmp_path):
+    address, workers, _ = cluster
+    out = tmp_path / 'out'
+    proc = run_cli('campaign', str(campaign_dir / 'bags'), '--scheduler', address, '--out', str(out),
+                   '--no-plots', timeout=300)
+    assert proc.returncode == 1, proc.stderr     # one bag failed, the others are reported
+    assert 'Traceback' not in proc.stderr
+    rows = _rows(out)
+    assert [r['output'] for r in rows] == [*NAMES, 'zz_corrupt']
+    for row, name in zip(rows[:len(NAMES)], NAMES, strict=True):
+        _check_against_validate(row, campaign_dir / 'reference' / name)
+        _check_outputs_equal(out / name, campaign_dir / 'reference' / name)
+    failed = rows[-1]
+    assert 'zz_corrupt' in failed['error'] and failed['messages'] == '' and failed['overall_level_error_db'] == ''
+    assert not (out / 'zz_corrupt' / ROW_FILE).exists()
+    used = {r['worker'] for r in rows}
+    assert used <= {w[0] for w in workers.values()}
+    assert len(used) > 1, used     # both workers took bags
+    assert all(float(r['seconds']) > 0 for r in rows)
+    md = (out / 'campaign.md').read_text()
+    assert 'bags: 5, 4 validated, 1 failed' in md
+    assert 'zz_corrupt' in md.split('## Failed bags')[1]
+    assert '4 validated, 1 failed' in proc.stdout
+
+    # Another displacement topic into the same folder: refused, not mixed with the results of the first.
+    again = run_cli('campaign', str(campaign_dir / 'bags'), '--scheduler', address, '--out', str(out),
+                    '--topic', '/other', '--no-plots')
+    assert again.returncode == 2
+    assert 'other settings (topic differ)' in one_line_error(again.stderr)
+
+
+def test_workers_that_cannot_see_a_path_are_named(cluster):
+    from dask.distributed import Client
+
+    from tyre_wave_ros.engine import EngineError, check_workers
+
+    address, _, _ = cluster
+    with Client(address, timeout='30s') as client:
+        check_workers(client, [str(REPO / 'README.md')], [str(REPO)])
+        with pytest.raises(EngineError, match=r'cannot see /nonexistent/bag.*same absolute paths'):
+            check_workers(client, ['/nonexistent/bag'])
+
+
+def test_campaign_on_the_default_local_cluster(campaign_dir, tmp_path):
+    bags = campaign_dir / 'bags'
+    out = tmp_path / 'out'
+    db3 = _example(tmp_path / 'single' / 'x', 5)
+    single = next(db3.glob('*.db3'))      # a single .db3 file as a bag
+    proc = run_cli('campaign', str(bags / GOOD[0]), str(bags / GOOD[3]), str(bags / 'zz_corrupt'), str(single),
+                   '--workers', '2', '--out', str(out), timeout=300)
+    assert proc.returncode == 1, proc.stderr
+    assert 'on 2 Dask worker(s)' in proc.stderr and 'dashboard: http://' in proc.stderr
+    rows = _rows(out)
+    assert [r['output'] for r in rows] == ['run1', 'run2', 'zz_corrupt', 'x']
+    _check_against_validate(rows[0], campaign_dir / 'reference' / NAMES[0])
+    _check_against_validate(rows[1], campaign_dir / 'reference' / NAMES[3])
+    assert rows[2]['error'] and rows[3]['error'] == ''
+    for name in ('campaign.md', 'campaign_level_error.png', 'campaign_bands.png', 'run1/spectrum.png'):
+        assert (out / name).is_file(), name
+    assert not list(out.glob('.*.tmp'))   # atomic writes leave no temporary file
+
+
+def test_a_killed_worker_loses_nothing(tmp_path, cluster):
+    """Kill a worker while it runs a bag: Dask gives the bag to another worker; every bag reported once."""
+    from dask.distributed import Client
+
+    address, _, cwd = cluster
+    bags = tmp_path / 'bags'
+    for i in range(6):
+        _example(bags / f'b{i}', 10 + i, messages=16)
+    victim, proc = _start_worker(address, cwd, 'victim')
+    out = tmp_path / 'out'
+    try:
+        with Client(address, timeout='30s') as client:
+            client.wait_for_workers(3, timeout=60)
+            campaign = subprocess.Popen(
+                [sys.executable, '-c', 'import sys; from tyre_wave_ros.cli import main; sys.exit(main(sys.argv[1:]))',
+                 'campaign', str(bags), '--scheduler', address, '--out', str(out), '--no-plots'],
+                cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            deadline = time.monotonic() + 120
+            while not client.processing(workers=[victim]).get(victim):
+                assert time.monotonic() < deadline and campaign.poll() is None, 'the victim never got a bag'
+                time.sleep(0.02)
+            running = client.processing(workers=[victim])[victim]
+            proc.kill()
+            proc.wait(timeout=10)
+        stdout, stderr = campaign.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert campaign.returncode == 0, stderr
+    rows = _rows(out)
+    assert sorted(r['output'] for r in rows) == [f'b{i}' for i in range(6)]   # all, none twice
+    assert all(r['error'] == '' for r in rows)
+    assert all((out / f'b{i}' / ROW_FILE).is_file() for i in range(6))
+    lost = [k for k in running if 'validate-' in str(k)]
+    assert lost, running
+    rerun = next(r for r in rows if f'validate-{r["output"]}-' in str(lost[0]))
+    assert rerun['worker'] != victim   # the bag the killed worker was running was done by another
+
+
+def test_interrupted_campaign_resumes(campaign_dir, tmp_path):
+    bags = campaign_dir / 'bags'
+    out = tmp_path / 'out'
+    args = [sys.executable, '-c', 'import sys; from tyre_wave_ros.cli import main; sys.exit(main(sys.argv[1:]))',
+            'campaign', str(bags), '--workers', '1', '--out', str(out), '--no-plots']
+    first = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not list(out.glob(f'*/{ROW_FILE}')):
+        assert first.poll() is None and time.monotonic() < deadline, first.communicate()
+        time.sleep(0.01)
+    first.send_signal(signal.SIGINT)
+    _, stderr = first.communicate(timeout=120)
+    assert first.returncode == 130, stderr
+    done = {p.parent.name: p.stat().st_mtime_ns for p in out.glob(f'*/{ROW_FILE}')}
+    assert 1 <= len(done) < len(GOOD), done
+    second = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert second.returncode == 1, second.stderr    # the corrupt bag, tried again
+    assert f'{len(done)} of {len(GOOD) + 1} bags done before' in second.stderr
+    assert {p.parent.name: p.stat().st_mtime_ns for p in out.glob(f'*/{ROW_FILE}') if p.parent.name in done} == done
+    rows = _rows(out)
+    assert [r['output'] for r in rows] == [*NAMES, 'zz_corrupt']
+    for row, name in zip(rows[:len(NAMES)], NAMES, strict=True):
+        _check_against_validate(row, campaign_dir / 'reference' / name)
+    assert f'{len(done)} reused' in second.stdout
+
+
+def test_bad_arguments_exit_2(campaign_dir, tmp_path):
+    bags = campaign_dir / 'bags'
+    for args, text in [
+        (['--workers', '0'], 'expected a whole number >= 1'),
+        (['--workers', '2', '--scheduler', 'tcp://127.0.0.1:1'], 'not allowed with argument'),
+        (['--scheduler', 'localhost:8786'], 'expected a Dask scheduler address such as tcp://host:8786'),
+    ]:
+        proc = run_cli('campaign', str(bags), '--out', str(tmp_path / 'o'), *args)
+        assert proc.returncode == 2 and 'Traceback' not in proc.stderr, proc.stderr
+        assert text in proc.stderr
+    proc = run_cli('campaign', str(tmp_path / 'missing'), '--out', str(tmp_path / 'o'))
+    assert proc.returncode == 2 and 'no such file or folder' in one_line_error(proc.stderr)
+    (tmp_path / 'empty').mkdir()
+    proc = run_cli('campaign', str(tmp_path / 'empty'), '--out', str(tmp_path / 'o'))
+    assert proc.returncode == 2 and 'no bag in this folder' in one_line_error(proc.stderr)
+
+
+def test_unreachable_scheduler_is_one_clear_error(monkeypatch):
+    from tyre_wave_ros import engine
+
+    monkeypatch.setattr(engine, 'CONNECT_TIMEOUT_S', 1.0)
+    address = f'tcp://127.0.0.1:{_free_port()}'
+    with pytest.raises(engine.EngineError, match=f'cannot connect to the Dask scheduler at {address}'):
+        with engine.dask_client(scheduler=address):
+            pass
+
+
+def test_find_bags_names_and_search(tmp_path):
+    for rel in ('a/run', 'b/run'):
+        make_bag(tmp_path / 'in' / rel, messages=2, bins=16)
+    (tmp_path / 'in' / 'loose').mkdir()
+    shutil.copy(next((tmp_path / 'in' / 'a' / 'run').glob('*.db3')), tmp_path / 'in' / 'loose' / 'one.db3')
+    make_bag(tmp_path / 'in' / '.hidden' / 'x', messages=2, bins=16)
+    out = tmp_path / 'in' / 'out'
+    make_bag(out / 'old' / 'predictions', messages=2, bins=16)   # an earlier campaign's outputs are not inputs
+    found = find_bags([tmp_path / 'in'], exclude=out)
+    assert [name for _, name in found] == ['a__run', 'b__run', 'loose__one']
+    assert all(p.is_absolute() for p, _ in found)
+    # The same bag named twice is validated once; two bags of one name are refused.
+    assert len(find_bags([tmp_path / 'in' / 'a' / 'run', tmp_path / 'in'], exclude=out)) == 3
+    with pytest.raises(BagError, match="would both write the output folder 'run'"):
+        find_bags([tmp_path / 'in' / 'a' / 'run', tmp_path / 'in' / 'b' / 'run'])
+    with pytest.raises(BagError, match='not a bag'):
+        find_bags([tmp_path / 'in' / 'a' / 'run' / 'metadata.yaml'])
+
+
+def test_settings_identify_tyre_and_topics():
+    tyre = default_tyre()
+    a = BagJob('/b', 'b', '/o', tyre)
+    assert a.settings() == BagJob('/b', 'b', '/o', default_tyre()).settings()
+    assert a.settings() != BagJob('/b', 'b', '/o', tyre.replace(pressure_pa=2.1e5)).settings()
+    assert a.settings() != BagJob('/b', 'b', '/o', tyre, measured_topic='/m').settings()
+    assert os.path.basename(a.bag) == 'b'
