@@ -213,7 +213,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     try:
         for quantity, path in zip(args.measured[::2], args.measured[1::2], strict=True):
             f, v = read_spectrum_csv(path)
-            measurements.append(Measurement(quantity, f, v))
+            measurements.append(Measurement(quantity, f, v, label=f'{quantity} ({path})'))
     except (FitError, quantities.QuantityError) as exc:
         raise CliError(str(exc)) from None
 
@@ -224,9 +224,13 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
     if not np.isfinite(args.phase_weight) or args.phase_weight < 0:
         raise CliError(f'--phase-weight must be a finite number >= 0 dB per radian, got {args.phase_weight:g}')
+    from .fit_campaign import bounds_from_args, run_multistart_cli, wants_multistart
+
+    if wants_multistart(args):
+        return run_multistart_cli(args, tyre, measurements, args.measured[1::2])
     try:
         result = fit_tyre(tyre, measurements, args.parameter, max_evaluations=args.max_evaluations,
-                          phase_weight=args.phase_weight, progress=progress)
+                          phase_weight=args.phase_weight, progress=progress, bounds=bounds_from_args(args))
     except (FitError, ParameterError, quantities.QuantityError) as exc:
         raise CliError(str(exc)) from None
     if not args.quiet:
@@ -235,6 +239,9 @@ def _cmd_fit(args: argparse.Namespace) -> int:
           f'after {result.evaluations} evaluations ({result.message})')
     for name in args.parameter:
         print(f'  {name}: {result.initial[name]:.6g} -> {result.fitted[name]:.6g}')
+    if len(measurements) > 1:
+        for label, rms in result.per_measurement_rms_db.items():
+            print(f'  rms level error of {label}: {rms:.3f} dB')
     if args.out:
         header = (f'Fitted by tyre-wave fit from {args.config or "the default tyre"} to '
                   + ', '.join(f'{m.quantity} ({p})' for m, p in zip(measurements, args.measured[1::2], strict=True))
@@ -283,8 +290,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     'the level difference in dB (optionally also phase). Each measurement is a CSV with columns '
                     'frequency_hz,real,imag in the unit of its quantity.')
     p.add_argument('--config', metavar='FILE', help=config_help + ' (the start point)')
-    p.add_argument('--measured', nargs='+', required=True, metavar='QUANTITY CSV',
-                   help='pairs of quantity name and CSV file, e.g. belt_radial_line_input_mobility fig15.csv')
+    p.add_argument('--measured', nargs='+', action='extend', required=True, metavar='QUANTITY CSV',
+                   help='pairs of quantity name and CSV file, e.g. belt_radial_line_input_mobility fig15.csv; '
+                        'repeatable: measurements of several runs are fitted together, one tyre to all')
     p.add_argument('--parameter', nargs='+', required=True, metavar='NAME',
                    help='float parameters to fit, e.g. sidewall.shear_modulus_pa belt.loss_factor_bending_shear')
     p.add_argument('--phase-weight', type=float, default=0.0, metavar='DB_PER_RAD',
@@ -293,6 +301,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='model evaluation budget, a whole number >= 1 (default: 200)')
     p.add_argument('--out', metavar='FILE', help='write the fitted tyre as a params YAML file')
     p.add_argument('--quiet', action='store_true', help='no progress line')
+    from .fit_campaign import add_arguments as add_multistart_arguments
+
+    add_multistart_arguments(p)
     p.set_defaults(handler=_cmd_fit)
 
     p = sub.add_parser('params', help='list the tyre parameters with values, units and allowed ranges',

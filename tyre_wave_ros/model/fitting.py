@@ -50,12 +50,16 @@ class Measurement:
         Measured complex values, shape ``(n,)``, in the quantity's unit.
     weight:
         Relative weight of this measurement in the fit.
+    label:
+        Name of this measurement in the results (e.g. its file; default: the quantity), so that several
+        measurements of one quantity, from different runs, are told apart.
     """
 
     quantity: str
     frequency_hz: np.ndarray
     values: np.ndarray
     weight: float = 1.0
+    label: str = ''
 
     def __post_init__(self) -> None:
         """Check shapes and values."""
@@ -87,6 +91,7 @@ class FitResult:
     evaluations: int
     success: bool
     message: str
+    #: RMS level error (dB) of each measurement, by its label (``label`` or the quantity; repeats get ``#2``...).
     per_measurement_rms_db: dict[str, float] = field(default_factory=dict)
 
 
@@ -196,7 +201,12 @@ def fit_tyre(tyre: TyreParameters, measurements: Sequence[Measurement], paramete
     per = {}
     for m in measurements:
         err = level_error_db(quantities.evaluate(m.quantity, fitted_tyre, m.frequency_hz)[0], m.values)
-        per[m.quantity] = float(np.sqrt(np.mean(err ** 2)))
+        key = base = m.label or m.quantity
+        number = 1
+        while key in per:
+            number += 1
+            key = f'{base} #{number}'
+        per[key] = float(np.sqrt(np.mean(err ** 2)))
     level_part = solution.fun[:weights.size] / weights
     initial = {n: float(tyre.to_flat()[n]) for n in parameter_names}
     fitted = {n: float(fitted_tyre.to_flat()[n]) for n in parameter_names}
