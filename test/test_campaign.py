@@ -21,13 +21,14 @@ import time
 from pathlib import Path
 
 import pytest
-from bag_helpers import cli, make_bag, one_line_error, run_cli
-from conftest import REPO
+from bag_helpers import cli, make_bag, one_line_error, run_cli, write_bag
+from conftest import DEFAULT_CONFIG, REPO
 
 from tyre_wave_ros.bag.campaign import BAND_COLUMNS, ROW_FILE, BagJob, find_bags
 from tyre_wave_ros.bag.errors import BagError
+from tyre_wave_ros.bag.typestore import typestore
 from tyre_wave_ros.bag.validate import third_octave_bands
-from tyre_wave_ros.model.parameters import default_tyre
+from tyre_wave_ros.model.parameters import default_tyre, load_tyre_yaml
 
 pytestmark = pytest.mark.slow
 
@@ -59,6 +60,9 @@ def campaign_dir(tmp_path_factory):
     shutil.copytree(bags / GOOD[0], bad)
     db3 = next(bad.glob('*.db3'))
     db3.write_bytes(db3.read_bytes()[:3000])
+    store = typestore()   # a foreign bag: a valid recording of something else
+    string = store.types['std_msgs/msg/String']
+    write_bag(bags / 'zz_foreign', '/chatter', 'std_msgs/msg/String', [(i, string(data='hi')) for i in range(1, 4)])
     reference = root / 'reference'
     for rel, name in zip(GOOD, NAMES, strict=True):
         assert cli('validate', bags / rel, '--out', reference / name, '--no-plots') == 0
@@ -137,21 +141,22 @@ def test_campaign_on_a_real_dask_cluster(campaign_dir, cluster, tmp_path):
     assert proc.returncode == 1, proc.stderr     # one bag failed, the others are reported
     assert 'Traceback' not in proc.stderr
     rows = _rows(out)
-    assert [r['output'] for r in rows] == [*NAMES, 'zz_corrupt']
+    assert [r['output'] for r in rows] == [*NAMES, 'zz_corrupt', 'zz_foreign']
     for row, name in zip(rows[:len(NAMES)], NAMES, strict=True):
         _check_against_validate(row, campaign_dir / 'reference' / name)
         _check_outputs_equal(out / name, campaign_dir / 'reference' / name)
-    failed = rows[-1]
-    assert 'zz_corrupt' in failed['error'] and failed['messages'] == '' and failed['overall_level_error_db'] == ''
-    assert not (out / 'zz_corrupt' / ROW_FILE).exists()
+    corrupt, foreign = rows[-2:]
+    assert 'zz_corrupt' in corrupt['error'] and corrupt['messages'] == '' and corrupt['overall_level_error_db'] == ''
+    assert 'zz_foreign' in foreign['error'] and '/contact_patch/displacement_spectrum' in foreign['error']
+    assert not (out / 'zz_corrupt' / ROW_FILE).exists() and not (out / 'zz_foreign' / ROW_FILE).exists()
     used = {r['worker'] for r in rows}
     assert used <= {w[0] for w in workers.values()}
     assert len(used) > 1, used     # both workers took bags
     assert all(float(r['seconds']) > 0 for r in rows)
     md = (out / 'campaign.md').read_text()
-    assert 'bags: 5, 4 validated, 1 failed' in md
+    assert 'bags: 6, 4 validated, 2 failed' in md
     assert 'zz_corrupt' in md.split('## Failed bags')[1]
-    assert '4 validated, 1 failed' in proc.stdout
+    assert '4 validated, 2 failed' in proc.stdout
 
     # Another displacement topic into the same folder: refused, not mixed with the results of the first.
     again = run_cli('campaign', str(campaign_dir / 'bags'), '--scheduler', address, '--out', str(out),
@@ -170,25 +175,6 @@ def test_workers_that_cannot_see_a_path_are_named(cluster):
         check_workers(client, [str(REPO / 'README.md')], [str(REPO)])
         with pytest.raises(EngineError, match=r'cannot see /nonexistent/bag.*same absolute paths'):
             check_workers(client, ['/nonexistent/bag'])
-
-
-def test_campaign_on_the_default_local_cluster(campaign_dir, tmp_path):
-    bags = campaign_dir / 'bags'
-    out = tmp_path / 'out'
-    db3 = _example(tmp_path / 'single' / 'x', 5)
-    single = next(db3.glob('*.db3'))      # a single .db3 file as a bag
-    proc = run_cli('campaign', str(bags / GOOD[0]), str(bags / GOOD[3]), str(bags / 'zz_corrupt'), str(single),
-                   '--workers', '2', '--out', str(out), timeout=300)
-    assert proc.returncode == 1, proc.stderr
-    assert 'on 2 Dask worker(s)' in proc.stderr and 'dashboard: http://' in proc.stderr
-    rows = _rows(out)
-    assert [r['output'] for r in rows] == ['run1', 'run2', 'zz_corrupt', 'x']
-    _check_against_validate(rows[0], campaign_dir / 'reference' / NAMES[0])
-    _check_against_validate(rows[1], campaign_dir / 'reference' / NAMES[3])
-    assert rows[2]['error'] and rows[3]['error'] == ''
-    for name in ('campaign.md', 'campaign_level_error.png', 'campaign_bands.png', 'run1/spectrum.png'):
-        assert (out / name).is_file(), name
-    assert not list(out.glob('.*.tmp'))   # atomic writes leave no temporary file
 
 
 def test_a_killed_worker_loses_nothing(tmp_path, cluster):
@@ -231,13 +217,16 @@ def test_a_killed_worker_loses_nothing(tmp_path, cluster):
     assert rerun['worker'] != victim   # the bag the killed worker was running was done by another
 
 
-def test_interrupted_campaign_resumes(campaign_dir, tmp_path):
+def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
+    """The default LocalCluster: interrupt a campaign, re-run it, get the same results without recomputing."""
     bags = campaign_dir / 'bags'
     out = tmp_path / 'out'
-    args = [sys.executable, '-c', 'import sys; from tyre_wave_ros.cli import main; sys.exit(main(sys.argv[1:]))',
-            'campaign', str(bags), '--workers', '1', '--out', str(out), '--no-plots']
-    first = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
+    single = next(_example(tmp_path / 'single' / 'x', 5).glob('*.db3'))      # a single .db3 file as a bag
+    inputs = [str(bags), str(single)]
+    code = 'import sys; from tyre_wave_ros.cli import main; sys.exit(main(sys.argv[1:]))'
+    first = subprocess.Popen([sys.executable, '-c', code, 'campaign', *inputs, '--workers', '1', '--out', str(out),
+                              '--no-plots'], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 180
     while not list(out.glob(f'*/{ROW_FILE}')):
         assert first.poll() is None and time.monotonic() < deadline, first.communicate()
         time.sleep(0.01)
@@ -246,15 +235,47 @@ def test_interrupted_campaign_resumes(campaign_dir, tmp_path):
     assert first.returncode == 130, stderr
     done = {p.parent.name: p.stat().st_mtime_ns for p in out.glob(f'*/{ROW_FILE}')}
     assert 1 <= len(done) < len(GOOD), done
-    second = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert second.returncode == 1, second.stderr    # the corrupt bag, tried again
-    assert f'{len(done)} of {len(GOOD) + 1} bags done before' in second.stderr
+    assert _rows(out)    # the table of what was done is there (written after every bag)
+
+    second = run_cli('campaign', *inputs, '--out', str(out), timeout=300)    # default: one worker per CPU, plots
+    assert second.returncode == 1, second.stderr    # the corrupt and the foreign bag, tried again
+    assert f'{len(done)} of {len(GOOD) + 3} bags done before' in second.stderr
+    assert 'dashboard: http://' in second.stderr
+    assert f'{len(done)} reused' in second.stdout
+    # Finished bags were not recomputed; the others were, with the same numbers as validate alone.
     assert {p.parent.name: p.stat().st_mtime_ns for p in out.glob(f'*/{ROW_FILE}') if p.parent.name in done} == done
     rows = _rows(out)
-    assert [r['output'] for r in rows] == [*NAMES, 'zz_corrupt']
+    assert [r['output'] for r in rows] == [*NAMES, 'zz_corrupt', 'zz_foreign', 'x']
     for row, name in zip(rows[:len(NAMES)], NAMES, strict=True):
         _check_against_validate(row, campaign_dir / 'reference' / name)
-    assert f'{len(done)} reused' in second.stdout
+    assert rows[-3]['error'] and rows[-2]['error'] and rows[-1]['error'] == ''
+    recomputed = [r['output'] for r in rows if r['output'] not in done and not r['error']]
+    assert recomputed and all((out / name / 'spectrum.png').is_file() for name in recomputed)
+    assert not any((out / name / 'spectrum.png').exists() for name in done)   # first run: --no-plots
+    for name in ('campaign.md', 'campaign_level_error.png', 'campaign_bands.png'):
+        assert (out / name).is_file(), name
+    assert not list(out.glob('.*.tmp'))   # atomic writes leave no temporary file
+
+
+def test_multistart_fit_on_the_real_cluster(cluster, tmp_path):
+    """``tyre-wave fit --starts`` on the same engine: the fits run on the scheduler's workers."""
+    address, _, _ = cluster
+    csv_path = tmp_path / 'measured.csv'
+    truth = tmp_path / 'truth.yaml'
+    truth.write_text(DEFAULT_CONFIG.read_text().replace('axial_stiffness_n_per_m: 4.5e6',
+                                                        'axial_stiffness_n_per_m: 6.0e6'))
+    proc = run_cli('stiffness', '--config', str(truth), '--quantity', 'sidewall_vertical_input', '--log-range', '5',
+                   '800', '12', '--format', 'csv')
+    csv_path.write_text(proc.stdout)
+    proc = run_cli('fit', '--measured', 'sidewall_vertical_input', str(csv_path), '--parameter',
+                   'sidewall.axial_stiffness_n_per_m', '--starts', '2', '--scheduler', address,
+                   '--bound', 'sidewall.axial_stiffness_n_per_m', '3e6', '2e7', '--out', str(tmp_path / 'fit.yaml'),
+                   timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert 'on 2 Dask worker(s)' in proc.stderr and 'dashboard: not available' in proc.stderr   # --no-dashboard
+    assert 'multi-start: 2 starts, 2 fitted, 0 failed' in proc.stdout
+    fitted = load_tyre_yaml(tmp_path / 'fit.yaml')
+    assert fitted.sidewall.axial_stiffness_n_per_m == pytest.approx(6.0e6, rel=1e-4)
 
 
 def test_bad_arguments_exit_2(campaign_dir, tmp_path):

@@ -94,18 +94,33 @@ def _has_bokeh() -> bool:
     return importlib.util.find_spec('bokeh') is not None
 
 
-def dashboard_line(client: Any) -> str:
-    """Return ``dashboard: URL``, or why there is none (the scheduler needs bokeh to serve it)."""
+def _serves(url: str) -> bool:
+    import urllib.error
+    import urllib.request
+
     try:
-        served = client.run_on_scheduler(_has_bokeh)
-    except Exception:  # noqa: BLE001 (a scheduler refusing run_on_scheduler: say so, never fail on it)
-        served = None
+        with urllib.request.urlopen(url, timeout=3.0) as answer:   # noqa: S310 (the scheduler's own http URL)
+            return answer.status == 200
+    except (urllib.error.URLError, OSError, ValueError):
+        return False
+
+
+def dashboard_line(client: Any) -> str:
+    """Return ``dashboard: URL`` if the scheduler serves its dashboard there, else why there is none.
+
+    The scheduler's HTTP server runs even without a dashboard (``dask scheduler
+    --no-dashboard``, or no bokeh), so the page itself is asked for.
+    """
     link = client.dashboard_link
-    if served is False:
+    if 'dashboard' in client.scheduler_info().get('services', {}) and _serves(link):
+        return f'dashboard: {link}'
+    try:
+        bokeh = client.run_on_scheduler(_has_bokeh)
+    except Exception:  # noqa: BLE001 (a scheduler refusing run_on_scheduler: say so, never fail on it)
+        bokeh = None
+    if bokeh is False:
         return 'dashboard: not available (the scheduler has no bokeh; pip install bokeh==3.9.0 where it runs)'
-    if served is None:
-        return f'dashboard: {link} (if the scheduler serves one)'
-    return f'dashboard: {link}'
+    return 'dashboard: not available (the scheduler serves none, e.g. started with --no-dashboard)'
 
 
 def _stat_paths(paths: Sequence[str], writable: Sequence[str]) -> list[str]:

@@ -297,12 +297,28 @@ def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | 
 
     n_workers = 0
     if todo:
-        with dask_client(workers, scheduler, dashboard_address=dashboard_address) as client:
-            check_workers(client, sorted({job.bag for job in todo}), [str(out)])
-            n_workers = len(client.scheduler_info().get('workers', {}))
-            echo(f'campaign: {len(todo)} bags on {n_workers} Dask worker(s) at {client.scheduler.address}; '
-                 + dashboard_line(client))
-            _run_tasks(client, todo, rows, out, table, progress, echo)
+        try:
+            with dask_client(workers, scheduler, dashboard_address=dashboard_address) as client:
+                check_workers(client, sorted({job.bag for job in todo}), [str(out)])
+                n_workers = len(client.scheduler_info().get('workers', {}))
+                echo(f'campaign: {len(todo)} bags on {n_workers} Dask worker(s) at {client.scheduler.address}; '
+                     + dashboard_line(client))
+                _run_tasks(client, todo, rows, out, table, progress, echo)
+        except KeyboardInterrupt:
+            # Report what is complete, including bags finished on a worker but not yet seen here; then stop.
+            for job in todo:
+                if job.output not in rows:
+                    try:
+                        row = read_done(job)
+                    except BagError:
+                        row = None
+                    if row is not None:
+                        rows[job.output] = row
+            write_campaign_report(CampaignResult(table(), reused, time.monotonic() - start, n_workers), out,
+                                  plots=False)
+            echo(f'campaign: interrupted with {len(rows)} of {len(jobs)} bags done; run the same command again '
+                 'to do the rest')
+            raise
     result = CampaignResult(table(), reused, time.monotonic() - start, n_workers)
     write_campaign_report(result, out, plots=report_plots)
     return result
