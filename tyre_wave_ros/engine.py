@@ -19,6 +19,7 @@ import importlib.util
 import logging
 import os
 import re
+import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -78,8 +79,11 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, *,
             client.close()
         return
     n = workers or cpu_count()
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=dashboard_address, silence_logs=logging.ERROR)
+    with warnings.catch_warnings():
+        # Port 8787 taken (another cluster on this machine): Dask picks a free one, and dashboard_line shows it.
+        warnings.filterwarnings('ignore', message='Port .* is already in use', category=UserWarning)
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=dashboard_address, silence_logs=logging.ERROR)
     try:
         client = Client(cluster)
         try:
@@ -126,7 +130,7 @@ def dashboard_line(client: Any) -> str:
 def _stat_paths(paths: Sequence[str], writable: Sequence[str]) -> list[str]:
     """On a worker: return the paths it cannot see, and the folders it cannot write to."""
     missing = [p for p in paths if not os.path.exists(p)]
-    missing += [f'{p} (not writable)' for p in writable if not os.access(p, os.W_OK | os.X_OK)]
+    missing += [f'{p} (missing or not writable)' for p in writable if not os.access(p, os.W_OK | os.X_OK)]
     return missing
 
 

@@ -278,6 +278,7 @@ def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | 
 
     echo = echo or (lambda text: print(text, file=sys.stderr, flush=True))
     out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     start = time.monotonic()
     rows: dict[str, dict[str, Any]] = {}
     todo: list[BagJob] = []
