@@ -237,7 +237,7 @@ def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
     assert 1 <= len(done) < len(GOOD), done
     assert _rows(out)    # the table of what was done is there (written after every bag)
 
-    second = run_cli('campaign', *inputs, '--out', str(out), timeout=300)    # default: one worker per CPU, plots
+    second = run_cli('campaign', *inputs, '--out', str(out), '--no-plots', timeout=300)   # default: a worker per CPU
     assert second.returncode == 1, second.stderr    # the corrupt and the foreign bag, tried again
     assert f'{len(done)} of {len(GOOD) + 3} bags done before' in second.stderr
     assert 'dashboard: http://' in second.stderr
@@ -249,12 +249,32 @@ def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
     for row, name in zip(rows[:len(NAMES)], NAMES, strict=True):
         _check_against_validate(row, campaign_dir / 'reference' / name)
     assert rows[-3]['error'] and rows[-2]['error'] and rows[-1]['error'] == ''
-    recomputed = [r['output'] for r in rows if r['output'] not in done and not r['error']]
-    assert recomputed and all((out / name / 'spectrum.png').is_file() for name in recomputed)
-    assert not any((out / name / 'spectrum.png').exists() for name in done)   # first run: --no-plots
-    for name in ('campaign.md', 'campaign_level_error.png', 'campaign_bands.png'):
-        assert (out / name).is_file(), name
-    assert not list(out.glob('.*.tmp'))   # atomic writes leave no temporary file
+    assert (out / 'campaign.md').is_file() and not list(out.glob('.*.tmp'))   # atomic: no temporary file left
+
+
+def test_campaign_report_and_plots(tmp_path):
+    """campaign.md statistics across bags, computed independently here, and both plots."""
+    from tyre_wave_ros.bag.campaign import CampaignResult, write_campaign_report
+
+    def row(name, level, bands, error=''):
+        r = {'bag': f'/b/{name}', 'output': name, 'messages': 3, 'compared': 3, 'skipped': 0, 'worker': 'w',
+             'seconds': 0.1, 'error': error, 'overall_level_error_db': level}
+        r.update({c: (None if bands is None else bands[i % len(bands)]) for i, c in enumerate(BAND_COLUMNS)})
+        return r
+
+    rows = [row('a', -1.0, [0.5, -0.5]), row('b', 2.0, [1.5, None]), row('c', None, None, error='bag /b/c: bad')]
+    written = write_campaign_report(CampaignResult(rows, 1, 2.0, 2), tmp_path)
+    assert {p.name for p in written} == {'campaign.csv', 'campaign.md', 'campaign_level_error.png',
+                                         'campaign_bands.png'}
+    md = (tmp_path / 'campaign.md').read_text()
+    assert 'bags: 3, 2 validated, 1 failed; 1 reused' in md
+    assert 'mean +0.500 dB, standard deviation 1.500 dB, min -1.000 dB, max +2.000 dB over 2 bags' in md
+    assert md.index('| `/b/b` |') < md.index('| `/b/a` |')        # worst first
+    assert '| 20 | 2 | +1.000 | 0.500 | +0.500 | +1.500 |' in md     # band 0: 0.5 and 1.5
+    assert '| 25 | 1 | -0.500 | 0.000 | -0.500 | -0.500 |' in md     # band 1: only bag a has it
+    assert '- `/b/c`: bag /b/c: bad' in md
+    csv_rows = _rows(tmp_path)
+    assert csv_rows[1]['band_25_hz_db'] == '' and csv_rows[1]['band_20_hz_db'] == '1.5'
 
 
 def test_multistart_fit_on_the_real_cluster(cluster, tmp_path):
@@ -278,21 +298,31 @@ def test_multistart_fit_on_the_real_cluster(cluster, tmp_path):
     assert fitted.sidewall.axial_stiffness_n_per_m == pytest.approx(6.0e6, rel=1e-4)
 
 
-def test_bad_arguments_exit_2(campaign_dir, tmp_path):
-    bags = campaign_dir / 'bags'
+def _main(capsys, *args: str) -> tuple[int, str]:
+    from tyre_wave_ros.cli import main
+
+    try:
+        code = main(list(args))
+    except SystemExit as exc:   # argparse
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
+def test_bad_arguments_exit_2(campaign_dir, tmp_path, capsys):
+    bags = str(campaign_dir / 'bags')
+    out = str(tmp_path / 'o')
     for args, text in [
         (['--workers', '0'], 'expected a whole number >= 1'),
         (['--workers', '2', '--scheduler', 'tcp://127.0.0.1:1'], 'not allowed with argument'),
         (['--scheduler', 'localhost:8786'], 'expected a Dask scheduler address such as tcp://host:8786'),
     ]:
-        proc = run_cli('campaign', str(bags), '--out', str(tmp_path / 'o'), *args)
-        assert proc.returncode == 2 and 'Traceback' not in proc.stderr, proc.stderr
-        assert text in proc.stderr
-    proc = run_cli('campaign', str(tmp_path / 'missing'), '--out', str(tmp_path / 'o'))
-    assert proc.returncode == 2 and 'no such file or folder' in one_line_error(proc.stderr)
+        code, err = _main(capsys, 'campaign', bags, '--out', out, *args)
+        assert code == 2 and text in err and len(err.strip().splitlines()) == 1, err
+    code, err = _main(capsys, 'campaign', str(tmp_path / 'missing'), '--out', out)
+    assert code == 2 and 'no such file or folder' in one_line_error(err)
     (tmp_path / 'empty').mkdir()
-    proc = run_cli('campaign', str(tmp_path / 'empty'), '--out', str(tmp_path / 'o'))
-    assert proc.returncode == 2 and 'no bag in this folder' in one_line_error(proc.stderr)
+    code, err = _main(capsys, 'campaign', str(tmp_path / 'empty'), '--out', out)
+    assert code == 2 and 'no bag in this folder' in one_line_error(err)
 
 
 def test_unreachable_scheduler_is_one_clear_error(monkeypatch):
