@@ -180,6 +180,18 @@ def _number(value: Any) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
+_WORKER_CACHE: list[Any] = []
+
+
+def _worker_cache() -> Any:
+    """Return this process's HubForceCache: the bags of a campaign share one grid, so one transfer per worker."""
+    if not _WORKER_CACHE:
+        from ..model.hubforce import HubForceCache
+
+        _WORKER_CACHE.append(HubForceCache(maxsize=8))
+    return _WORKER_CACHE[0]
+
+
 def run_bag(job: BagJob) -> dict[str, Any]:
     """Validate one bag as ``tyre-wave validate`` does; return its campaign row (never raises for a bad bag).
 
@@ -198,7 +210,8 @@ def run_bag(job: BagJob) -> dict[str, Any]:
     try:
         marker.unlink(missing_ok=True)   # the folder is incomplete from now until the new row is written
         result = validate_bag(job.bag, job.tyre, target, topic=job.topic, measured_topic=job.measured_topic,
-                              overwrite=True, progress=False, warn=warnings.append, plots=job.plots)
+                              overwrite=True, progress=False, warn=warnings.append, plots=job.plots,
+                              cache=_worker_cache())
         counts = result.counts()
         overall = result.overall()
         bands = overall.get('band_diff_db', {})

@@ -212,7 +212,7 @@ class Validator:
 
     def __init__(self, tyre: TyreParameters, cache: HubForceCache | None = None) -> None:
         self.tyre = tyre
-        self.cache = cache or HubForceCache()
+        self.cache = cache if cache is not None else HubForceCache()   # an empty cache is falsy (len 0)
         self.bands = third_octave_bands()
         self._grids: dict[bytes, _Grid] = {}
         self.band_pred = np.zeros(self.bands.centre_hz.size)
@@ -356,11 +356,12 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                  topic: str = DEFAULT_INPUT_TOPIC, measured_topic: str | None = None,
                  storage: str | None = None, strict: bool = False, overwrite: bool = False,
                  progress: bool = False, warn: Callable[[str], None] | None = None,
-                 plots: bool = True) -> ValidationResult:
+                 plots: bool = True, cache: HubForceCache | None = None) -> ValidationResult:
     """Validate one bag; write the predictions bag and the report into ``out_dir``; return the result.
 
     ``measured_topic=None`` uses :data:`DEFAULT_MEASURED_TOPIC` if the bag has
-    it; a topic named explicitly must exist.
+    it; a topic named explicitly must exist.  ``cache`` (default: a new one)
+    lets several bags share transfer functions, as a campaign worker does.
 
     Raises
     ------
@@ -372,7 +373,7 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
     warn = warn or (lambda text: print(text, file=sys.stderr))
     out_dir = Path(out_dir)
     bag_path = Path(bag_path)
-    validator = Validator(tyre)
+    validator = Validator(tyre, cache)
     store = typestore()
     warnings = 0
 
