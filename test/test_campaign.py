@@ -361,3 +361,16 @@ def test_settings_identify_tyre_and_topics():
     assert a.settings() != BagJob('/b', 'b', '/o', tyre.replace(pressure_pa=2.1e5)).settings()
     assert a.settings() != BagJob('/b', 'b', '/o', tyre, measured_topic='/m').settings()
     assert os.path.basename(a.bag) == 'b'
+
+
+def test_bags_of_one_worker_share_the_transfer_function(campaign_dir, tmp_path):
+    """validate_bag uses a cache it is given (an empty one too): one transfer for all bags of one grid."""
+    from tyre_wave_ros.bag.validate import validate_bag
+    from tyre_wave_ros.model.hubforce import HubForceCache
+
+    cache = HubForceCache()
+    for rel, name in zip(GOOD[:2], NAMES[:2], strict=True):
+        validate_bag(campaign_dir / 'bags' / rel, default_tyre(), tmp_path / name, plots=False, cache=cache)
+        assert len(cache) == 1
+        assert (tmp_path / name / 'messages.csv').read_bytes() == \
+            (campaign_dir / 'reference' / name / 'messages.csv').read_bytes()
