@@ -10,7 +10,9 @@ Not a test: run ``.venv/bin/python bench/bench_campaign.py [--bags 16] [--messag
 Each campaign is timed twice: wall time of ``run_campaign`` (cluster start and
 shut-down included) and the task phase alone (from the first submitted task to
 the last result, as the progress bar sees it).  The speed-up is the ratio of
-task phases, 1 worker / 2 workers; the ideal on 2 cores is 2.
+task phases, 1 worker / 2 workers; the ideal on 2 cores is 2.  The mean time of
+one bag inside its task, 2 workers against 1, says whether the workers had a
+core each (ratio 1) or competed for the CPUs (towards 2).
 """
 
 from __future__ import annotations
@@ -67,7 +69,8 @@ def main() -> None:
             validate_bag(bag, tyre, root / 'serial' / bag.name, progress=False, plots=args.plots, warn=lambda _: None)
         serial = time.perf_counter() - t0
         print(f'0 serial validate_bag        {serial:7.2f} s  {spectra / serial:7.0f} spectra/s')
-        tasks = {}
+        tasks: dict[int, float] = {}
+        per_bag: dict[int, float] = {}
         for workers in (1, 2):
             out = root / f'campaign_{workers}'
             jobs = [BagJob(str(b), b.name, str(out), tyre, plots=args.plots) for b in bags]
@@ -77,10 +80,14 @@ def main() -> None:
             wall = time.perf_counter() - t0
             assert not result.failed, result.failed
             tasks[workers] = timing['tasks_s']
+            per_bag[workers] = sum(r['seconds'] for r in result.rows) / len(result.rows)
             print(f'{workers} campaign, {workers} worker(s)   {wall:7.2f} s wall, {tasks[workers]:6.2f} s tasks  '
-                  f'{spectra / tasks[workers]:7.0f} spectra/s (tasks)')
+                  f'{spectra / tasks[workers]:7.0f} spectra/s (tasks), {per_bag[workers]:.3f} s per bag in its task')
         print(f'speed-up 2 workers / 1 worker (task phase): {tasks[1] / tasks[2]:.2f}x (ideal 2 on 2 cores); '
               f'1 worker / serial: {serial / tasks[1]:.2f}x')
+        # A bag that takes longer in its task with 2 workers than with 1 shares a core: the CPUs, not Dask, limit.
+        print(f'time of one bag in its task, 2 workers / 1 worker: {per_bag[2] / per_bag[1]:.2f}x '
+              '(1.0 = each worker had a core of its own; 2.0 = both shared one)')
         print('load average after: ' + ' '.join(f'{x:.1f}' for x in os.getloadavg()))
 
 
