@@ -102,6 +102,7 @@ def run_multistart_cli(args: argparse.Namespace, tyre: TyreParameters, measureme
     from .model.fitting import FitError
     from .model.multistart import run_multistart
     from .model.parameters import ParameterError, dump_tyre_yaml
+    from .model.quantities import QuantityError
 
     bounds = bounds_from_args(args)
     try:
@@ -115,7 +116,7 @@ def run_multistart_cli(args: argparse.Namespace, tyre: TyreParameters, measureme
                                     max_evaluations=args.max_evaluations, mapper=_dask_mapper(client, args.quiet))
     except EngineError as exc:
         raise CliError(str(exc)) from None
-    except (FitError, ParameterError) as exc:
+    except (FitError, ParameterError, QuantityError) as exc:
         raise CliError(str(exc)) from None
     _print(result, args.parameter)
     if args.out:
@@ -124,7 +125,10 @@ def run_multistart_cli(args: argparse.Namespace, tyre: TyreParameters, measureme
                   f'{args.config or "the default tyre"} to ' + ', '.join(sources)
                   + f'\nbest start {result.best.index}, rms level error {best.rms_level_error_db:.3f} dB; fitted: '
                   + ', '.join(args.parameter))
-        dump_tyre_yaml(best.tyre, args.out, header=header)
+        try:
+            dump_tyre_yaml(best.tyre, args.out, header=header)
+        except OSError as exc:
+            raise CliError(f'cannot write {args.out}: {exc.strerror or exc}') from None
         print(f'wrote {args.out}')
     return 0
 

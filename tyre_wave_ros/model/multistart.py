@@ -29,6 +29,7 @@ from scipy.stats import qmc
 
 from .fitting import FitError, FitResult, Measurement, _scales, fit_tyre
 from .parameters import ParameterError, TyreParameters
+from .quantities import QuantityError
 
 __all__ = ['FitTask', 'MultiStartResult', 'StartOutcome', 'run_fit_task', 'run_multistart', 'start_points',
            'summarise']
@@ -93,7 +94,7 @@ def run_fit_task(task: FitTask) -> StartOutcome:
         tyre = task.tyre.replace(**{n.replace('.', '__'): v for n, v in task.start.items()})
         result = fit_tyre(tyre, list(task.measurements), list(task.names), bounds=task.bounds,
                           phase_weight=task.phase_weight, max_evaluations=task.max_evaluations)
-    except (FitError, ParameterError) as exc:
+    except (FitError, ParameterError, QuantityError) as exc:
         return StartOutcome(task.index, task.start, None, str(exc))
     return StartOutcome(task.index, task.start, result)
 
