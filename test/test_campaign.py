@@ -4,7 +4,8 @@ The cluster is real: a ``dask scheduler`` and two ``dask worker`` processes on
 127.0.0.1 (free ports, one thread each, no dashboard), started from this venv
 with their working folder elsewhere (so only absolute paths can work), and
 the default LocalCluster of the CLI.  The bags are small (8-16 messages of 256
-bins) so that the file stays around a minute on a busy 2-core machine.
+bins); still, the cluster tests are slow-marked: the file took 2-2.5 minutes with
+the 2-core machine heavily shared (load 6-10), most of it starting clusters.
 """
 
 from __future__ import annotations
@@ -29,8 +30,6 @@ from tyre_wave_ros.bag.errors import BagError
 from tyre_wave_ros.bag.typestore import typestore
 from tyre_wave_ros.bag.validate import third_octave_bands
 from tyre_wave_ros.model.parameters import default_tyre, load_tyre_yaml
-
-pytestmark = pytest.mark.slow
 
 BIN = Path(sys.executable).parent
 GOOD = ('speed_60/run1', 'speed_60/run2', 'speed_80/run1', 'speed_80/run2')
@@ -133,6 +132,7 @@ def _check_outputs_equal(out: Path, reference: Path) -> None:
     assert (out / ROW_FILE).is_file()
 
 
+@pytest.mark.slow
 def test_campaign_on_a_real_dask_cluster(campaign_dir, cluster, tmp_path):
     address, workers, _ = cluster
     out = tmp_path / 'out'
@@ -165,6 +165,7 @@ def test_campaign_on_a_real_dask_cluster(campaign_dir, cluster, tmp_path):
     assert 'other settings (topic differ)' in one_line_error(again.stderr)
 
 
+@pytest.mark.slow
 def test_workers_that_cannot_see_a_path_are_named(cluster):
     from dask.distributed import Client
 
@@ -177,6 +178,7 @@ def test_workers_that_cannot_see_a_path_are_named(cluster):
             check_workers(client, ['/nonexistent/bag'])
 
 
+@pytest.mark.slow
 def test_a_killed_worker_loses_nothing(tmp_path, cluster):
     """Kill a worker while it runs a bag: Dask gives the bag to another worker; every bag reported once."""
     from dask.distributed import Client
@@ -217,6 +219,7 @@ def test_a_killed_worker_loses_nothing(tmp_path, cluster):
     assert rerun['worker'] != victim   # the bag the killed worker was running was done by another
 
 
+@pytest.mark.slow
 def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
     """The default LocalCluster: interrupt a campaign, re-run it, get the same results without recomputing."""
     bags = campaign_dir / 'bags'
@@ -277,6 +280,7 @@ def test_campaign_report_and_plots(tmp_path):
     assert csv_rows[1]['band_25_hz_db'] == '' and csv_rows[1]['band_20_hz_db'] == '1.5'
 
 
+@pytest.mark.slow
 def test_multistart_fit_on_the_real_cluster(cluster, tmp_path):
     """``tyre-wave fit --starts`` on the same engine: the fits run on the scheduler's workers."""
     address, _, _ = cluster
@@ -308,6 +312,7 @@ def _main(capsys, *args: str) -> tuple[int, str]:
     return code, capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_bad_arguments_exit_2(campaign_dir, tmp_path, capsys):
     bags = str(campaign_dir / 'bags')
     out = str(tmp_path / 'o')
@@ -363,6 +368,7 @@ def test_settings_identify_tyre_and_topics():
     assert os.path.basename(a.bag) == 'b'
 
 
+@pytest.mark.slow
 def test_bags_of_one_worker_share_the_transfer_function(campaign_dir, tmp_path):
     """validate_bag uses a cache it is given (an empty one too): one transfer for all bags of one grid."""
     from tyre_wave_ros.bag.validate import validate_bag
