@@ -74,7 +74,9 @@ def test_corrupt_bag(tmp_path, good_bags, storage):
     data = bytearray(f.read_bytes())
     rng = np.random.default_rng(1)
     middle = len(data) // 2
-    data[middle:middle + 4096] = rng.integers(0, 256, 4096, dtype=np.uint8).tobytes()
+    # 16 kB: longer than any message (about 6.5 kB here), so record headers are hit and not only one message's
+    # payload (a garbled payload alone is a malformed message, skipped and counted; rosbags writes no checksums).
+    data[middle:middle + 16384] = rng.integers(0, 256, 16384, dtype=np.uint8).tobytes()
     f.write_bytes(bytes(data))
     _validate_fails(bag, tmp_path / 'o')
 

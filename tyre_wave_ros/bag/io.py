@@ -1,19 +1,26 @@
 """Reading and writing rosbag2 bags of spectra with rosbags (no ROS graph, no rclpy).
 
 * :class:`Bag` opens a rosbag2 bag (a directory with ``metadata.yaml``, or a
-  single ``.db3`` / ``.mcap`` file) with rosbags' ``AnyReader``: type
-  definitions stored in the bag are used; a bag without them falls back to
-  :func:`.typestore.typestore`.  Every failure of the storage (missing,
-  truncated or corrupt file, unknown storage plugin) becomes a
-  :class:`.BagError` naming the bag, and while reading also the topic and the
-  message index.
+  single ``.db3`` / ``.mcap`` file) with rosbags' ``Reader``.  Only the
+  definitions of the topics selected with :meth:`Bag.topic` are parsed and
+  registered (a recording of ``ros2 bag record -a`` also holds service-event
+  topics whose stored definitions rosbags cannot parse: a ``SRV:`` block in
+  ``ros2msg``, or encoding ``unknown``); a topic without a stored definition
+  uses :func:`.typestore.typestore`.  A stored definition of this package's
+  messages that lacks a field or types it differently is refused, naming the
+  field.  Every failure of the storage (missing, truncated or corrupt file,
+  unknown storage plugin) becomes a :class:`.BagError` naming the bag, and
+  while reading also the topic and the message index.
 * :func:`decode_displacement` and :func:`decode_hub_force` turn one serialized
-  message into arrays, reusing :mod:`tyre_wave_ros.conversions`; a malformed
+  message into arrays (numpy views of the CDR buffer, :mod:`.cdr`, when the
+  stored definition is this package's; the typestore otherwise), reusing
+  :mod:`tyre_wave_ros.conversions`; a malformed
   message raises :class:`~tyre_wave_ros.conversions.SpectrumError`, which the
   tools count and skip (or, with ``--strict``, report).
 * :func:`atomic_bag_writer` writes a new bag under a temporary name and renames
   it only when complete, so an interrupted run never leaves a bag that looks
-  finished.
+  finished.  Its metadata say ``ros_distro: jazzy`` and give each topic's
+  ``offered_qos_profiles`` (:func:`node_qos`) as Jazzy's rosbag2 writes them.
 
 ``std_msgs/msg/Float64MultiArray`` layout accepted for displacement spectra
 (rigs that cannot use custom types): ``data`` holds ``3 n`` values, row-major
@@ -36,9 +43,20 @@ from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
-from rosbags.highlevel import AnyReader
-from rosbags.interfaces import Connection
-from rosbags.rosbag2 import StoragePlugin, Writer
+import yaml
+from rosbags.interfaces import (
+    Connection,
+    MessageDefinition,
+    MessageDefinitionFormat,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from ..conversions import (
@@ -49,8 +67,9 @@ from ..conversions import (
     float_array,
     hub_force_from_msg,
 )
+from .cdr import SpectrumLayout, flat_fields
 from .errors import BagError
-from .typestore import DISPLACEMENT_SPECTRUM, FLOAT64_MULTI_ARRAY, HUB_FORCE_SPECTRUM, typestore
+from .typestore import COMPLEX_SPECTRUM, DISPLACEMENT_SPECTRUM, FLOAT64_MULTI_ARRAY, HUB_FORCE_SPECTRUM, typestore
 
 __all__ = [
     'BAG_VERSION',
@@ -58,13 +77,16 @@ __all__ = [
     'STORAGES',
     'Bag',
     'BagTopic',
+    'BagWriter',
     'Spectrum',
     'atomic_bag_writer',
+    'bag_storage',
     'decode_displacement',
     'decode_hub_force',
     'decode_measured_total',
     'displacement_message',
     'hub_force_message',
+    'node_qos',
     'stamp_ns',
 ]
 
@@ -78,6 +100,60 @@ STORAGES = {'sqlite3': StoragePlugin.SQLITE3, 'mcap': StoragePlugin.MCAP}
 HUB_FORCE_COMPONENTS = HUB_FORCE_FIELDS
 
 DISPLACEMENT_TYPES = (DISPLACEMENT_SPECTRUM, FLOAT64_MULTI_ARRAY)
+
+#: ``ros_distro`` written into the metadata of every bag of this package.
+ROS_DISTRO = 'jazzy'
+
+#: History depth of the node's topics (its ``qos_depth`` parameter's default) and of ``replay``'s endpoints.
+NODE_QOS_DEPTH = 1000
+
+#: RMW_DURATION_INFINITE (2**63 - 1 ns) as rosbag2 writes it: what rmw reports for an unset deadline or lifespan.
+_INFINITE = QosTime(9223372036, 854775807)
+
+#: The messages whose stored definitions are compared with this package's (the fast decoder relies on them).
+OUR_TYPES = (DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, COMPLEX_SPECTRUM)
+
+#: The schema encodings rosbags' MCAP reader understands (rosbag2 also writes ``unknown``).
+_MCAP_ENCODINGS = frozenset({'ros2msg', 'ros2idl', 'omgidl', ''})
+
+
+def node_qos(depth: int = NODE_QOS_DEPTH) -> Qos:
+    """Return the QoS the node offers on its topics, as rosbag2 records it in ``offered_qos_profiles``.
+
+    Reliable, volatile, keep last ``depth``; deadline, lifespan and liveliness
+    lease as rmw reports them for a profile that leaves them unset (infinite,
+    ``sec: 9223372036, nsec: 854775807``), liveliness automatic.  (A real
+    ``ros2 bag record`` of the node writes ``history: unknown, depth: 0``,
+    since rmw's endpoint information carries neither.)
+    """
+    return Qos(QosHistory.KEEP_LAST, int(depth), QosReliability.RELIABLE, QosDurability.VOLATILE, _INFINITE,
+               _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)
+
+
+def _tolerate_unknown_mcap_encodings() -> None:
+    """Let rosbags open MCAP files whose schemas have an encoding it does not know (Jazzy's ``unknown``).
+
+    rosbags 0.11 looks every schema encoding up while opening the file and
+    fails on ``unknown``, which Jazzy's rosbag2 writes for service-event
+    topics of services with primitive fields only.  Such a schema is read as
+    "no stored definition"; only the selected topics' definitions are used.
+    """
+    from rosbags.rosbag2 import storage_mcap
+
+    original = storage_mcap.get_msgdef
+    if getattr(original, 'tolerant', False):
+        return
+
+    def get_msgdef(schema: Any) -> MessageDefinition:
+        if schema is not None and schema.encoding not in _MCAP_ENCODINGS:
+            return MessageDefinition(MessageDefinitionFormat.NONE, '')
+        return original(schema)
+
+    get_msgdef.tolerant = True  # type: ignore[attr-defined]
+    storage_mcap.get_msgdef = get_msgdef
+
+
+_tolerate_unknown_mcap_encodings()
 
 
 def _short(exc: BaseException) -> str:
@@ -121,8 +197,33 @@ class Spectrum:
         return self.stamp_ns, self.frame_id
 
 
+def _describe(fields: dict[str, str], ours: dict[str, str]) -> str:
+    """Say how a stored definition's leaves ``fields`` differ from ``ours`` (both path -> type)."""
+    parts = [f'field {p} missing' for p in ours if p not in fields]
+    parts += [f'field {p} is {fields[p]}, expected {t}' for p, t in ours.items() if p in fields and fields[p] != t]
+    parts += [f'extra field {p}' for p in fields if p not in ours]
+    text = '; '.join(parts[:4]) + (f'; and {len(parts) - 4} more differences' if len(parts) > 4 else '')
+    return text or 'the fields are in another order'
+
+
+def _list_topics(topics: dict[str, str], limit: int = 12) -> str:
+    """Return the topics of a bag in one line: ordinary topics first, service-event topics only counted."""
+    ordinary = sorted((t, m) for t, m in topics.items() if not t.endswith('/_service_event'))
+    events = len(topics) - len(ordinary)
+    text = ', '.join(f'{t} ({m})' for t, m in ordinary[:limit]) or 'none'
+    if len(ordinary) > limit:
+        text += f' and {len(ordinary) - limit} more'
+    if events:
+        text += f'; and {events} service-event topic{"s" if events > 1 else ""}'
+    return text
+
+
 class Bag:
     """A rosbag2 bag opened for reading (a context manager).
+
+    Only the topics asked for with :meth:`topic` have their stored message
+    definitions parsed (into a typestore of this bag); the others are listed
+    but never decoded.
 
     Raises
     ------
@@ -133,7 +234,10 @@ class Bag:
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
-        self._reader: AnyReader | None = None
+        self._reader: Reader | None = None
+        self._store: Typestore = get_typestore(Stores.EMPTY)
+        self._layouts: dict[str, SpectrumLayout | None] = {}
+        self._registered: set[str] = set()
 
     def __enter__(self) -> Bag:
         if not self.path.exists():
@@ -141,14 +245,13 @@ class Bag:
         if self.path.is_dir() and not (self.path / 'metadata.yaml').is_file():
             raise BagError(f'bag {self.path}: not a rosbag2 bag (no metadata.yaml in the folder)')
         try:
-            reader = AnyReader([self.path], default_typestore=typestore())
+            reader = Reader(self.path)
             reader.open()
         except BagError:
             raise
         except Exception as exc:  # rosbags and sqlite3/mcap raise many kinds on a damaged bag
             raise BagError(f'bag {self.path}: cannot open ({_short(exc)})') from None
         self._reader = reader
-        self._add_missing_types()
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -158,28 +261,16 @@ class Bag:
                 reader.close()
 
     @property
-    def reader(self) -> AnyReader:
+    def reader(self) -> Reader:
         """The open rosbags reader."""
         if self._reader is None:
             raise BagError(f'bag {self.path}: not open')
         return self._reader
 
-    def _add_missing_types(self) -> None:
-        """Let connections without a stored definition use this project's (a partly described bag)."""
-        store = self.reader.typestore
-        ours = typestore()
-        missing = {c.msgtype for c in self.reader.connections if c.msgtype not in store.fielddefs}
-        wanted: dict[str, Any] = {}
-        for name in missing:
-            if name in ours.fielddefs:
-                wanted[name] = ours.fielddefs[name]
-        if wanted:
-            # Register the dependencies too (register() ignores identical ones).
-            for name in list(ours.fielddefs):
-                if name.startswith(('std_msgs/', 'builtin_interfaces/', 'tyre_wave_interfaces/')):
-                    wanted.setdefault(name, ours.fielddefs[name])
-            with contextlib.suppress(Exception):
-                store.register(wanted)
+    @property
+    def storage_identifier(self) -> str:
+        """The storage plugin of the bag: ``storage_identifier`` of ``metadata.yaml``, else the file's suffix."""
+        return bag_storage(self.path)
 
     @property
     def topics(self) -> dict[str, str]:
@@ -187,25 +278,101 @@ class Bag:
         return {c.topic: c.msgtype for c in self.reader.connections}
 
     def topic(self, name: str, allowed_types: Sequence[str]) -> BagTopic:
-        """Return topic ``name``, checking it exists with one of ``allowed_types``.
+        """Return topic ``name``, checking it exists with one of ``allowed_types``, and register its definition.
 
         Raises
         ------
         BagError
-            The topic is absent (the message lists the topics present) or of
-            another type.
+            The topic is absent (the message lists the topics present), of
+            another type, or its stored definition cannot be parsed or differs
+            from this package's (the message names the field).
         """
         name = name if name.startswith('/') else '/' + name
         connections = tuple(c for c in self.reader.connections if c.topic == name)
         if not connections:
-            present = ', '.join(f'{t} ({m})' for t, m in sorted(self.topics.items())) or 'none'
-            raise BagError(f'bag {self.path}: topic {name} not found; topics in the bag: {present}')
+            raise BagError(f'bag {self.path}: topic {name} not found; topics in the bag: {_list_topics(self.topics)}')
         types = sorted({c.msgtype for c in connections})
         bad = [t for t in types if t not in allowed_types]
         if bad:
             raise BagError(f'bag {self.path}: topic {name} has type {", ".join(types)}; expected '
                            + ' or '.join(allowed_types))
+        for c in connections:
+            self._register(name, c)
         return BagTopic(name, types[0], sum(c.msgcount for c in connections), connections)
+
+    def _register(self, topic: str, connection: Connection) -> None:
+        """Parse the stored definition of ``connection`` (or take this package's) into the bag's typestore."""
+        msgtype = connection.msgtype
+        if msgtype in self._registered:
+            return
+        where = f'bag {self.path}: topic {topic}'
+        ours = typestore()
+        msgdef = connection.msgdef
+        try:
+            if msgdef.format == MessageDefinitionFormat.MSG and msgdef.data.strip():
+                types = get_types_from_msg(msgdef.data, msgtype)
+            elif msgdef.format == MessageDefinitionFormat.IDL and msgdef.data.strip():
+                types = {}
+                sep = '=' * 80 + '\n'
+                if msgdef.data.startswith(f'{sep}IDL: '):
+                    for part in msgdef.data.split(sep)[1:]:
+                        types.update(get_types_from_idl(part.split('\n', 1)[1]))
+                else:
+                    types = get_types_from_idl(msgdef.data)
+            else:
+                types = None
+        except Exception as exc:  # noqa: BLE001 - rosbags' parsers raise several kinds
+            raise BagError(f'{where}: its stored definition of {msgtype} cannot be parsed ({_short(exc)})') from None
+        if types is None:                  # no stored definition: this package's typestore (Jazzy + ours)
+            if msgtype not in ours.fielddefs:
+                raise BagError(f'{where}: the bag stores no definition of {msgtype}, and it is not a known type')
+            types = {k: v for k, v in ours.fielddefs.items()
+                     if k == msgtype or k.startswith(('std_msgs/', 'builtin_interfaces/', 'tyre_wave_interfaces/'))}
+        try:
+            self._store.register(types)
+        except Exception as exc:  # noqa: BLE001 - a conflicting definition of a type already registered
+            raise BagError(f'{where}: its definition of {msgtype} conflicts with another topic\'s '
+                           f'({_short(exc)})') from None
+        digest = connection.digest
+        if digest and digest.startswith('RIHS01_'):
+            try:
+                have = self._store.hash_rihs01(msgtype)
+            except Exception:  # noqa: BLE001 - rosbags cannot hash every definition; the hash is only a check
+                have = digest
+            if have != digest:
+                raise BagError(f'{where}: the stored definition of {msgtype} does not match its stored type '
+                               f'hash ({have} != {digest}); the bag is inconsistent')
+        self._registered.add(msgtype)
+        self._layouts[msgtype] = self._check_definition(where, msgtype)
+
+    def _check_definition(self, where: str, msgtype: str) -> SpectrumLayout | None:
+        """Compare the stored definition of one of this package's types with ours; return the fast layout or None.
+
+        Raises
+        ------
+        BagError
+            A field this package reads is missing or has another type.
+        """
+        if msgtype not in OUR_TYPES:
+            return None
+        ours = typestore()
+        mine = dict(flat_fields(ours, msgtype))
+        try:
+            theirs = dict(flat_fields(self._store, msgtype))
+        except Exception as exc:  # noqa: BLE001 - a dependency missing from the stored definition
+            raise BagError(f'{where}: its stored definition of {msgtype} is incomplete ({_short(exc)})') from None
+        if any(p not in theirs or theirs[p] != t for p, t in mine.items()):
+            short = msgtype.rsplit('/', 1)[-1]
+            raise BagError(f'{where}: its stored {short} definition differs from this package\'s: '
+                           f'{_describe(theirs, mine)}; cannot read it')
+        if flat_fields(self._store, msgtype) == flat_fields(ours, msgtype):
+            layout = SpectrumLayout(ours, msgtype)
+            return layout if layout.supported else None
+        return None                         # extra fields: decoded by the typestore
+
+    def layout(self, msgtype: str) -> SpectrumLayout | None:
+        """Return the fast CDR layout of ``msgtype`` if its stored definition is this package's, else None."""
+        return self._layouts.get(msgtype)
 
     @property
     def start_ns(self) -> int:
@@ -217,12 +384,15 @@ class Bag:
         """Yield ``(topic, index on that topic, record time ns, serialized bytes)`` in record-time order.
 
         The index counts from 0 on each topic over the messages yielded.
+        After a full read (no ``start_ns``/``stop_ns``) the count per topic is
+        compared with the bag's own.
 
         Raises
         ------
         BagError
-            The storage fails while reading (truncated or corrupt); the message
-            names the bag, the topic and the index of the message being read.
+            The storage fails while reading (truncated or corrupt), or fewer
+            messages can be read than the bag lists; the message names the bag,
+            the topic and the index of the message being read.
         """
         by_conn = {c.id: t for t in topics for c in t.connections}
         conns = [c for t in topics for c in t.connections]
@@ -256,9 +426,28 @@ class Bag:
     def deserialize(self, raw: bytes, msgtype: str) -> Any:
         """Deserialize one CDR message with the bag's typestore; raise SpectrumError if it is garbled."""
         try:
-            return self.reader.typestore.deserialize_cdr(raw, msgtype)
+            return self._store.deserialize_cdr(raw, msgtype)
         except Exception as exc:
             raise SpectrumError(f'cannot deserialize {msgtype} ({_short(exc)})') from None
+
+
+def bag_storage(path: str | os.PathLike[str]) -> str:
+    """Return the storage plugin of a bag: ``storage_identifier`` in its ``metadata.yaml``, else the file suffix.
+
+    A single storage file without ``metadata.yaml`` is ``mcap`` for ``.mcap``
+    and ``sqlite3`` otherwise; a folder whose metadata cannot be read, or
+    name a plugin this package cannot write, gives ``sqlite3``.
+    """
+    path = Path(path)
+    if path.is_file():
+        return 'mcap' if path.suffix == '.mcap' else 'sqlite3'
+    try:
+        with (path / 'metadata.yaml').open(encoding='utf-8') as fh:
+            info = yaml.safe_load(fh)['rosbag2_bagfile_information']
+        storage = str(info['storage_identifier'])
+    except Exception:  # noqa: BLE001 - the reader reports a broken metadata.yaml when it opens the bag
+        return 'sqlite3'
+    return storage if storage in STORAGES else 'sqlite3'
 
 
 def _decode_multiarray(msg: Any, timestamp_ns: int, index: int) -> Spectrum:
@@ -280,12 +469,25 @@ def _decode_multiarray(msg: Any, timestamp_ns: int, index: int) -> Spectrum:
 def decode_displacement(bag: Bag, msgtype: str, raw: bytes, timestamp_ns: int, index: int) -> Spectrum:
     """Decode one DisplacementSpectrum (or Float64MultiArray in the documented layout).
 
+    The arrays are numpy views of ``raw`` when the bag's definition is this
+    package's and the CDR is little-endian (:mod:`.cdr`); otherwise the bag's
+    typestore decodes the message.
+
     Raises
     ------
     SpectrumError
         The message cannot be deserialized, or its arrays are inconsistent
         (lengths, non-finite values, negative frequencies).
     """
+    layout = bag.layout(msgtype)
+    fast = layout.decode(raw) if layout is not None else None
+    if fast is not None:
+        sec, nanosec, frame_id, arrays = fast
+        at = layout.position
+        f, re, im = arrays[at['frequencies_hz']], arrays[at['displacement_m.real']], arrays[at['displacement_m.imag']]
+        f, x = displacement_from_msg(SimpleNamespace(frequencies_hz=f, displacement_m=SimpleNamespace(real=re,
+                                                                                                      imag=im)))
+        return Spectrum(index, timestamp_ns, sec * 1_000_000_000 + nanosec, frame_id, f, x)
     msg = bag.deserialize(raw, msgtype)
     if msgtype == FLOAT64_MULTI_ARRAY:
         return _decode_multiarray(msg, timestamp_ns, index)
@@ -309,11 +511,19 @@ def decode_hub_force(bag: Bag, msgtype: str, raw: bytes, timestamp_ns: int, inde
     return Spectrum(index, timestamp_ns, stamp_ns(msg.header.stamp), msg.header.frame_id, f, values)
 
 
+def _check_total(total: np.ndarray) -> np.ndarray:
+    if not float(np.abs(total.view(float)).max()) < 1e150:        # also rejects NaN
+        i = int(np.argmax(~(np.abs(total) < 1e150)))
+        raise SpectrumError(f'total_n[{i}] = {complex(total[i])!r}; forces must be finite (and below 1e150 N)')
+    return total
+
+
 def decode_measured_total(bag: Bag, msgtype: str, raw: bytes, timestamp_ns: int, index: int) -> Spectrum:
     """Decode a HubForceSpectrum for comparison: ``values`` is ``total_n`` only (complex, N).
 
     The other components are checked for their lengths but not converted (a
-    measuring rig often knows only the total).
+    measuring rig often knows only the total).  Numpy views of ``raw`` as in
+    :func:`decode_displacement` when the definition is this package's.
 
     Raises
     ------
@@ -321,6 +531,21 @@ def decode_measured_total(bag: Bag, msgtype: str, raw: bytes, timestamp_ns: int,
         Not deserializable, empty, a length differs from ``frequencies_hz``, or
         the total is not finite.
     """
+    layout = bag.layout(msgtype)
+    fast = layout.decode(raw) if layout is not None else None
+    if fast is not None:
+        sec, nanosec, frame_id, arrays = fast
+        at = layout.position
+        f = arrays[at['frequencies_hz']]
+        if f.size == 0:
+            raise SpectrumError('frequencies_hz is empty')
+        for field, _ in HUB_FORCE_FIELDS:
+            re, im = arrays[at[f'{field}.real']], arrays[at[f'{field}.imag']]
+            if re.size != f.size or im.size != f.size:
+                raise SpectrumError(f'{field} has {re.size} real and {im.size} imaginary values but '
+                                    f'frequencies_hz has {f.size}; they must match')
+        total = _check_total(arrays[at['total_n.real']] + 1j * arrays[at['total_n.imag']])
+        return Spectrum(index, timestamp_ns, sec * 1_000_000_000 + nanosec, frame_id, f, total)
     msg = bag.deserialize(raw, msgtype)
     f = float_array(msg.frequencies_hz)
     if f.size == 0:
@@ -330,10 +555,7 @@ def decode_measured_total(bag: Bag, msgtype: str, raw: bytes, timestamp_ns: int,
         if len(part.real) != f.size or len(part.imag) != f.size:
             raise SpectrumError(f'{field} has {len(part.real)} real and {len(part.imag)} imaginary values but '
                                 f'frequencies_hz has {f.size}; they must match')
-    total = complex_from_msg(msg.total_n, 'total_n')
-    if not float(np.abs(total.view(float)).max()) < 1e150:        # also rejects NaN
-        i = int(np.argmax(~(np.abs(total) < 1e150)))
-        raise SpectrumError(f'total_n[{i}] = {complex(total[i])!r}; forces must be finite (and below 1e150 N)')
+    total = _check_total(complex_from_msg(msg.total_n, 'total_n'))
     return Spectrum(index, timestamp_ns, stamp_ns(msg.header.stamp), msg.header.frame_id, f, total)
 
 
@@ -368,9 +590,72 @@ def hub_force_message(stamp: int, frame_id: str, spectrum: Any, store: Typestore
         **parts)
 
 
+class BagWriter(Writer):
+    """rosbags' Writer, writing what Jazzy's rosbag2 writes: ``ros_distro: jazzy``, batched writes.
+
+    * ``ros_distro`` is ``jazzy`` in ``metadata.yaml``, in the metadata
+      stored in the storage file, and (sqlite3) in its ``schema`` table;
+    * :meth:`add_connection` gives each topic :func:`node_qos` as its
+      ``offered_qos_profiles`` unless told otherwise;
+    * :meth:`write_many` stores many messages of one connection in one call
+      (one ``executemany`` for sqlite3);
+    * sqlite3 is written without a rollback journal (``journal_mode=OFF``,
+      ``synchronous=OFF``): the bag is written under a temporary name by
+      :func:`atomic_bag_writer` and is never used if the run dies.
+    """
+
+    def open(self) -> None:
+        """Open for writing (see the class docstring for the sqlite3 settings)."""
+        super().open()
+        conn = getattr(self.storage, 'conn', None)
+        if conn is not None:             # sqlite3
+            conn.execute('PRAGMA journal_mode=OFF')
+            conn.execute('PRAGMA synchronous=OFF')
+            conn.execute('UPDATE schema SET ros_distro = ?', (ROS_DISTRO,))
+
+    def add_connection(self, topic: str, msgtype: str, *, offered_qos_profiles: Sequence[Qos] | None = None,
+                       **kwargs: Any) -> Connection:
+        """Add a topic; ``offered_qos_profiles`` defaults to ``[node_qos()]``."""
+        profiles = [node_qos()] if offered_qos_profiles is None else list(offered_qos_profiles)
+        return super().add_connection(topic, msgtype, offered_qos_profiles=profiles, **kwargs)
+
+    def write_many(self, connection: Connection, timestamps: Sequence[int], data: Sequence[bytes | bytearray]) -> None:
+        """Write ``data[i]`` at ``timestamps[i]`` (ns) on ``connection``; as many :meth:`write` calls, faster."""
+        if not timestamps:
+            return
+        cursor = getattr(self.storage, 'cursor', None)
+        if cursor is None or connection not in self.connections or self.compression_mode.name != 'NONE':
+            for t, d in zip(timestamps, data, strict=True):
+                self.write(connection, t, d)
+            return
+        cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
+                           [(connection.id, t, d) for t, d in zip(timestamps, data, strict=True)])
+        self.counts[connection.id] += len(timestamps)
+        self.min_timestamp = min(self.min_timestamp, min(timestamps))
+        self.max_timestamp = max(self.max_timestamp, max(timestamps))
+
+    def close(self) -> None:
+        """Close the storage and write ``metadata.yaml``, saying ``ros_distro: jazzy``."""
+        storage = self.storage
+        if storage is not None:
+            close_storage = storage.close
+
+            def close(version: int, metadata: str) -> None:
+                close_storage(version, metadata.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}'))
+
+            storage.close = close
+        super().close()
+        text = self.metapath.read_text(encoding='utf-8')
+        fixed = text.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}')
+        if fixed != text:
+            tmp = self.metapath.with_suffix('.yaml.tmp')
+            tmp.write_text(fixed, encoding='utf-8')
+            tmp.replace(self.metapath)
+
+
 @contextlib.contextmanager
 def atomic_bag_writer(path: str | os.PathLike[str], storage: str = 'sqlite3',
-                      overwrite: bool = False) -> Iterator[Writer]:
+                      overwrite: bool = False) -> Iterator[BagWriter]:
     """Yield an open rosbags Writer whose bag appears at ``path`` only once it is complete.
 
     The bag is written as ``<parent>/.<name>.partial-XXXX/<name>`` and renamed
@@ -394,7 +679,7 @@ def atomic_bag_writer(path: str | os.PathLike[str], storage: str = 'sqlite3',
         tmp_dir = Path(tempfile.mkdtemp(prefix=f'.{path.name}.partial-', dir=path.parent))
     except OSError as exc:
         raise BagError(f'bag {path}: cannot create it ({exc.strerror or exc})') from None
-    writer = Writer(tmp_dir / path.name, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+    writer = BagWriter(tmp_dir / path.name, version=BAG_VERSION, storage_plugin=STORAGES[storage])
     try:
         writer.open()
         yield writer

@@ -1,0 +1,166 @@
+"""Fast CDR codec of the spectrum messages: numpy views of the serialized buffers, no per-field Python objects.
+
+``DisplacementSpectrum`` and ``HubForceSpectrum`` have a fixed CDR layout
+(XCDR1 plain, as rclpy and rosbags write it): the 4-byte encapsulation
+header, the ``std_msgs/Header`` (``int32 sec``, ``uint32 nanosec``,
+``string frame_id``: ``uint32`` length including the NUL, then the bytes),
+and then only ``float64[]`` sequences (``frequencies_hz`` and the ``real`` /
+``imag`` of every ``ComplexSpectrum``), each a ``uint32`` count aligned to 4
+bytes and, if the count is not zero, the values aligned to 8 bytes (both
+relative to the end of the encapsulation header).
+
+:class:`SpectrumLayout` derives that layout from a typestore's field
+definitions, so it follows the ``.msg`` files; :meth:`SpectrumLayout.decode`
+returns ``None`` for anything it does not handle (big-endian CDR, a
+truncated or oversized buffer, an empty frame id length), and the caller then
+uses the rosbags typestore, which handles or rejects it.
+:meth:`SpectrumLayout.encode` serializes a message with the arrays given as
+one ``(k, n)`` block, copying each value once.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Any
+
+import numpy as np
+
+__all__ = ['SpectrumLayout', 'flat_fields']
+
+#: CDR little endian, plain (XCDR1): what rclpy and rosbags write on little-endian hosts.
+CDR_LE = b'\x00\x01'
+_HEAD = (('header.stamp.sec', 'int32'), ('header.stamp.nanosec', 'uint32'), ('header.frame_id', 'string'))
+_EMPTY = np.zeros(0)
+_EMPTY.setflags(write=False)
+
+
+def flat_fields(store: Any, msgtype: str, prefix: str = '') -> list[tuple[str, str]]:
+    """Return the leaves of ``msgtype`` in serialization order: ``[(dotted path, type)]``.
+
+    Types are the base type names (``int32``, ``string``, ...), ``T[]`` for a
+    sequence of a base type, ``T[N]`` for an array, and ``<name>[]`` for a
+    sequence of messages (not expanded).
+    """
+    from rosbags.interfaces import Nodetype
+
+    out: list[tuple[str, str]] = []
+    _, fields = store.fielddefs[msgtype]
+    for name, (kind, spec) in fields:
+        path = f'{prefix}{name}'
+        if kind == Nodetype.BASE:
+            out.append((path, spec[0]))
+        elif kind == Nodetype.NAME:
+            out.extend(flat_fields(store, spec, path + '.'))
+        else:
+            (sub_kind, sub_spec), size = spec
+            base = sub_spec[0] if sub_kind == Nodetype.BASE else str(sub_spec)
+            out.append((path, f'{base}[{size}]' if kind == Nodetype.ARRAY else f'{base}[]'))
+    return out
+
+
+class SpectrumLayout:
+    """The fixed CDR layout of one spectrum message type: header, then ``float64[]`` sequences.
+
+    Parameters
+    ----------
+    store : rosbags Typestore
+        Holds the message definition.
+    msgtype : str
+        E.g. ``tyre_wave_interfaces/msg/HubForceSpectrum``.
+
+    Attributes
+    ----------
+    supported : bool
+        The definition is a header followed by ``float64[]`` sequences only.
+    arrays : tuple of str
+        The dotted paths of the sequences, in order (``frequencies_hz``,
+        ``displacement_m.real``, ...).
+    """
+
+    def __init__(self, store: Any, msgtype: str) -> None:
+        self.msgtype = msgtype
+        fields = flat_fields(store, msgtype)
+        self.supported = (tuple(fields[:3]) == _HEAD and len(fields) > 3
+                          and all(t == 'float64[]' for _, t in fields[3:]))
+        self.arrays = tuple(p for p, _ in fields[3:])
+        #: Dotted path -> position in :attr:`arrays`.
+        self.position = {p: i for i, p in enumerate(self.arrays)}
+        self._templates: dict[tuple[int, int], tuple[bytes, tuple[int, ...]]] = {}
+
+    def decode(self, raw: bytes | memoryview) -> tuple[int, int, str, list[np.ndarray]] | None:
+        """Return ``(sec, nanosec, frame_id, arrays)``, the arrays read-only views of ``raw``; None if not handled."""
+        size = len(raw)
+        if size < 16 or bytes(raw[:2]) != CDR_LE or not self.supported:
+            return None
+        sec, nanosec, length = struct.unpack_from('<iII', raw, 4)
+        pos = 16 + length
+        if length == 0 or pos > size:
+            return None
+        try:
+            frame_id = bytes(raw[16:pos - 1]).decode('utf-8')
+        except UnicodeDecodeError:
+            return None
+        arrays = []
+        for _ in self.arrays:
+            pos += -(pos - 4) % 4
+            if pos + 4 > size:
+                return None
+            (count,) = struct.unpack_from('<I', raw, pos)
+            pos += 4
+            if count:
+                pos += -(pos - 4) % 8
+                end = pos + 8 * count
+                if end > size:
+                    return None
+                arrays.append(np.frombuffer(raw, '<f8', count, pos))
+                pos = end
+            else:
+                arrays.append(_EMPTY)
+        if size - pos > 3:           # as rosbags: at most 3 bytes of padding after the last field
+            return None
+        return sec, nanosec, frame_id, arrays
+
+    def _template(self, frame_bytes: int, n: int) -> tuple[bytes, tuple[int, ...]]:
+        """Return the serialized message with zero values and the byte offset of each array's values."""
+        key = (frame_bytes, n)
+        hit = self._templates.get(key)
+        if hit is not None:
+            return hit
+        pos = 16 + frame_bytes + 1
+        parts = bytearray(pos)
+        offsets = []
+        for _ in self.arrays:
+            pad = -(pos - 4) % 4
+            parts += bytes(pad) + struct.pack('<I', n)
+            pos += pad + 4
+            if n:
+                pad = -(pos - 4) % 8
+                parts += bytes(pad)
+                pos += pad
+                offsets.append(pos)
+                parts += bytes(8 * n)
+                pos += 8 * n
+        parts[:4] = CDR_LE + b'\x00\x00'
+        hit = (bytes(parts), tuple(offsets))
+        if len(self._templates) < 64:
+            self._templates[key] = hit
+        return hit
+
+    def encode(self, sec: int, nanosec: int, frame_id: str, values: np.ndarray) -> bytearray:
+        """Serialize one message; ``values`` is ``(k, n)`` float64, row i the i-th array of :attr:`arrays`."""
+        name = frame_id.encode('utf-8')
+        k, n = values.shape
+        if k != len(self.arrays):
+            raise ValueError(f'{self.msgtype} has {len(self.arrays)} arrays; got {k}')
+        template, offsets = self._template(len(name), n)
+        out = bytearray(template)
+        struct.pack_into(f'<iII{len(name)}s', out, 4, sec, nanosec, len(name) + 1, name)
+        if n:
+            step = offsets[1] - offsets[0] if k > 1 else 0
+            if all(offsets[i] == offsets[0] + i * step for i in range(k)):
+                view = np.ndarray((k, n), '<f8', out, offsets[0], (step, 8))
+                view[...] = values
+            else:  # pragma: no cover - equal lengths always give equal steps after the first array
+                for i, off in enumerate(offsets):
+                    np.ndarray((n,), '<f8', out, off)[...] = values[i]
+        return out
