@@ -146,21 +146,28 @@ class SpectrumLayout:
             self._templates[key] = hit
         return hit
 
-    def encode(self, sec: int, nanosec: int, frame_id: str, values: np.ndarray) -> bytearray:
-        """Serialize one message; ``values`` is ``(k, n)`` float64, row i the i-th array of :attr:`arrays`."""
+    def allocate(self, sec: int, nanosec: int, frame_id: str, n: int) -> tuple[bytearray, np.ndarray]:
+        """Return a serialized message with all arrays of length ``n`` and a writable ``(k, n)`` view of their values.
+
+        Row i of the view is the i-th array of :attr:`arrays`; fill it in place.
+        """
         name = frame_id.encode('utf-8')
-        k, n = values.shape
-        if k != len(self.arrays):
-            raise ValueError(f'{self.msgtype} has {len(self.arrays)} arrays; got {k}')
+        k = len(self.arrays)
         template, offsets = self._template(len(name), n)
         out = bytearray(template)
         struct.pack_into(f'<iII{len(name)}s', out, 4, sec, nanosec, len(name) + 1, name)
-        if n:
-            step = offsets[1] - offsets[0] if k > 1 else 0
-            if all(offsets[i] == offsets[0] + i * step for i in range(k)):
-                view = np.ndarray((k, n), '<f8', out, offsets[0], (step, 8))
-                view[...] = values
-            else:  # pragma: no cover - equal lengths always give equal steps after the first array
-                for i, off in enumerate(offsets):
-                    np.ndarray((n,), '<f8', out, off)[...] = values[i]
+        if not n:
+            return out, np.zeros((k, 0))
+        step = offsets[1] - offsets[0] if k > 1 else 8 * n
+        if any(offsets[i] != offsets[0] + i * step for i in range(k)):  # pragma: no cover - equal lengths
+            raise ValueError('arrays of equal length must be evenly spaced')
+        return out, np.ndarray((k, n), '<f8', out, offsets[0], (step, 8))
+
+    def encode(self, sec: int, nanosec: int, frame_id: str, values: np.ndarray) -> bytearray:
+        """Serialize one message; ``values`` is ``(k, n)`` float64, row i the i-th array of :attr:`arrays`."""
+        k, n = values.shape
+        if k != len(self.arrays):
+            raise ValueError(f'{self.msgtype} has {len(self.arrays)} arrays; got {k}')
+        out, view = self.allocate(sec, nanosec, frame_id, n)
+        view[...] = values
         return out

@@ -58,7 +58,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from ..cli_model import load_config
 
     with _bag_dependencies():
-        from .errors import BagError
+        from .errors import BagError, Terminated, sigterm_raises
         from .validate import validate_bag
         from .validate_psd import is_psd_topic, validate_psd_bag
 
@@ -68,9 +68,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     tyre = load_config(args.config)
     validate = validate_psd_bag if is_psd_topic(args.bag, args.topic) else validate_bag   # DisplacementPsd input
     try:
-        result = validate(args.bag, tyre, args.out, topic=args.topic, measured_topic=args.measured_topic,
-                          storage=args.storage, strict=args.strict, overwrite=args.overwrite,
-                          progress=_progress_enabled(args), plots=not args.no_plots)
+        with sigterm_raises():             # SIGTERM cleans up the partial outputs as Ctrl-C does
+            result = validate(args.bag, tyre, args.out, topic=args.topic, measured_topic=args.measured_topic,
+                              storage=args.storage, strict=args.strict, overwrite=args.overwrite,
+                              progress=_progress_enabled(args), plots=not args.no_plots)
+    except Terminated:
+        print('tyre-wave validate: terminated', file=sys.stderr)
+        return 143
     except BagError as exc:
         raise CliError(str(exc)) from None
     except OSError as exc:

@@ -44,6 +44,9 @@ DUPLICATE_GRACE_S = 0.5
 #: Seconds to wait after our endpoints matched the node's, for the node's to match ours.
 SETTLE_S = 1.0
 MAX_WARNINGS = 10
+#: ``--rate`` bounds besides 0: 1000 times slower (a 30 s bag takes 8 h) to 1000 times faster than recorded.
+RATE_MIN = 1e-3
+RATE_MAX = 1e3
 
 
 class ReplayFailed(Exception):
@@ -88,8 +91,10 @@ def load_replay_messages(bag_path: str | Path, topic: str, start_s: float = 0.0,
                 if c.digest and c.digest.startswith('RIHS01_') and c.digest != ours:
                     raise BagError(f'bag {bag_path}: topic {t.name}: its DisplacementSpectrum definition differs '
                                    f'from the installed one ({c.digest} != {ours}); cannot replay it to the node')
-        start = bag.start_ns + int(round(start_s * 1e9))
-        stop = None if duration_s is None else start + int(round(duration_s * 1e9))
+        first = bag.start_ns + int(round(start_s * 1e9))
+        # The whole bag unless a window is asked for: then the messages read are checked against the bag's count.
+        start = None if start_s == 0 else first
+        stop = None if duration_s is None else first + int(round(duration_s * 1e9))
         for _, index, timestamp, raw in bag.messages([t], start_ns=start, stop_ns=stop):
             try:
                 s = decode_displacement(bag, t.msgtype, raw, timestamp, index)
@@ -130,6 +135,14 @@ def replay_bag(bag_path: str | Path, *, topic: str = '/' + INPUT_TOPIC, rate: fl
     warn = warn or (lambda text: print(text, file=sys.stderr))
     if loop and record_out is not None:
         raise BagError('--loop cannot be combined with --record-out (a loop repeats the same stamps)')
+    if not (rate == 0 or RATE_MIN <= rate <= RATE_MAX):
+        raise BagError(f'--rate {rate:g} is out of range; expected 0 (as fast as the node answers) or '
+                       f'{RATE_MIN:g} .. {RATE_MAX:g} (times the recorded speed)')
+    if record_out is not None:
+        inp, out = Path(bag_path).resolve(), Path(record_out).resolve()
+        if out == inp or inp in out.parents or out in inp.parents:
+            raise BagError(f'bag {record_out}: --record-out would be, contain or lie inside the input bag '
+                           f'{bag_path}; choose another --record-out')
     if record_out is not None and Path(record_out).exists():
         raise BagError(f'bag {record_out}: exists already; choose another --record-out')
     items, skipped, bag_topic = load_replay_messages(bag_path, topic, start_s, duration_s, strict, warn)

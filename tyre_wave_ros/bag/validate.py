@@ -29,29 +29,38 @@ counted, with a warning naming the bag, topic and message index;
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
+import os
+import shutil
+import sqlite3
 import sys
+import tempfile
 from collections import OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
-from ..conversions import SpectrumError
+from ..conversions import HUB_FORCE_FIELDS, SpectrumError
 from ..model.hubforce import HubForceCache, hub_force_spectrum
 from ..model.parameters import TyreParameters
 from ..signal.bands import ThirdOctaveBands, third_octave_bands
 from .errors import BagError
+from .cdr import SpectrumLayout
 from .io import (
+    BAG_VERSION,
     DISPLACEMENT_TYPES,
     STORAGES,
     Bag,
+    BagWriter,
     Spectrum,
-    atomic_bag_writer,
+    bag_storage,
     decode_displacement,
     decode_measured_total,
     hub_force_message,
@@ -65,6 +74,7 @@ __all__ = [
     'ThirdOctaveBands',
     'ValidationResult',
     'Validator',
+    'check_outputs',
     'level_db',
     'third_octave_bands',
     'validate_bag',
@@ -79,6 +89,9 @@ MAX_WARNINGS = 10
 BATCH = 256
 #: A prediction and a measurement pair only if recorded less than this apart (bounds the memory held).
 PAIR_WINDOW_NS = 60_000_000_000
+#: Report files ``validate`` writes (besides the predictions bag); the figures only with plots.
+REPORT_FILES = ('messages.csv', 'bands.csv', 'report.json', 'report.md')
+FIGURES = ('spectrum.png', 'third_octave.png', 'level_difference.png')
 
 
 def level_db(energy_n2: np.ndarray | float) -> np.ndarray:
@@ -118,6 +131,14 @@ class _Grid:
         self.sum_pred = np.zeros(frequency_hz.size)
         self.sum_meas = np.zeros(frequency_hz.size)
         self.count = 0
+        self._stacked: np.ndarray | None = None
+
+    @property
+    def stacked(self) -> np.ndarray:
+        """Transfer functions (N/m) of the HubForceSpectrum fields, ``(6, n)`` complex, ``HUB_FORCE_FIELDS`` order."""
+        if self._stacked is None:
+            self._stacked = np.stack([getattr(self.transfer, attr) for _, attr in HUB_FORCE_FIELDS])
+        return self._stacked
 
     def band_energy(self, energy: np.ndarray) -> np.ndarray:
         """Return the energy (N^2) per band from per-bin energies ``energy`` (..., n); 0 for a band without bins."""
@@ -249,6 +270,21 @@ class Validator:
             raise SpectrumError('the predicted hub force is not finite (displacement values out of range)')
         return hub_force_spectrum(grid.transfer, x)
 
+    def predict_components(self, spectrum: Spectrum, grid: _Grid) -> np.ndarray:
+        """Return the predicted force (N) of each HubForceSpectrum field: ``(6, n)`` complex, in field order.
+
+        The same values as :meth:`predict` (the same products ``T x``), in one array.
+
+        Raises
+        ------
+        SpectrumError
+            As :meth:`predict`.
+        """
+        x = spectrum.values
+        if not np.vdot(x, x).real < grid.max_energy_m2:
+            raise SpectrumError('the predicted hub force is not finite (displacement values out of range)')
+        return grid.stacked * x
+
     def compare(self, row: MessageRow, grid: _Grid, pred_total: np.ndarray, meas_total: np.ndarray | None) -> None:
         """Queue one prediction (with its measurement, or None) for the error measures and the overall sums.
 
@@ -349,7 +385,122 @@ class _Pending:
 
 
 def _same_grid(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.shape == b.shape and bool(np.allclose(a, b, rtol=1e-9, atol=1e-9))
+    return a.shape == b.shape and (np.array_equal(a, b) or bool(np.allclose(a, b, rtol=1e-9, atol=1e-9)))
+
+
+def _within(inner: Path, outer: Path) -> bool:
+    return inner == outer or outer in inner.parents
+
+
+def check_outputs(bag_path: str | Path, out_dir: str | Path, plots: bool = True) -> None:
+    """Refuse an output that would destroy or be written into the input bag (symlinks resolved).
+
+    The outputs are ``out_dir`` (which must not be the input bag nor lie
+    inside it), and the predictions bag and report files in it (none of which
+    may be, contain, or lie inside the input bag).  ``--overwrite`` does not
+    lift this.
+
+    Raises
+    ------
+    BagError
+        Naming the output and the input.
+    """
+    bag = Path(bag_path).resolve()
+    out = Path(out_dir).resolve()
+    if _within(out, bag):
+        raise BagError(f'bag {bag_path}: --out {out_dir} is {"the input bag" if out == bag else "inside the input bag"}'
+                       '; choose an --out folder outside it')
+    names = (PREDICTIONS_BAG,) + REPORT_FILES + (FIGURES if plots else ())
+    for name in names:
+        target = (out / name).resolve()
+        if _within(target, bag) or _within(bag, target):
+            what = 'is' if target == bag else ('contains' if _within(bag, target) else 'lies inside')
+            raise BagError(f'bag {bag_path}: the output {Path(out_dir) / name} {what} the input bag; '
+                           'choose another --out folder (--overwrite would destroy the recording)')
+
+
+def _make_dirs(path: Path) -> list[Path]:
+    """Create ``path`` and its missing parents; return the folders created, deepest first."""
+    created = []
+    p = path
+    while not p.exists():
+        created.append(p)
+        if p.parent == p:
+            break
+        p = p.parent
+    path.mkdir(parents=True, exist_ok=True)
+    return created
+
+
+class _Staging:
+    """A hidden folder in ``out_dir`` where everything is written before it is renamed into place together."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.out_dir = out_dir
+        self.created = _make_dirs(out_dir)
+        self.path = Path(tempfile.mkdtemp(prefix='.validate.partial-', dir=out_dir))
+
+    def commit(self, names: list[str]) -> None:
+        """Rename the predictions bag and ``names`` into ``out_dir`` (renames need no space: all or nothing)."""
+        old = self.path / '.old'
+        target = self.out_dir / PREDICTIONS_BAG
+        if target.exists() or target.is_symlink():
+            target.rename(old)
+        (self.path / PREDICTIONS_BAG).rename(target)
+        for name in names:
+            os.replace(self.path / name, self.out_dir / name)
+        for name in FIGURES:                     # figures of an earlier run with plots are no longer current
+            if name not in names:
+                with contextlib.suppress(FileNotFoundError):
+                    (self.out_dir / name).unlink()
+        self.created = []
+
+    def cleanup(self) -> None:
+        """Delete the hidden folder, and the folders created for ``out_dir`` if the run did not commit."""
+        shutil.rmtree(self.path, ignore_errors=True)
+        for p in self.created:
+            with contextlib.suppress(OSError):
+                p.rmdir()
+
+
+class _Predictions:
+    """Writes the predictions bag: HubForceSpectrum CDR from a precomputed layout, stored in batches."""
+
+    def __init__(self, writer: BagWriter, store: Any) -> None:
+        self.writer = writer
+        self.store = store
+        self.layout = SpectrumLayout(store, HUB_FORCE_SPECTRUM)
+        self.conn = writer.add_connection(PREDICTED_TOPIC, HUB_FORCE_SPECTRUM, typestore=store)
+        at = self.layout.position if self.layout.supported else {}
+        self.rows = (at.get('frequencies_hz'), [at.get(f'{f}.real') for f, _ in HUB_FORCE_FIELDS],
+                     [at.get(f'{f}.imag') for f, _ in HUB_FORCE_FIELDS])
+        self.fast = self.layout.supported and len(at) == 1 + 2 * len(HUB_FORCE_FIELDS)
+        self.times: list[int] = []
+        self.data: list[bytes | bytearray] = []
+
+    def add(self, timestamp: int, spectrum: Spectrum, grid: _Grid, forces: np.ndarray) -> None:
+        """Serialize the prediction ``forces`` (``(6, n)``, ``HUB_FORCE_FIELDS`` order) of ``spectrum``."""
+        sec, nanosec = divmod(spectrum.stamp_ns, 1_000_000_000)
+        if self.fast:
+            out, view = self.layout.allocate(sec, nanosec, spectrum.frame_id, grid.frequency_hz.size)
+            f_row, re_rows, im_rows = self.rows
+            view[f_row] = grid.frequency_hz
+            view[re_rows] = forces.real
+            view[im_rows] = forces.imag
+        else:
+            model = SimpleNamespace(frequency_hz=grid.frequency_hz,
+                                    **{attr: forces[i] for i, (_, attr) in enumerate(HUB_FORCE_FIELDS)})
+            out = self.store.serialize_cdr(hub_force_message(spectrum.stamp_ns, spectrum.frame_id, model, self.store),
+                                           HUB_FORCE_SPECTRUM)
+        self.times.append(timestamp)
+        self.data.append(out)
+        if len(self.times) >= BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        """Store the serialized messages held."""
+        self.writer.write_many(self.conn, self.times, self.data)
+        self.times, self.data = [], []
 
 
 def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path, *,
@@ -362,17 +513,28 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
     ``measured_topic=None`` uses :data:`DEFAULT_MEASURED_TOPIC` if the bag has
     it; a topic named explicitly must exist.  ``cache`` (default: a new one)
     lets several bags share transfer functions, as a campaign worker does.
+    ``storage=None`` writes the predictions in the storage of the input (its
+    ``storage_identifier``).
+
+    Everything is written into a hidden folder ``out_dir/.validate.partial-*``
+    first and renamed into place together once complete; on any error (a full
+    disk, Ctrl-C, SIGTERM turned into an exception by the CLI) nothing new is
+    left, and an older report and predictions bag stay as they were.
 
     Raises
     ------
     BagError
         Unreadable bag, absent or mistyped topic, no usable message, an
-        existing output (without ``overwrite``), or with ``strict`` the first
-        malformed message.
+        output that is or lies inside the input, an existing output (without
+        ``overwrite``), a storage error while writing (e.g. a full disk), or
+        with ``strict`` the first malformed message.
+    OSError
+        The report cannot be written (the CLI names the folder).
     """
     warn = warn or (lambda text: print(text, file=sys.stderr))
     out_dir = Path(out_dir)
     bag_path = Path(bag_path)
+    check_outputs(bag_path, out_dir, plots)
     validator = Validator(tyre, cache)
     store = typestore()
     warnings = 0
@@ -398,7 +560,10 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
         result = ValidationResult(str(bag_path), disp_topic.name, meas_topic.name if meas_topic else None,
                                   tyre.name, validator.bands)
         if storage is None:
-            storage = _bag_storage(bag_path)
+            storage = bag.storage_identifier
+        if storage not in STORAGES:
+            raise BagError(f'bag {out_dir / PREDICTIONS_BAG}: unknown storage {storage!r}; expected one of '
+                           f'{", ".join(STORAGES)}')
         predictions = out_dir / PREDICTIONS_BAG
         if predictions.exists() and not overwrite:
             raise BagError(f'bag {predictions}: exists already; use --overwrite or another --out folder')
@@ -416,12 +581,19 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
         def unpaired_measurement(item: tuple[int, Spectrum]) -> None:
             result.unpaired_measured += 1
 
-        with atomic_bag_writer(predictions, storage, overwrite=overwrite) as writer:
+        try:
+            staging = _Staging(out_dir)
+        except OSError as exc:
+            raise BagError(f'bag {predictions}: cannot create it ({exc.strerror or exc})') from None
+        committed = False
+        writer = BagWriter(staging.path / PREDICTIONS_BAG, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+        try:
+            writer.open()
             writer.set_custom_data('tyre_wave_ros.source_bag', str(bag_path))
             writer.set_custom_data('tyre_wave_ros.tyre', tyre.name)
             writer.set_custom_data('tyre_wave_ros.description',
                                    f'hub-force predictions of "tyre-wave validate" for {disp_topic.name}')
-            conn = writer.add_connection(PREDICTED_TOPIC, HUB_FORCE_SPECTRUM, typestore=store)
+            out = _Predictions(writer, store)
             for t, index, timestamp, raw in bag.messages(topics):
                 if t is disp_topic:
                     done += 1
@@ -429,24 +601,23 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                     try:
                         s = decode_displacement(bag, t.msgtype, raw, timestamp, index)
                         grid = validator.grid(s.frequency_hz)
-                        pred = validator.predict(s, grid)
+                        forces = validator.predict_components(s, grid)
                     except (SpectrumError, ValueError) as exc:
                         skip('message', f'topic {t.name} message {index}', str(exc))
                         result.rows.append(MessageRow(index, timestamp, 0, '', 'skipped', str(exc)))
                         continue
-                    writer.write(conn, timestamp,
-                                 store.serialize_cdr(hub_force_message(s.stamp_ns, s.frame_id, pred, store),
-                                                     HUB_FORCE_SPECTRUM))
+                    out.add(timestamp, s, grid, forces)
+                    total = forces[0]
                     row = MessageRow(index, timestamp, s.stamp_ns, s.frame_id, 'predicted_only')
                     result.rows.append(row)
                     if meas_topic is None:
-                        validator.predicted_level(row, grid, pred.total, True)
+                        validator.predicted_level(row, grid, total, True)
                         continue
                     match = pending_meas.pop(s.key)
                     if match is not None:
-                        _pair(validator, row, grid, pred.total, match[1], skip)
+                        _pair(validator, row, grid, total, match[1], skip)
                     else:
-                        pending_pred.add(s.key, (timestamp, row, grid, pred.total))
+                        pending_pred.add(s.key, (timestamp, row, grid, total))
                     pending_pred.expire(timestamp - PAIR_WINDOW_NS, unpaired_prediction)
                     pending_meas.expire(timestamp - PAIR_WINDOW_NS, unpaired_measurement)
                 else:
@@ -467,14 +638,32 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
             if not any(r.status != 'skipped' for r in result.rows):
                 raise BagError(f'bag {bag_path}: topic {disp_topic.name}: no usable message '
                                f'({len(result.rows)} read, all skipped)')
-        bar.close(done)
-    validator.flush()
-    result.predictions_bag = str(predictions)
-    result.band_pred = validator.band_pred
-    result.band_meas = validator.band_meas
-    result.grids = validator._grids
-    write_report(result, out_dir, plots=plots)
+            out.flush()
+            writer.close()
+            bar.close(done)
+            validator.flush()
+            result.predictions_bag = str(predictions)
+            result.band_pred = validator.band_pred
+            result.band_meas = validator.band_meas
+            result.grids = validator._grids
+            written = write_report(result, staging.path, plots=plots)
+            staging.commit([p.name for p in written])
+            committed = True
+        except (OSError, sqlite3.Error) as exc:
+            reason = getattr(exc, 'strerror', None) or _short_error(exc)
+            raise BagError(f'bag {bag_path}: cannot write the results into {out_dir} ({reason}); '
+                           'nothing was changed there') from None
+        finally:
+            if not committed:
+                with contextlib.suppress(Exception):
+                    writer.abort()
+            staging.cleanup()
     return result
+
+
+def _short_error(exc: BaseException) -> str:
+    text = ' '.join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 200 else text[:197] + '...'
 
 
 def _pair(validator: Validator, row: MessageRow, grid: _Grid, pred_total: np.ndarray, measured: Spectrum,
@@ -491,11 +680,8 @@ def _pair(validator: Validator, row: MessageRow, grid: _Grid, pred_total: np.nda
 
 
 def _bag_storage(path: Path) -> str:
-    if path.is_file():
-        return 'mcap' if path.suffix == '.mcap' else 'sqlite3'
-    if any(path.glob('*.mcap')):
-        return 'mcap'
-    return 'sqlite3'
+    """Return the storage of the bag at ``path`` (see :func:`.io.bag_storage`)."""
+    return bag_storage(path)
 
 
 def _fmt(value: float) -> str:
