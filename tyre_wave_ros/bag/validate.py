@@ -34,10 +34,10 @@ import csv
 import json
 import math
 import os
+import secrets
 import shutil
 import sqlite3
 import sys
-import tempfile
 from collections import OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -419,26 +419,32 @@ def check_outputs(bag_path: str | Path, out_dir: str | Path, plots: bool = True)
                            'choose another --out folder (--overwrite would destroy the recording)')
 
 
-def _make_dirs(path: Path) -> list[Path]:
-    """Create ``path`` and its missing parents; return the folders created, deepest first."""
-    created = []
-    p = path
-    while not p.exists():
-        created.append(p)
-        if p.parent == p:
-            break
-        p = p.parent
-    path.mkdir(parents=True, exist_ok=True)
-    return created
-
-
 class _Staging:
-    """A hidden folder in ``out_dir`` where everything is written before it is renamed into place together."""
+    """A hidden folder in ``out_dir`` where everything is written before it is renamed into place together.
+
+    The name is chosen before the folder is made, so that an exception at any
+    point (SIGTERM turned into one arrives between any two bytecodes) leaves
+    :meth:`cleanup` knowing what to delete.
+    """
 
     def __init__(self, out_dir: Path) -> None:
         self.out_dir = out_dir
-        self.created = _make_dirs(out_dir)
-        self.path = Path(tempfile.mkdtemp(prefix='.validate.partial-', dir=out_dir))
+        self.created: list[Path] = []
+        self.path = out_dir / f'.validate.partial-{secrets.token_hex(6)}'
+        self.made = False
+
+    def create(self) -> None:
+        """Create ``out_dir`` (and missing parents) and the hidden folder."""
+        p = self.out_dir
+        missing = []
+        while not p.exists() and p.parent != p:
+            missing.append(p)
+            p = p.parent
+        for folder in reversed(missing):
+            self.created.insert(0, folder)
+            folder.mkdir(exist_ok=True)
+        self.made = True
+        self.path.mkdir()
 
     def commit(self, names: list[str]) -> None:
         """Rename the predictions bag and ``names`` into ``out_dir`` (renames need no space: all or nothing)."""
@@ -457,7 +463,8 @@ class _Staging:
 
     def cleanup(self) -> None:
         """Delete the hidden folder, and the folders created for ``out_dir`` if the run did not commit."""
-        shutil.rmtree(self.path, ignore_errors=True)
+        if self.made:
+            shutil.rmtree(self.path, ignore_errors=True)
         for p in self.created:
             with contextlib.suppress(OSError):
                 p.rmdir()
@@ -581,13 +588,14 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
         def unpaired_measurement(item: tuple[int, Spectrum]) -> None:
             result.unpaired_measured += 1
 
-        try:
-            staging = _Staging(out_dir)
-        except OSError as exc:
-            raise BagError(f'bag {predictions}: cannot create it ({exc.strerror or exc})') from None
+        staging = _Staging(out_dir)
         committed = False
         writer = BagWriter(staging.path / PREDICTIONS_BAG, version=BAG_VERSION, storage_plugin=STORAGES[storage])
         try:
+            try:
+                staging.create()
+            except OSError as exc:
+                raise BagError(f'bag {predictions}: cannot create it ({exc.strerror or exc})') from None
             writer.open()
             writer.set_custom_data('tyre_wave_ros.source_bag', str(bag_path))
             writer.set_custom_data('tyre_wave_ros.tyre', tyre.name)
