@@ -1,126 +1,141 @@
-"""Throughput of ``tyre-wave validate`` in spectra per second (1024 bins), stage by stage.
+"""Throughput of ``tyre-wave validate`` in spectra per second (1024 bins), stage by stage, in one run.
 
-Not a test: run ``.venv/bin/python bench/bench_validate.py [--messages N]`` (``make bench`` runs it).
+Not a test: run ``.venv/bin/python bench/bench_validate.py [--messages N] [--runs R]`` (``make bench`` runs it).
 The transfer function is computed once per grid (HubForceCache); its first
 computation is reported separately.  Stages, each including the ones above it:
 
-1. predict + compare: model prediction (``hub_force_spectrum`` of the cached
-   transfer and the displacement, six components) and the error measures
-   (level, 23 third-octave bands; vectorised in batches of 256) against a
-   measured spectrum, on spectra already decoded in memory; twice: over all
-   the distinct spectra, whose arrays are no longer in the CPU caches, and over
-   32 spectra cycled, which are, as in ``validate`` where each spectrum is used
-   right after it is decoded;
-2. + decode: deserializing the DisplacementSpectrum and HubForceSpectrum CDR;
-3. + encode: serializing the predicted HubForceSpectrum (what goes into the bag);
+1. predict + compare (``predict-only`` below): the six predicted components
+   (``Validator.predict_components``: the cached transfer times the
+   displacement) and the error measures (level, 23 third-octave bands;
+   vectorised in batches of 256) against a measured spectrum, on spectra
+   already decoded in memory;
+2. + decode: the DisplacementSpectrum and HubForceSpectrum CDR, as validate
+   decodes them (numpy views of the buffers, bag/cdr.py);
+3. + encode: serializing the predicted HubForceSpectrum (precomputed layout);
 4. end to end: ``validate_bag`` on a synthetic bag (sqlite3 and mcap), reading,
-   writing the predictions bag and the report, without and with the PNG plots.
+   writing the predictions bag and the report (CSV, JSON, Markdown), without
+   and with the PNG plots.
 
-Target: >= 20 000 spectra per second for the computation with the cached transfer.
+Stages 1-3 and 4 are run ``--runs`` times alternately (best and median of the
+runs are printed), and the ratio of the end-to-end rate (no plots) to the
+predict-only rate of the same run is given.  Each rate is given per second of
+wall-clock time and per second of this process's CPU time (``process_time``):
+on a shared machine the wall-clock rate falls with the other jobs' load, the
+CPU-time rate much less (it is what one otherwise idle core would give, apart
+from the contention for memory bandwidth and caches).  Targets: >= 20 000 spectra/s for
+stage 1 (issue 6), >= 8 000 spectra/s end to end (issue 13).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import tempfile
 import time
 from pathlib import Path
 
 from tyre_wave_ros.bag.example import ExampleSettings, write_example_bag
-from tyre_wave_ros.bag.io import Bag, decode_displacement, decode_measured_total, hub_force_message
+from tyre_wave_ros.bag.io import Bag, decode_displacement, decode_measured_total
 from tyre_wave_ros.bag.typestore import DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, typestore
-from tyre_wave_ros.bag.validate import MessageRow, Validator, validate_bag
+from tyre_wave_ros.bag.validate import MessageRow, PredictionEncoder, Validator, validate_bag
 from tyre_wave_ros.model.parameters import default_tyre
 
-TARGET = 20_000
-HOT = 32
+TARGET_CORE = 20_000
+TARGET_END_TO_END = 8_000
 
 
-def _rate(n: int, seconds: float) -> str:
-    return f'{n / seconds:10.0f} spectra/s  ({n} in {seconds:.3f} s, {1e6 * seconds / n:.1f} us each)'
+def _rate(n: int, seconds: float) -> float:
+    return n / seconds
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--messages', type=int, default=2000, help='spectra per stage (default: 2000)')
-    parser.add_argument('--repeat', type=int, default=5, help='passes over them for stages 1-3 (default: 5)')
+    parser.add_argument('--messages', type=int, default=2000, help='spectra per bag (default: 2000)')
+    parser.add_argument('--runs', type=int, default=3, help='alternating runs of every stage (default: 3)')
     args = parser.parse_args()
-    n, repeat = args.messages, args.repeat
+    n = args.messages
     tyre = default_tyre()
     store = typestore()
+    encoder = PredictionEncoder(store)
+    rates: dict[str, list[float]] = {}
+    cpu_rates: dict[str, list[float]] = {}
+    clock = {'cpu': 0.0}
+
+    def record(label: str, count: int, seconds: float) -> None:
+        rates.setdefault(label, []).append(_rate(count, seconds))
+        cpu_rates.setdefault(label, []).append(_rate(count, time.process_time() - clock['cpu']))
+
     with tempfile.TemporaryDirectory() as tmp:
-        bag_path = write_example_bag(Path(tmp) / 'bench', tyre, 'sqlite3', ExampleSettings(messages=n, bins=1024))
-        write_example_bag(Path(tmp) / 'bench_mcap', tyre, 'mcap', ExampleSettings(messages=n, bins=1024))
-        with Bag(bag_path) as bag:
+        bags = {s: write_example_bag(Path(tmp) / f'bench_{s}', tyre, s, ExampleSettings(messages=n, bins=1024))
+                for s in ('sqlite3', 'mcap')}
+        with Bag(bags['sqlite3']) as bag:
             d_topic = bag.topic('/contact_patch/displacement_spectrum', (DISPLACEMENT_SPECTRUM,))
             m_topic = bag.topic('/hub/force_spectrum_measured_synthetic', (HUB_FORCE_SPECTRUM,))
-            raws = {d_topic.name: [], m_topic.name: []}
+            raws: dict[str, list] = {d_topic.name: [], m_topic.name: []}
             for t, _, ts, raw in bag.messages([d_topic, m_topic]):
                 raws[t.name].append((ts, bytes(raw)))
-            disp = [decode_displacement(bag, d_topic.msgtype, r, ts, i)
-                    for i, (ts, r) in enumerate(raws[d_topic.name])]
-            meas = [decode_measured_total(bag, m_topic.msgtype, r, ts, i)
-                    for i, (ts, r) in enumerate(raws[m_topic.name])]
+            pairs_raw = list(zip(raws[d_topic.name], raws[m_topic.name], strict=True))
+            disp = [decode_displacement(bag, d_topic.msgtype, r, ts, i) for i, ((ts, r), _) in enumerate(pairs_raw)]
+            meas = [decode_measured_total(bag, m_topic.msgtype, r, ts, i) for i, (_, (ts, r)) in enumerate(pairs_raw)]
+            pairs = list(zip(disp, meas, strict=True))
 
             validator = Validator(tyre)
             t0 = time.perf_counter()
-            grid = validator.grid(disp[0].frequency_hz)
+            validator.grid(disp[0].frequency_hz)
             first = time.perf_counter() - t0
-            print(f'1024 bins, {n} distinct spectra, {repeat} passes; transfer function computed once in '
-                  f'{first * 1e3:.0f} ms (then cached)')
 
-            def stage1(pairs: list, passes: int) -> float:
+            def stage(decode: bool, encode: bool) -> float:
+                clock['cpu'] = time.process_time()
                 t0 = time.perf_counter()
-                for _ in range(passes):
-                    for s, m in pairs:
-                        pred = validator.predict(s, validator.grid(s.frequency_hz))
-                        validator.compare(MessageRow(s.index, 0, 0, '', 'compared'), grid, pred.total, m.values)
+                for i, (((ts, rd), (_, rm)), (s, m)) in enumerate(zip(pairs_raw, pairs, strict=True)):
+                    if decode:
+                        s = decode_displacement(bag, d_topic.msgtype, rd, ts, i)
+                        m = decode_measured_total(bag, m_topic.msgtype, rm, ts, i)
+                    grid = validator.grid(s.frequency_hz)
+                    forces = validator.predict_components(s, grid)
+                    validator.compare(MessageRow(i, 0, 0, '', 'compared'), grid, forces[0], m.values)
+                    if encode:
+                        encoder.serialize(s, grid.frequency_hz, forces)
                 validator.flush()
                 return time.perf_counter() - t0
 
-            pairs = list(zip(disp, meas, strict=True))
-            core = stage1(pairs, repeat)
-            print(f'1 predict + compare          {_rate(n * repeat, core)}  ({n} distinct spectra, memory-bound)')
-            hot = pairs[:HOT]
-            hot_passes = max(1, n * repeat // len(hot))
-            core_hot = stage1(hot, hot_passes)
-            print(f'1 predict + compare, hot     {_rate(len(hot) * hot_passes, core_hot)}  ({len(hot)} spectra '
-                  'cycled, in cache as when each is used right after decoding)')
-
-            t0 = time.perf_counter()
-            for _ in range(repeat):
-                for i, ((ts, rd), (_, rm)) in enumerate(zip(raws[d_topic.name], raws[m_topic.name], strict=True)):
-                    s = decode_displacement(bag, d_topic.msgtype, rd, ts, i)
-                    m = decode_measured_total(bag, m_topic.msgtype, rm, ts, i)
-                    pred = validator.predict(s, validator.grid(s.frequency_hz))
-                    validator.compare(MessageRow(i, 0, 0, '', 'compared'), grid, pred.total, m.values)
-            validator.flush()
-            decode = time.perf_counter() - t0
-            print(f'2 + decode (CDR -> arrays)   {_rate(n * repeat, decode)}')
-
-            t0 = time.perf_counter()
-            for _ in range(repeat):
-                for i, ((ts, rd), (_, rm)) in enumerate(zip(raws[d_topic.name], raws[m_topic.name], strict=True)):
-                    s = decode_displacement(bag, d_topic.msgtype, rd, ts, i)
-                    m = decode_measured_total(bag, m_topic.msgtype, rm, ts, i)
-                    pred = validator.predict(s, validator.grid(s.frequency_hz))
-                    validator.compare(MessageRow(i, 0, 0, '', 'compared'), grid, pred.total, m.values)
-                    store.serialize_cdr(hub_force_message(s.stamp_ns, s.frame_id, pred, store), HUB_FORCE_SPECTRUM)
-            validator.flush()
-            encode = time.perf_counter() - t0
-            print(f'3 + encode (arrays -> CDR)   {_rate(n * repeat, encode)}')
-
-        for name, path in (('sqlite3', bag_path), ('mcap', Path(tmp) / 'bench_mcap')):
-            for plots in (False, True):
-                out = Path(tmp) / f'out_{name}_{plots}'
-                t0 = time.perf_counter()
-                validate_bag(path, tyre, out, plots=plots, warn=print)
-                total = time.perf_counter() - t0
-                label = f'4 end to end, {name}, {"with" if plots else "no"} plots'
-                print(f'{label:29s}{_rate(n, total)}  (includes the first transfer computation)')
-    for label, rate in (('distinct spectra', n * repeat / core), ('hot spectra', len(hot) * hot_passes / core_hot)):
-        verdict = 'meets' if rate >= TARGET else 'misses'
-        print(f'stage 1 ({label}): {rate:.0f} spectra/s {verdict} the target of {TARGET} spectra/s')
+            for run in range(args.runs):
+                record('1 predict + compare (predict-only)', n, stage(False, False))
+                record('2 + decode (CDR -> numpy views)', n, stage(True, False))
+                record('3 + encode (precomputed layout)', n, stage(True, True))
+                for name, path in bags.items():
+                    for plots in (False, True):
+                        out = Path(tmp) / f'out_{name}_{plots}_{run}'
+                        clock['cpu'] = time.process_time()
+                        t0 = time.perf_counter()
+                        validate_bag(path, tyre, out, plots=plots, warn=print)
+                        label = f'4 end to end, {name}, {"with" if plots else "no"} plots'
+                        record(label, n, time.perf_counter() - t0)
+    load = os.getloadavg()
+    print(f'1024 bins, {n} distinct spectra, {args.runs} runs; transfer function computed once in '
+          f'{first * 1e3:.0f} ms (then cached; end to end includes it); load average {load[0]:.1f} '
+          f'{load[1]:.1f} {load[2]:.1f} on {os.cpu_count()} CPUs')
+    print(f'{"spectra/s":44s} {"wall best":>10s} {"median":>8s} {"CPU best":>10s} {"median":>8s}')
+    for label, values in rates.items():
+        cpu = cpu_rates[label]
+        print(f'{label:44s} {max(values):10.0f} {statistics.median(values):8.0f} {max(cpu):10.0f} '
+              f'{statistics.median(cpu):8.0f}')
+    for kind, table in (('wall', rates), ('CPU', cpu_rates)):
+        core = table['1 predict + compare (predict-only)']
+        for name in ('sqlite3', 'mcap'):
+            e2e = table[f'4 end to end, {name}, no plots']
+            ratios = [e / c for e, c in zip(e2e, core, strict=True)]
+            print(f'{kind}: end to end ({name}, no plots) / predict-only of the same run: best {max(ratios):.2f}, '
+                  f'median {statistics.median(ratios):.2f}')
+    for kind, table in (('wall', rates), ('CPU', cpu_rates)):
+        best_core = max(table['1 predict + compare (predict-only)'])
+        print(f'{kind}: stage 1 best {best_core:.0f} spectra/s {"meets" if best_core >= TARGET_CORE else "misses"} '
+              f'the target of {TARGET_CORE}')
+        for name in ('sqlite3', 'mcap'):
+            best = max(table[f'4 end to end, {name}, no plots'])
+            print(f'{kind}: end to end, {name}, no plots: best {best:.0f} spectra/s '
+                  f'{"meets" if best >= TARGET_END_TO_END else "misses"} the target of {TARGET_END_TO_END}')
 
 
 if __name__ == '__main__':

@@ -71,6 +71,7 @@ from .typestore import HUB_FORCE_SPECTRUM, typestore
 __all__ = [
     'DEFAULT_MEASURED_TOPIC',
     'PREDICTED_TOPIC',
+    'PredictionEncoder',
     'ThirdOctaveBands',
     'ValidationResult',
     'Validator',
@@ -470,37 +471,54 @@ class _Staging:
                 p.rmdir()
 
 
-class _Predictions:
-    """Writes the predictions bag: HubForceSpectrum CDR from a precomputed layout, stored in batches."""
+class PredictionEncoder:
+    """Serializes predicted HubForceSpectrum messages with a precomputed CDR layout (:mod:`.cdr`).
 
-    def __init__(self, writer: BagWriter, store: Any) -> None:
-        self.writer = writer
+    Each message is a copy of a template of the right size with the header
+    and the arrays written in place (the frequencies, then the real and
+    imaginary parts of the six components, from one ``(6, n)`` product).  A
+    HubForceSpectrum definition that is not a header plus ``float64[]``
+    sequences falls back to rosbags' serializer.
+    """
+
+    def __init__(self, store: Any) -> None:
         self.store = store
         self.layout = SpectrumLayout(store, HUB_FORCE_SPECTRUM)
-        self.conn = writer.add_connection(PREDICTED_TOPIC, HUB_FORCE_SPECTRUM, typestore=store)
         at = self.layout.position if self.layout.supported else {}
         self.rows = (at.get('frequencies_hz'), [at.get(f'{f}.real') for f, _ in HUB_FORCE_FIELDS],
                      [at.get(f'{f}.imag') for f, _ in HUB_FORCE_FIELDS])
         self.fast = self.layout.supported and len(at) == 1 + 2 * len(HUB_FORCE_FIELDS)
+
+    def serialize(self, spectrum: Spectrum, frequency_hz: np.ndarray, forces: np.ndarray) -> bytes | bytearray:
+        """Return the CDR of the prediction ``forces`` (N, ``(6, n)``, ``HUB_FORCE_FIELDS`` order) of ``spectrum``."""
+        if self.fast:
+            sec, nanosec = divmod(spectrum.stamp_ns, 1_000_000_000)
+            out, view = self.layout.allocate(sec, nanosec, spectrum.frame_id, frequency_hz.size)
+            f_row, re_rows, im_rows = self.rows
+            view[f_row] = frequency_hz
+            view[re_rows] = forces.real
+            view[im_rows] = forces.imag
+            return out
+        model = SimpleNamespace(frequency_hz=frequency_hz,
+                                **{attr: forces[i] for i, (_, attr) in enumerate(HUB_FORCE_FIELDS)})
+        return self.store.serialize_cdr(hub_force_message(spectrum.stamp_ns, spectrum.frame_id, model, self.store),
+                                        HUB_FORCE_SPECTRUM)
+
+
+class _Predictions:
+    """Writes the predictions bag: messages from :class:`PredictionEncoder`, stored in batches of :data:`BATCH`."""
+
+    def __init__(self, writer: BagWriter, store: Any) -> None:
+        self.writer = writer
+        self.encoder = PredictionEncoder(store)
+        self.conn = writer.add_connection(PREDICTED_TOPIC, HUB_FORCE_SPECTRUM, typestore=store)
         self.times: list[int] = []
         self.data: list[bytes | bytearray] = []
 
     def add(self, timestamp: int, spectrum: Spectrum, grid: _Grid, forces: np.ndarray) -> None:
-        """Serialize the prediction ``forces`` (``(6, n)``, ``HUB_FORCE_FIELDS`` order) of ``spectrum``."""
-        sec, nanosec = divmod(spectrum.stamp_ns, 1_000_000_000)
-        if self.fast:
-            out, view = self.layout.allocate(sec, nanosec, spectrum.frame_id, grid.frequency_hz.size)
-            f_row, re_rows, im_rows = self.rows
-            view[f_row] = grid.frequency_hz
-            view[re_rows] = forces.real
-            view[im_rows] = forces.imag
-        else:
-            model = SimpleNamespace(frequency_hz=grid.frequency_hz,
-                                    **{attr: forces[i] for i, (_, attr) in enumerate(HUB_FORCE_FIELDS)})
-            out = self.store.serialize_cdr(hub_force_message(spectrum.stamp_ns, spectrum.frame_id, model, self.store),
-                                           HUB_FORCE_SPECTRUM)
+        """Serialize and queue the prediction ``forces`` of ``spectrum`` recorded at ``timestamp`` (ns)."""
         self.times.append(timestamp)
-        self.data.append(out)
+        self.data.append(self.encoder.serialize(spectrum, grid.frequency_hz, forces))
         if len(self.times) >= BATCH:
             self.flush()
 
