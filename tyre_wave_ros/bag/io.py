@@ -35,8 +35,11 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import struct
 import tempfile
+from collections import defaultdict
 from collections.abc import Iterator, Sequence
+from io import BytesIO
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -56,6 +59,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter as McapStorageWriter
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -590,8 +594,63 @@ def hub_force_message(stamp: int, frame_id: str, spectrum: Any, store: Typestore
         **parts)
 
 
+class _McapWriter(McapStorageWriter):
+    """rosbags' MCAP storage writer with one copy of each message instead of five.
+
+    The record header and the data are written straight into the pending
+    chunk, and the chunk record straight into the file (rosbags builds each
+    record in a ``BytesIO`` of its own first).  Same records, same layout.
+    """
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        """Write one message record into the pending chunk."""
+        self.message_start_time = min(timestamp, self.message_start_time)
+        self.message_end_time = max(timestamp, self.message_end_time)
+        self.channel_stats[connection.id] += 1
+        chunk = self.chunk
+        chunk.message_start_time = min(timestamp, chunk.message_start_time)
+        chunk.message_end_time = max(timestamp, chunk.message_end_time)
+        bio = chunk.bio
+        chunk.msgs[connection.id].append((timestamp, bio.tell()))
+        bio.write(struct.pack('<BQHIQQ', 0x05, 22 + len(data), connection.id, 0, timestamp, timestamp))
+        bio.write(data)
+        if bio.tell() > 2**20:
+            self.close_chunk()
+
+    def close_chunk(self) -> None:
+        """Write the pending chunk, its message indexes and keep its chunk index (as rosbags, fewer copies)."""
+        chunk = self.chunk
+        body = chunk.bio.getbuffer()
+        size = len(body)
+        compressed = self.compressor(bytes(body)) if self.compression else body
+        compressed_size = len(compressed)
+        name = self.compression.encode()
+        head = struct.pack('<QQQI', chunk.message_start_time, chunk.message_end_time, size, 0)
+        head += struct.pack('<I', len(name)) + name + struct.pack('<Q', compressed_size)
+        chunk_start = self.bio.tell()
+        self.bio.write(struct.pack('<BQ', 0x06, len(head) + compressed_size) + head)
+        self.bio.write(compressed)
+        del body, compressed                  # release the chunk's buffer before it is replaced
+        chunk_end = self.bio.tell()
+        offsets = []
+        for cid, msgs in chunk.msgs.items():
+            offsets.append((cid, self.bio.tell()))
+            entries = b''.join(struct.pack('<QQ', ts, off) for ts, off in msgs)
+            self.bio.write(struct.pack('<BQHI', 0x07, 6 + len(entries), cid, len(entries)) + entries)
+        index = BytesIO()
+        index.write(struct.pack('<QQQQ', chunk.message_start_time, chunk.message_end_time, chunk_start,
+                                chunk_end - chunk_start))
+        index.write(struct.pack('<I', len(offsets) * 10) + b''.join(struct.pack('<HQ', c, o) for c, o in offsets))
+        index.write(struct.pack('<Q', self.bio.tell() - chunk_end) + struct.pack('<I', len(name)) + name)
+        index.write(struct.pack('<QQ', compressed_size, size))
+        self.chunks.append(index)
+        self.chunk = type(chunk)(2**63 - 1, 0, BytesIO(), defaultdict(list))
+
+
 class BagWriter(Writer):
     """rosbags' Writer, writing what Jazzy's rosbag2 writes: ``ros_distro: jazzy``, batched writes.
+
+    MCAP goes through :class:`_McapWriter` (fewer copies of each message).
 
     * ``ros_distro`` is ``jazzy`` in ``metadata.yaml``, in the metadata
       stored in the storage file, and (sqlite3) in its ``schema`` table;
@@ -603,6 +662,8 @@ class BagWriter(Writer):
       ``synchronous=OFF``): the bag is written under a temporary name by
       :func:`atomic_bag_writer` and is never used if the run dies.
     """
+
+    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _McapWriter}
 
     def open(self) -> None:
         """Open for writing (see the class docstring for the sqlite3 settings)."""
