@@ -148,3 +148,21 @@ def test_bags_of_this_package_take_the_fast_path(tmp_path, storage):
         b.topic('/contact_patch/displacement_spectrum', (DISPLACEMENT_SPECTRUM,))
         b.topic('/hub/force_spectrum_measured_synthetic', (HUB_FORCE_SPECTRUM,))
         assert b.layout(DISPLACEMENT_SPECTRUM) is not None and b.layout(HUB_FORCE_SPECTRUM) is not None
+
+
+def test_fast_decoder_reads_unequal_lengths_one_by_one_like_rosbags():
+    """A malformed message (arrays of different lengths) is decoded as rosbags does; validation then refuses it."""
+    store = typestore()
+    layout = SpectrumLayout(store, DISPLACEMENT_SPECTRUM)
+    t = store.types
+    for lengths in ((3, 2, 3), (4, 0, 4), (1, 1, 5), (2, 7, 0)):
+        msg = t[DISPLACEMENT_SPECTRUM](
+            header=t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=1, nanosec=2), frame_id='abc'),
+            frequencies_hz=np.arange(float(lengths[0])),
+            displacement_m=t['tyre_wave_interfaces/msg/ComplexSpectrum'](real=np.ones(lengths[1]),
+                                                                          imag=np.full(lengths[2], 2.0)))
+        raw = bytes(store.serialize_cdr(msg, DISPLACEMENT_SPECTRUM))
+        arrays = layout.decode(raw)[3]
+        assert [a.size for a in arrays] == list(lengths)
+        for got, want in zip(arrays, _leaves(store.deserialize_cdr(raw, DISPLACEMENT_SPECTRUM), layout), strict=True):
+            assert got.tobytes() == want.tobytes()

@@ -100,6 +100,9 @@ class SpectrumLayout:
             frame_id = bytes(raw[16:pos - 1]).decode('utf-8')
         except UnicodeDecodeError:
             return None
+        block = self._equal_lengths(raw, pos)
+        if block is not None:
+            return sec, nanosec, frame_id, list(block)
         arrays = []
         for _ in self.arrays:
             pos += -(pos - 4) % 4
@@ -119,6 +122,31 @@ class SpectrumLayout:
         if size - pos > 3:           # as rosbags: at most 3 bytes of padding after the last field
             return None
         return sec, nanosec, frame_id, arrays
+
+    def _equal_lengths(self, raw: bytes | memoryview, pos: int) -> np.ndarray | None:
+        """Return all arrays as one strided ``(k, n)`` view if they have one length ``n > 0`` (the usual case).
+
+        Arrays of equal length are evenly spaced (count, 4 bytes of padding,
+        ``8 n`` bytes of values), so two numpy calls read them all; otherwise
+        (lengths differ or a length is 0) None, and :meth:`decode` walks them
+        one by one.
+        """
+        size = len(raw)
+        pos += -(pos - 4) % 4
+        if pos + 4 > size:
+            return None
+        (n,) = struct.unpack_from('<I', raw, pos)
+        if n == 0:
+            return None
+        start = pos + 4 + (-(pos + 4 - 4) % 8)
+        k = len(self.arrays)
+        step = 8 * n + 8
+        end = start + (k - 1) * step + 8 * n
+        if end > size or size - end > 3:
+            return None
+        if k > 1 and not (np.ndarray((k - 1,), '<u4', raw, start + 8 * n, (step,)) == n).all():
+            return None
+        return np.ndarray((k, n), '<f8', raw, start, (step, 8))
 
     def _template(self, frame_bytes: int, n: int) -> tuple[bytes, tuple[int, ...]]:
         """Return the serialized message with zero values and the byte offset of each array's values."""

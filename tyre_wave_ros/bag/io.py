@@ -33,6 +33,7 @@ is empty.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import shutil
 import struct
@@ -470,6 +471,20 @@ def _decode_multiarray(msg: Any, timestamp_ns: int, index: int) -> Spectrum:
     return Spectrum(index, timestamp_ns, timestamp_ns, '', f, x)
 
 
+def _complex_if_valid(f: np.ndarray, re: np.ndarray, im: np.ndarray) -> np.ndarray | None:
+    """Return ``re + j im`` if ``f`` is a valid frequency grid and all values finite, else None (few numpy calls).
+
+    The same array :func:`~tyre_wave_ros.conversions.displacement_from_msg`
+    returns (for finite values ``re + 1j * im`` is exactly ``re`` and ``im``).
+    """
+    if not (f.size and re.size == f.size and im.size == f.size and f.min() >= 0 and f.max() < math.inf):
+        return None                # NaN fails both comparisons
+    x = np.empty(f.size, complex)
+    x.real = re
+    x.imag = im
+    return x if np.isfinite(x.view(float)).all() else None
+
+
 def decode_displacement(bag: Bag, msgtype: str, raw: bytes, timestamp_ns: int, index: int) -> Spectrum:
     """Decode one DisplacementSpectrum (or Float64MultiArray in the documented layout).
 
@@ -489,8 +504,10 @@ def decode_displacement(bag: Bag, msgtype: str, raw: bytes, timestamp_ns: int, i
         sec, nanosec, frame_id, arrays = fast
         at = layout.position
         f, re, im = arrays[at['frequencies_hz']], arrays[at['displacement_m.real']], arrays[at['displacement_m.imag']]
-        f, x = displacement_from_msg(SimpleNamespace(frequencies_hz=f, displacement_m=SimpleNamespace(real=re,
-                                                                                                      imag=im)))
+        x = _complex_if_valid(f, re, im)
+        if x is None:              # something is wrong: the library's checks say what, in its words
+            f, x = displacement_from_msg(SimpleNamespace(frequencies_hz=f, displacement_m=SimpleNamespace(real=re,
+                                                                                                          imag=im)))
         return Spectrum(index, timestamp_ns, sec * 1_000_000_000 + nanosec, frame_id, f, x)
     msg = bag.deserialize(raw, msgtype)
     if msgtype == FLOAT64_MULTI_ARRAY:
@@ -548,7 +565,10 @@ def decode_measured_total(bag: Bag, msgtype: str, raw: bytes, timestamp_ns: int,
             if re.size != f.size or im.size != f.size:
                 raise SpectrumError(f'{field} has {re.size} real and {im.size} imaginary values but '
                                     f'frequencies_hz has {f.size}; they must match')
-        total = _check_total(arrays[at['total_n.real']] + 1j * arrays[at['total_n.imag']])
+        total = np.empty(f.size, complex)
+        total.real = arrays[at['total_n.real']]
+        total.imag = arrays[at['total_n.imag']]
+        total = _check_total(total)
         return Spectrum(index, timestamp_ns, sec * 1_000_000_000 + nanosec, frame_id, f, total)
     msg = bag.deserialize(raw, msgtype)
     f = float_array(msg.frequencies_hz)
