@@ -173,3 +173,20 @@ def test_bags_written_say_jazzy_and_record_the_nodes_qos(tmp_path, storage):
             stored = storage_file.read_bytes()
             stored = stored[stored.index(b'serialized_metadata'):].decode('utf-8', 'replace')
         assert 'ros_distro: jazzy' in stored and 'ros_distro: rosbags' not in stored
+
+
+def test_sqlite3_bag_with_unknown_encoding_names_the_limit_and_the_way_out(tmp_path, example):
+    """The rosbags 0.11 reader cannot open such a sqlite3 bag; the error says why and what records one that works."""
+    import shutil
+    import sqlite3
+
+    bag = tmp_path / 'unknown'
+    shutil.copytree(example, bag)
+    with sqlite3.connect(next(bag.glob('*.db3'))) as db:
+        db.execute("INSERT INTO message_definitions (topic_type, encoding, encoded_message_definition, "
+                   "type_description_hash) VALUES ('rcl_interfaces/srv/GetParameterTypes_Event', 'unknown', '', '')")
+        db.execute("INSERT INTO topics (name, type, serialization_format, offered_qos_profiles, "
+                   "type_description_hash) VALUES ('/tyre_wave_node/get_parameter_types/_service_event', "
+                   "'rcl_interfaces/srv/GetParameterTypes_Event', 'cdr', '', '')")
+    with pytest.raises(BagError, match="encoding 'unknown', which rosbags 0.11 cannot read from sqlite3.*-s mcap"):
+        load_replay_messages(bag, INPUT)

@@ -254,6 +254,14 @@ class Bag:
             reader.open()
         except BagError:
             raise
+        except KeyError as exc:
+            if exc.args and isinstance(exc.args[0], str) and bag_storage(self.path) == 'sqlite3':
+                # rosbags 0.11's sqlite3 reader looks every stored definition's encoding up while opening.
+                raise BagError(f'bag {self.path}: cannot open: it stores a message definition of encoding '
+                               f'{exc.args[0]!r}, which rosbags 0.11 cannot read from sqlite3 (Jazzy writes '
+                               "'unknown' for service events of services with primitive fields only); record in "
+                               'MCAP (-s mcap) or without service events (ros2 bag record --all-topics)') from None
+            raise BagError(f'bag {self.path}: cannot open ({_short(exc)})') from None
         except Exception as exc:  # rosbags and sqlite3/mcap raise many kinds on a damaged bag
             raise BagError(f'bag {self.path}: cannot open ({_short(exc)})') from None
         self._reader = reader
