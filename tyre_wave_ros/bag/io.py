@@ -33,6 +33,7 @@ is empty.
 from __future__ import annotations
 
 import contextlib
+import heapq
 import math
 import os
 import shutil
@@ -60,7 +61,13 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2.errors import ReaderError as McapReaderError
+from rosbags.rosbag2.reader import DirectoryReader
+from rosbags.rosbag2.storage_mcap import McapReader as McapStorageReader
 from rosbags.rosbag2.storage_mcap import McapWriter as McapStorageWriter
+from rosbags.rosbag2.storage_mcap import Msg as McapMsg
+from rosbags.rosbag2.storage_mcap import decompress as mcap_decompress
+from rosbags.rosbag2.storage_mcap import read_exact as mcap_read_exact
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -161,6 +168,72 @@ def _tolerate_unknown_mcap_encodings() -> None:
 _tolerate_unknown_mcap_encodings()
 
 
+class _McapReader(McapStorageReader):
+    """rosbags' MCAP storage reader, yielding each message as a ``memoryview`` of its chunk (no copies).
+
+    The same records, order and checks as rosbags' ``msgsrc`` (each message
+    record must lie inside its chunk); rosbags copies each message twice.
+    """
+
+    def messages(self, connections: Any, start: int | None = None, stop: int | None = None) -> Iterator[Any]:
+        """Yield ``(connection, record time ns, data)`` in record-time order, as rosbags' reader."""
+        if not self.chunks:
+            yield from super().messages(connections, start, stop)
+            return
+        channel_map = {conn.id: conn for conn in connections}
+        sources = [
+            _chunk_messages(x, channel_map, x.message_start_time if start is None else start,
+                            x.message_end_time + 1 if stop is None else stop, self.bio)
+            for x in self.chunks
+            if (start is None or start < x.message_end_time + 1)
+            and (stop is None or x.message_start_time < stop)
+            and any(x.channel_count.get(cid, 0) for cid in channel_map)
+        ]
+        for timestamp, offset, connection, data in heapq.merge(*sources):
+            if offset:
+                yield connection, timestamp, data
+
+
+def _chunk_messages(chunk: Any, channel_map: dict[int, Connection], start: int, stop: int,
+                    bio: Any) -> Iterator[Any]:
+    """Yield a sentinel, then the chunk's messages sorted by record time (``Msg`` tuples; data as memoryviews)."""
+    yield McapMsg(chunk.message_start_time, 0, None, None)
+    bio.seek(chunk.chunk_start_offset + 9 + 24)
+    (crc,) = struct.unpack('<I', mcap_read_exact(bio, 4))
+    bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
+    raw = mcap_decompress(mcap_read_exact(bio, chunk.compressed_size), chunk.compression, chunk.uncompressed_size,
+                          crc)
+    view = memoryview(raw)
+    size = len(raw)
+    pos = 0
+    messages = []
+    while pos < size:
+        if pos + 9 > size:
+            raise McapReaderError('A record header exceeds its chunk.')
+        op, length = struct.unpack_from('<BQ', raw, pos)
+        body, end = pos + 9, pos + 9 + length
+        if end > size:
+            raise McapReaderError('A record exceeds its chunk.')
+        if op == 0x05:
+            if length < 22:
+                raise McapReaderError(f'Invalid message record length {length}.')
+            cid, _, log_time, _ = struct.unpack_from('<HIQQ', raw, body)
+            if start <= log_time < stop and cid in channel_map:
+                messages.append(McapMsg(log_time, chunk.chunk_start_offset, channel_map[cid], view[body + 22:end]))
+        pos = end
+    yield from sorted(messages, key=lambda x: x.timestamp)
+
+
+class _DirectoryReader(DirectoryReader):
+    STORAGE_PLUGINS = {**DirectoryReader.STORAGE_PLUGINS, 'mcap': _McapReader}
+
+
+class _Reader(Reader):
+    """rosbags' Reader with :class:`_McapReader` for MCAP."""
+
+    STORAGE_PLUGINS = {**Reader.STORAGE_PLUGINS, 'dir': _DirectoryReader, '.mcap': _McapReader}
+
+
 def _short(exc: BaseException) -> str:
     text = ' '.join(str(exc).split()) or type(exc).__name__
     return text if len(text) <= 300 else text[:297] + '...'
@@ -250,7 +323,7 @@ class Bag:
         if self.path.is_dir() and not (self.path / 'metadata.yaml').is_file():
             raise BagError(f'bag {self.path}: not a rosbag2 bag (no metadata.yaml in the folder)')
         try:
-            reader = Reader(self.path)
+            reader = _Reader(self.path)
             reader.open()
         except BagError:
             raise
@@ -274,7 +347,7 @@ class Bag:
                 reader.close()
 
     @property
-    def reader(self) -> Reader:
+    def reader(self) -> _Reader:
         """The open rosbags reader."""
         if self._reader is None:
             raise BagError(f'bag {self.path}: not open')
