@@ -166,3 +166,24 @@ def test_fast_decoder_reads_unequal_lengths_one_by_one_like_rosbags():
         assert [a.size for a in arrays] == list(lengths)
         for got, want in zip(arrays, _leaves(store.deserialize_cdr(raw, DISPLACEMENT_SPECTRUM), layout), strict=True):
             assert got.tobytes() == want.tobytes()
+
+
+def test_fast_path_keeps_the_librarys_frequency_rule(tmp_path):
+    """0 Hz is allowed (the static limit), 1e7 Hz and 1e-9 Hz are not: the same rule as the node's."""
+    from tyre_wave_ros.bag.io import Bag, decode_displacement
+    from tyre_wave_ros.conversions import SpectrumError
+
+    store = typestore()
+    grids = {'zero': [0.0, 10.0, 20.0], 'high': [10.0, 1e7, 2e7], 'tiny': [1e-9, 10.0, 20.0], 'ok': [5.0, 10.0, 20.0]}
+    msgs = [(k + 1, displacement_message(k, name, np.array(f), np.full(3, 1e-3 + 0j), store))
+            for k, (name, f) in enumerate(grids.items())]
+    bag = write_bag(tmp_path / 'f', '/contact_patch/displacement_spectrum', DISPLACEMENT_SPECTRUM, msgs)
+    with Bag(bag) as b:
+        t = b.topic('/contact_patch/displacement_spectrum', (DISPLACEMENT_SPECTRUM,))
+        for _, index, ts, raw in b.messages([t]):
+            name = list(grids)[index]
+            if name in ('zero', 'ok'):
+                assert decode_displacement(b, t.msgtype, raw, ts, index).frequency_hz.tolist() == grids[name]
+            else:
+                with pytest.raises(SpectrumError, match=r'frequencies_hz\[\d\] = .* Hz is not allowed'):
+                    decode_displacement(b, t.msgtype, raw, ts, index)

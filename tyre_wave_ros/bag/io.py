@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import contextlib
 import heapq
-import math
 import os
 import shutil
 import struct
@@ -79,6 +78,7 @@ from ..conversions import (
     float_array,
     hub_force_from_msg,
 )
+from ..model.quantities import MAX_FREQUENCY_HZ, MIN_FREQUENCY_HZ
 from .cdr import SpectrumLayout, flat_fields
 from .errors import BagError
 from .typestore import COMPLEX_SPECTRUM, DISPLACEMENT_SPECTRUM, FLOAT64_MULTI_ARRAY, HUB_FORCE_SPECTRUM, typestore
@@ -553,12 +553,16 @@ def _decode_multiarray(msg: Any, timestamp_ns: int, index: int) -> Spectrum:
 
 
 def _complex_if_valid(f: np.ndarray, re: np.ndarray, im: np.ndarray) -> np.ndarray | None:
-    """Return ``re + j im`` if ``f`` is a valid frequency grid and all values finite, else None (few numpy calls).
+    """Return ``re + j im`` if all frequencies lie in the model's range and all values are finite, else None.
 
-    The same array :func:`~tyre_wave_ros.conversions.displacement_from_msg`
-    returns (for finite values ``re + 1j * im`` is exactly ``re`` and ``im``).
+    A few numpy calls; the same array
+    :func:`~tyre_wave_ros.conversions.displacement_from_msg` returns.  A grid
+    with a 0 Hz bin (allowed: the static limit) or anything out of range goes
+    to :func:`~tyre_wave_ros.conversions.displacement_from_msg`, whose
+    frequency rule is the library's (:func:`~tyre_wave_ros.model.quantities.validate_frequencies`).
     """
-    if not (f.size and re.size == f.size and im.size == f.size and f.min() >= 0 and f.max() < math.inf):
+    if not (f.size and re.size == f.size and im.size == f.size and f.min() >= MIN_FREQUENCY_HZ
+            and f.max() <= MAX_FREQUENCY_HZ):
         return None                # NaN fails both comparisons
     x = np.empty(f.size, complex)
     x.real = re
