@@ -141,6 +141,7 @@ def test_real_full_disk_one_line_and_nothing_left(tmp_path, small_tmpfs, storage
     assert list(small_tmpfs.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_sigterm_cleans_up_like_ctrl_c(tmp_path):
     bag = make_bag(tmp_path / 'bag', 'sqlite3', messages=400, bins=1024)
     out = tmp_path / 'out'
