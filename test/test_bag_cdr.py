@@ -187,3 +187,30 @@ def test_fast_path_keeps_the_librarys_frequency_rule(tmp_path):
             else:
                 with pytest.raises(SpectrumError, match=r'frequencies_hz\[\d\] = .* Hz is not allowed'):
                     decode_displacement(b, t.msgtype, raw, ts, index)
+
+
+def test_batched_mcap_writes_read_back_by_rosbags_own_reader(tmp_path):
+    """write_many's chunks (about 1 MB, written straight into the file) mixed with single writes read back exactly."""
+    from rosbags.rosbag2 import Reader, StoragePlugin
+
+    from tyre_wave_ros.bag.io import BagWriter
+
+    store = typestore()
+    rng = np.random.default_rng(0)
+    writer = BagWriter(tmp_path / 'b', version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    a = writer.add_connection('/a', DISPLACEMENT_SPECTRUM, typestore=store)
+    b = writer.add_connection('/b', HUB_FORCE_SPECTRUM, typestore=store)
+    expect = [('/b', 5, b'first')]
+    writer.write(b, 5, b'first')
+    times = list(range(10, 100))
+    data = [rng.bytes(int(rng.integers(1, 100_000))) for _ in times]
+    writer.write_many(a, times, data)
+    expect += [('/a', t, d) for t, d in zip(times, data, strict=True)]
+    writer.write(b, 1000, b'late')
+    writer.write_many(a, [2000, 2001], [b'x', b'y'])
+    expect += [('/b', 1000, b'late'), ('/a', 2000, b'x'), ('/a', 2001, b'y')]
+    writer.close()
+    with Reader(tmp_path / 'b') as reader:
+        assert [(c.topic, t, bytes(d)) for c, t, d in reader.messages()] == expect
+        assert {c.topic: c.msgcount for c in reader.connections} == {'/a': 92, '/b': 2}

@@ -722,6 +722,48 @@ class _McapWriter(McapStorageWriter):
         if bio.tell() > 2**20:
             self.close_chunk()
 
+    def write_batch(self, connection: Connection, timestamps: Sequence[int],
+                    data: Sequence[bytes | bytearray]) -> None:
+        """Write messages of one connection as chunks of about 1 MB, each message copied once (into the file)."""
+        if self.chunk.msgs:
+            self.close_chunk()           # a pending chunk with messages goes first
+        # Schema and channel records waiting in the pending chunk open the first chunk written here.
+        prefix = bytes(self.chunk.bio.getbuffer())
+        self.chunk = type(self.chunk)(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        cid = connection.id
+        i = 0
+        while i < len(data):
+            j, size = i, len(prefix)
+            while j < len(data) and (size < 2**20 or j == i):
+                size += 31 + len(data[j])
+                j += 1
+            times = timestamps[i:j]
+            t0, t1 = min(times), max(times)
+            self.message_start_time = min(t0, self.message_start_time)
+            self.message_end_time = max(t1, self.message_end_time)
+            self.channel_stats[cid] += j - i
+            head = struct.pack('<QQQI', t0, t1, size, 0) + struct.pack('<I', 0) + struct.pack('<Q', size)
+            chunk_start = self.bio.tell()
+            self.bio.write(struct.pack('<BQ', 0x06, len(head) + size) + head + prefix)
+            entries = []
+            offset = len(prefix)
+            prefix = b''
+            for t, d in zip(times, data[i:j], strict=True):
+                entries.append(struct.pack('<QQ', t, offset))
+                self.bio.write(struct.pack('<BQHIQQ', 0x05, 22 + len(d), cid, 0, t, t))
+                self.bio.write(d)
+                offset += 31 + len(d)
+            chunk_end = self.bio.tell()
+            index = b''.join(entries)
+            self.bio.write(struct.pack('<BQHI', 0x07, 6 + len(index), cid, len(index)) + index)
+            record = BytesIO()
+            record.write(struct.pack('<QQQQ', t0, t1, chunk_start, chunk_end - chunk_start))
+            record.write(struct.pack('<I', 10) + struct.pack('<HQ', cid, chunk_end))
+            record.write(struct.pack('<Q', self.bio.tell() - chunk_end) + struct.pack('<I', 0))
+            record.write(struct.pack('<QQ', size, size))
+            self.chunks.append(record)
+            i = j
+
     def close_chunk(self) -> None:
         """Write the pending chunk, its message indexes and keep its chunk index (as rosbags, fewer copies)."""
         chunk = self.chunk
@@ -762,7 +804,8 @@ class BagWriter(Writer):
     * :meth:`add_connection` gives each topic :func:`node_qos` as its
       ``offered_qos_profiles`` unless told otherwise;
     * :meth:`write_many` stores many messages of one connection in one call
-      (one ``executemany`` for sqlite3);
+      (one ``executemany`` for sqlite3; chunks of about 1 MB written straight
+      into the MCAP file);
     * sqlite3 is written without a rollback journal (``journal_mode=OFF``,
       ``synchronous=OFF``): the bag is written under a temporary name by
       :func:`atomic_bag_writer` and is never used if the run dies.
@@ -790,12 +833,17 @@ class BagWriter(Writer):
         if not timestamps:
             return
         cursor = getattr(self.storage, 'cursor', None)
-        if cursor is None or connection not in self.connections or self.compression_mode.name != 'NONE':
+        batch = getattr(self.storage, 'write_batch', None)
+        if (cursor is None and batch is None) or connection not in self.connections \
+                or self.compression_mode.name != 'NONE':
             for t, d in zip(timestamps, data, strict=True):
                 self.write(connection, t, d)
             return
-        cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
-                           [(connection.id, t, d) for t, d in zip(timestamps, data, strict=True)])
+        if batch is not None:
+            batch(connection, list(timestamps), list(data))
+        else:
+            cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
+                               [(connection.id, t, d) for t, d in zip(timestamps, data, strict=True)])
         self.counts[connection.id] += len(timestamps)
         self.min_timestamp = min(self.min_timestamp, min(timestamps))
         self.max_timestamp = max(self.max_timestamp, max(timestamps))
