@@ -39,7 +39,7 @@ import shutil
 import sqlite3
 import sys
 from collections import OrderedDict, deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
@@ -132,14 +132,6 @@ class _Grid:
         self.sum_pred = np.zeros(frequency_hz.size)
         self.sum_meas = np.zeros(frequency_hz.size)
         self.count = 0
-        self._stacked: np.ndarray | None = None
-
-    @property
-    def stacked(self) -> np.ndarray:
-        """Transfer functions (N/m) of the HubForceSpectrum fields, ``(6, n)`` complex, ``HUB_FORCE_FIELDS`` order."""
-        if self._stacked is None:
-            self._stacked = np.stack([getattr(self.transfer, attr) for _, attr in HUB_FORCE_FIELDS])
-        return self._stacked
 
     def band_energy(self, energy: np.ndarray) -> np.ndarray:
         """Return the energy (N^2) per band from per-bin energies ``energy`` (..., n); 0 for a band without bins."""
@@ -271,20 +263,20 @@ class Validator:
             raise SpectrumError('the predicted hub force is not finite (displacement values out of range)')
         return hub_force_spectrum(grid.transfer, x)
 
-    def predict_components(self, spectrum: Spectrum, grid: _Grid) -> np.ndarray:
-        """Return the predicted force (N) of each HubForceSpectrum field: ``(6, n)`` complex, in field order.
+    def predict_components(self, spectrum: Spectrum, grid: _Grid) -> tuple[np.ndarray, ...]:
+        """Return the predicted force (N) of each HubForceSpectrum field, in ``HUB_FORCE_FIELDS`` order.
 
-        The same values as :meth:`predict` (the same products ``T x``), in one array.
+        The library's :func:`~tyre_wave_ros.model.hubforce.hub_force_spectrum`
+        (so ``total_n`` is whatever the library defines), as a tuple of
+        complex arrays; the first is ``total_n``.
 
         Raises
         ------
         SpectrumError
             As :meth:`predict`.
         """
-        x = spectrum.values
-        if not np.vdot(x, x).real < grid.max_energy_m2:
-            raise SpectrumError('the predicted hub force is not finite (displacement values out of range)')
-        return grid.stacked * x
+        spectrum_n = self.predict(spectrum, grid)
+        return tuple(getattr(spectrum_n, attr) for _, attr in HUB_FORCE_FIELDS)
 
     def compare(self, row: MessageRow, grid: _Grid, pred_total: np.ndarray, meas_total: np.ndarray | None) -> None:
         """Queue one prediction (with its measurement, or None) for the error measures and the overall sums.
@@ -476,7 +468,7 @@ class PredictionEncoder:
 
     Each message is a copy of a template of the right size with the header
     and the arrays written in place (the frequencies, then the real and
-    imaginary parts of the six components, from one ``(6, n)`` product).  A
+    imaginary parts of the six components).  A
     HubForceSpectrum definition that is not a header plus ``float64[]``
     sequences falls back to rosbags' serializer.
     """
@@ -489,15 +481,17 @@ class PredictionEncoder:
                      [at.get(f'{f}.imag') for f, _ in HUB_FORCE_FIELDS])
         self.fast = self.layout.supported and len(at) == 1 + 2 * len(HUB_FORCE_FIELDS)
 
-    def serialize(self, spectrum: Spectrum, frequency_hz: np.ndarray, forces: np.ndarray) -> bytes | bytearray:
-        """Return the CDR of the prediction ``forces`` (N, ``(6, n)``, ``HUB_FORCE_FIELDS`` order) of ``spectrum``."""
+    def serialize(self, spectrum: Spectrum, frequency_hz: np.ndarray,
+                  forces: Sequence[np.ndarray]) -> bytes | bytearray:
+        """Return the CDR of the prediction ``forces`` (N, one complex array per field, ``HUB_FORCE_FIELDS`` order)."""
         if self.fast:
             sec, nanosec = divmod(spectrum.stamp_ns, 1_000_000_000)
             out, view = self.layout.allocate(sec, nanosec, spectrum.frame_id, frequency_hz.size)
             f_row, re_rows, im_rows = self.rows
             view[f_row] = frequency_hz
-            view[re_rows] = forces.real
-            view[im_rows] = forces.imag
+            for values, re_row, im_row in zip(forces, re_rows, im_rows, strict=True):
+                view[re_row] = values.real
+                view[im_row] = values.imag
             return out
         model = SimpleNamespace(frequency_hz=frequency_hz,
                                 **{attr: forces[i] for i, (_, attr) in enumerate(HUB_FORCE_FIELDS)})
@@ -515,7 +509,7 @@ class _Predictions:
         self.times: list[int] = []
         self.data: list[bytes | bytearray] = []
 
-    def add(self, timestamp: int, spectrum: Spectrum, grid: _Grid, forces: np.ndarray) -> None:
+    def add(self, timestamp: int, spectrum: Spectrum, grid: _Grid, forces: Sequence[np.ndarray]) -> None:
         """Serialize and queue the prediction ``forces`` of ``spectrum`` recorded at ``timestamp`` (ns)."""
         self.times.append(timestamp)
         self.data.append(self.encoder.serialize(spectrum, grid.frequency_hz, forces))
