@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>tyre_wave_interfaces</exec_depend>
@@ -25,6 +26,10 @@
   <exec_depend>python3-bokeh-pip</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- rosbags (the bag tools, tyre_wave_ros/bag/) has no rosdep key: rosdistro's rosdep/python.yaml defines
+       neither python3-rosbags nor python3-rosbags-pip (checked December 2026). Install it with pip
+       (README, "On a normal ROS 2 Jazzy install"); the model, the node and the other commands do not need it. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

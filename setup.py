@@ -16,6 +16,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/estimator', glob('config/estimator/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
+        ('share/' + package_name + '/docs', ['docs/example_displacement_spectrum.csv']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -26,7 +27,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'tyre_wave_node = tyre_wave_ros.node:main',
+            'tyre_wave_node = tyre_wave_ros.node_entry:main',
             'spectrum_estimator_node = tyre_wave_ros.spectrum_estimator_node:main',
             'tyre-wave = tyre_wave_ros.cli:main',
         ],

@@ -4,5 +4,5 @@
 # not listed here takes its default (the measured tyre, docs/parameters.md).
 tyre_wave_node:
   ros__parameters:
-    tyre_name: "front_right: measured tyre at 2.2 bar"
+    tyre_name: "front_right wheel, measured tyre at 2.2 bar"
     pressure_pa: 2.2e5

@@ -4,5 +4,5 @@
 # not listed here takes its default (the measured tyre, docs/parameters.md).
 tyre_wave_node:
   ros__parameters:
-    tyre_name: "rear_left: measured tyre at 2.0 bar"
+    tyre_name: "rear_left wheel, measured tyre at 2.0 bar"
     pressure_pa: 2.0e5

@@ -51,6 +51,9 @@ def test_readme_colcon_command_builds_and_imports(tmp_path):
     assert (install / 'tyre_wave_ros' / 'lib' / 'tyre_wave_ros' / 'tyre-wave').exists()
     assert (install / 'tyre_wave_ros' / 'lib' / 'tyre_wave_ros' / 'spectrum_estimator_node').exists()
     assert (install / 'tyre_wave_ros' / 'share' / 'tyre_wave_ros' / 'config' / 'default_tyre.yaml').exists()
+    # Where the README's colcon section points send-spectrum.
+    share = install / 'tyre_wave_ros' / 'share' / 'tyre_wave_ros'
+    assert (share / 'docs' / 'example_displacement_spectrum.csv').exists()
     assert list((install / 'tyre_wave_ros' / 'share' / 'tyre_wave_ros' / 'launch').glob('*.launch.py'))
     assert (install / 'tyre_wave_interfaces' / 'share' / 'ament_index' / 'resource_index' / 'packages'
             / 'tyre_wave_interfaces').exists()

@@ -68,39 +68,107 @@ def _fake_launch_modules() -> dict[str, types.ModuleType]:
         return type(kind, (), {'__init__': init})
 
     modules = {name: types.ModuleType(name) for name in (
-        'launch', 'launch.actions', 'launch.substitutions', 'launch_ros', 'launch_ros.actions',
-        'ament_index_python', 'ament_index_python.packages')}
+        'launch', 'launch.actions', 'launch.event_handlers', 'launch.substitutions', 'launch_ros',
+        'launch_ros.actions', 'ament_index_python', 'ament_index_python.packages')}
     modules['launch'].LaunchDescription = recorder('LaunchDescription')
-    modules['launch.actions'].DeclareLaunchArgument = recorder('DeclareLaunchArgument')
-    modules['launch.substitutions'].LaunchConfiguration = recorder('LaunchConfiguration')
+    for kind in ('DeclareLaunchArgument', 'OpaqueFunction', 'RegisterEventHandler', 'Shutdown'):
+        setattr(modules['launch.actions'], kind, recorder(kind))
+    modules['launch.event_handlers'].OnProcessExit = recorder('OnProcessExit')
+
+    class LaunchConfiguration:           # as launch's: perform() looks the value up in the context
+        def __init__(self, name, **kwargs):
+            self.name = name
+            self.kind, self.args, self.kwargs = 'LaunchConfiguration', (name,), kwargs   # recorded, as above
+
+        def perform(self, context):
+            return context.launch_configurations[self.name]
+
+    modules['launch.substitutions'].LaunchConfiguration = LaunchConfiguration
     modules['launch_ros.actions'].Node = recorder('Node')
     modules['ament_index_python.packages'].get_package_share_directory = (
         lambda package: f'/opt/ros/jazzy/share/{package}')
     return modules
 
 
-def test_launch_description_starts_one_node_per_wheel_with_its_own_params(monkeypatch):
+@pytest.fixture()
+def launch_module(monkeypatch):
+    """Return the launch file as a module, imported against the stand-ins."""
     for name, module in _fake_launch_modules().items():
         monkeypatch.setitem(sys.modules, name, module)
     spec = importlib.util.spec_from_file_location('four_wheels_launch', LAUNCH_FILE)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    return module
+
+
+def _run(module, **overrides):
+    """Return (declared arguments, actions of the OpaqueFunction) for ``ros2 launch ... NAME:=VALUE``."""
     description = module.generate_launch_description()
-    actions = description.args[0]
-    arguments = {a.args[0]: a.kwargs for a in actions if a.kind == 'DeclareLaunchArgument'}
-    nodes = [a.kwargs for a in actions if a.kind == 'Node']
-    assert sorted(arguments) == sorted(f'{w}_params' for w in WHEELS)
+    entities = description.args[0]
+    arguments = {a.args[0]: a.kwargs for a in entities if a.kind == 'DeclareLaunchArgument'}
+    [opaque] = [a for a in entities if a.kind == 'OpaqueFunction']
+    values = {name: kwargs['default_value'] for name, kwargs in arguments.items()}
+    # The defaults name the install's share folder; the checkout's config/ holds the same files.
+    values.update({f'{w}_params': str(REPO / 'config' / f'{w}.yaml') for w in WHEELS})
+    values.update(overrides)
+    context = types.SimpleNamespace(launch_configurations=values)
+    return arguments, opaque.kwargs['function'](context), context
+
+
+def test_launch_description_starts_one_node_per_wheel_with_its_own_params(launch_module):
+    arguments, actions, _ = _run(launch_module)
+    assert sorted(arguments) == sorted([f'{w}_params' for w in WHEELS] +
+                                       ['namespace', 'use_sim_time', 'log_level', 'shutdown_on_error'])
+    assert arguments['use_sim_time']['default_value'] == 'false'
+    assert arguments['log_level']['default_value'] == 'info'
+    assert arguments['shutdown_on_error']['default_value'] == 'true'
+    assert arguments['namespace']['default_value'] == ''
     for wheel in WHEELS:
         assert arguments[f'{wheel}_params']['default_value'] == f'/opt/ros/jazzy/share/tyre_wave_ros/config/' \
                                                                 f'{wheel}.yaml'
         assert (REPO / 'config' / f'{wheel}.yaml').exists()
-    assert [n['namespace'] for n in nodes] == list(WHEELS)
+    nodes = [a.kwargs for a in actions if a.kind == 'Node']
+    assert [n['namespace'] for n in nodes] == [f'/{w}' for w in WHEELS]
     for wheel, node in zip(WHEELS, nodes, strict=True):
         assert (node['package'], node['executable'], node['name']) == ('tyre_wave_ros', 'tyre_wave_node',
                                                                        'tyre_wave_node')
-        [params] = node['parameters']
-        assert params.kind == 'LaunchConfiguration' and params.args == (f'{wheel}_params',)
+        assert node['parameters'] == [str(REPO / 'config' / f'{wheel}.yaml'), {'use_sim_time': False}]
+        assert node['ros_arguments'] == ['--log-level', 'info']
     assert (REPO / 'config' / 'default_tyre.yaml').exists()
+
+
+def test_launch_arguments_namespace_sim_time_and_log_level(launch_module):
+    _, actions, _ = _run(launch_module, namespace='/vehicle1', use_sim_time='true', log_level='debug')
+    nodes = [a.kwargs for a in actions if a.kind == 'Node']
+    assert [n['namespace'] for n in nodes] == [f'/vehicle1/{w}' for w in WHEELS]
+    assert all(n['parameters'][1] == {'use_sim_time': True} for n in nodes)
+    assert all(n['ros_arguments'] == ['--log-level', 'debug'] for n in nodes)
+
+
+@pytest.mark.parametrize(('overrides', 'fragment'), [
+    ({'rear_left_params': '/no/such/rl.yaml'}, 'rear_left_params:=/no/such/rl.yaml: no such file'),
+    ({'front_right_params': str(REPO / 'config')}, f'front_right_params:={REPO / "config"}: no such file'),
+    ({'namespace': 'vehicle1'}, 'namespace:=/vehicle1'),
+    ({'log_level': 'loud'}, "log_level:='loud'"),
+    ({'use_sim_time': 'yes'}, "use_sim_time:='yes'"),
+], ids=['missing_file', 'directory', 'relative_namespace', 'log_level', 'use_sim_time'])
+def test_bad_launch_argument_starts_nothing_and_names_it(launch_module, overrides, fragment):
+    with pytest.raises(launch_module.LaunchArgumentError) as info:
+        _run(launch_module, **overrides)
+    assert fragment in str(info.value)
+
+
+def test_a_wheel_exiting_with_an_error_shuts_the_launch_down(launch_module):
+    _, actions, context = _run(launch_module)
+    nodes = [a for a in actions if a.kind == 'Node']
+    handlers = [a.args[0] for a in actions if a.kind == 'RegisterEventHandler']
+    assert [h.kwargs['target_action'] for h in handlers] == nodes
+    on_exit = handlers[2].kwargs['on_exit']
+    [shutdown] = on_exit(types.SimpleNamespace(returncode=2), context)
+    assert shutdown.kind == 'Shutdown' and 'rear_left' in shutdown.kwargs['reason']
+    assert on_exit(types.SimpleNamespace(returncode=0), context) is None
+    context.launch_configurations['shutdown_on_error'] = 'false'
+    assert on_exit(types.SimpleNamespace(returncode=2), context) is None
 
 
 def documented_commands() -> list[str]:
@@ -166,7 +234,8 @@ def test_documented_plain_commands_start_four_wheels_each_with_its_own_tyre(star
                                for n in probe), (a, b)
         for wheel in WHEELS:
             status, values = ros.wait_diagnostics(f'/{wheel}', lambda v: True)
-            assert status.hardware_id == f'{wheel} tyre' and values['namespace'] == f'/{wheel}'
+            assert status.hardware_id == f'/{wheel}/tyre_wave_node' and values['namespace'] == f'/{wheel}'
+            assert f'{wheel} tyre' in values['tyre']
     finally:
         ros.close()
     for wheel, proc in procs.items():
@@ -207,7 +276,8 @@ def test_params_file_keys(start_node, tmp_path, key, namespace, extra, pressure)
     ros = RosClient('params_key_client')
     try:
         status, values = ros.wait_diagnostics(namespace, lambda v: True)
-        assert status.hardware_id == 'wheel tyre'
+        assert status.hardware_id == f'{namespace}/tyre_wave_node'
+        assert 'wheel tyre' in values['tyre']
         assert f'P={pressure} bar' in values['tyre'], values['tyre']
     finally:
         ros.close()
@@ -216,7 +286,7 @@ def test_params_file_keys(start_node, tmp_path, key, namespace, extra, pressure)
 
 
 def test_rekeyed_copy_only_for_bare_keys(tmp_path):
-    from tyre_wave_ros.node import rekey_params_files
+    from tyre_wave_ros.params_file import prepare_command_line
 
     files = {}
     for name, text in {'bare': 'tyre_wave_node:\n  ros__parameters:\n    pressure_pa: 1.0e5\n',
@@ -227,7 +297,7 @@ def test_rekeyed_copy_only_for_bare_keys(tmp_path):
     copies = tmp_path / 'copies'
     copies.mkdir()
     argv = ['exe', '--ros-args', '--params-file', str(files['bare']), '--params-file', str(files['both']),
-            '--params-file', str(files['fq']), '--', '--params-file', str(files['bare'])]
-    out = rekey_params_files(argv, str(copies))
+            '--params-file', str(files['fq'])]
+    out = prepare_command_line(argv, str(copies)).argv
     assert out[3] != argv[3] and Path(out[3]).read_text().startswith('/**:\n  ros__parameters:\n    pressure_pa')
-    assert out[4:] == argv[4:]       # '/**' already there, fully qualified, and not a ROS argument
+    assert out[4:] == argv[4:]       # '/**' already there, and fully qualified

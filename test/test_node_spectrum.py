@@ -163,7 +163,7 @@ def test_invalid_spectra_give_no_output_a_warning_and_a_count(ros, link, node):
 def test_diagnostics_name_the_tyre_and_the_counts(ros):
     status, values = ros.wait_diagnostics(NS, lambda v: True)
     assert status.name == f'{NS}/tyre_wave_node: tyre model'
-    assert status.hardware_id == 'Pinnington (2006) measured tyre, Tables 2 and 3'
+    assert status.hardware_id == f'{NS}/tyre_wave_node'
     for key in ('tyre', 'requests', 'requests_failed', 'spectra_processed', 'spectra_rejected', 'last_error',
                 'parameter_updates', 'parameter_updates_rejected', 'hub_force_cache_entries'):
         assert key in values, key
@@ -183,4 +183,5 @@ def test_qos_is_reliable_with_the_documented_depth(ros, link, node):
     assert node_subs and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in node_subs)
     # DDS discovery does not carry the history depth: check the parameter and the start-up line.
     assert ros.get_parameters(NS, ['qos_depth']) == {'qos_depth': 1000}
-    assert f'{link.input_topic} -> {link.output_topic} (reliable, depth 1000)' in node.output()
+    assert (f'{link.input_topic} (reliable, volatile, keep_last 1000) -> {link.output_topic} '
+            '(reliable, volatile, keep_last 1000)') in node.output()

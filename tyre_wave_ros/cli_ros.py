@@ -48,13 +48,20 @@ _NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 
 
 def qualified_name(namespace: str, relative: str) -> str:
-    """Return ``relative`` in ``namespace`` as an absolute ROS name; raise :class:`CliError` if invalid."""
+    """Return ``relative`` in ``namespace`` as an absolute ROS name; raise :class:`CliError` if invalid.
+
+    An absolute ``relative`` (``/vehicle/wheel/stiffness``) is returned as it is, after the same check.
+    """
     parts = [p for p in namespace.strip().split('/') if p]
     for part in parts:
         if not _NAME.fullmatch(part):
             raise CliError(f'--namespace {namespace!r} is not a valid ROS namespace (letters, digits, _ and /; '
                            'each part starts with a letter or _)')
-    return '/' + '/'.join([*parts, relative])
+    names = [p for p in relative.strip().split('/') if p]
+    if not names or not all(_NAME.fullmatch(p) for p in names):
+        raise CliError(f'{relative!r} is not a valid ROS name (letters, digits, _ and /; each part starts with a '
+                       'letter or _)')
+    return '/' + '/'.join(names if relative.strip().startswith('/') else [*parts, *names])
 
 
 def read_spectrum_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -166,7 +173,7 @@ def _check_timeout(timeout_s: float) -> float:
 def _cmd_call_stiffness(args: argparse.Namespace) -> int:
     timeout = _check_timeout(args.timeout)
     f = frequencies_from_args(args)
-    service = qualified_name(args.namespace, SERVICE)
+    service = qualified_name(args.namespace, args.service)
     iface = _interfaces()
     with _ros_session('tyre_wave_cli_call') as ros:
         client = ros.node.create_client(iface.srv.GetDynamicStiffness, service)
@@ -194,8 +201,8 @@ def _cmd_call_stiffness(args: argparse.Namespace) -> int:
 def _cmd_send_spectrum(args: argparse.Namespace) -> int:
     timeout = _check_timeout(args.timeout)
     f, x = read_spectrum_csv(args.csv)
-    input_topic = qualified_name(args.namespace, INPUT_TOPIC)
-    output_topic = qualified_name(args.namespace, OUTPUT_TOPIC)
+    input_topic = qualified_name(args.namespace, args.topic)
+    output_topic = qualified_name(args.namespace, args.answer_topic)
     frame_id = args.frame_id if args.frame_id is not None else (args.namespace.strip('/') or 'tyre_wave_cli')
     iface = _interfaces()
     with _ros_session('tyre_wave_cli_send') as ros:
@@ -284,6 +291,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument('--frequencies-hz', nargs='+', type=float, metavar='F', help=FREQUENCIES_HELP)
     g.add_argument('--log-range', nargs=3, type=float, metavar=('START', 'STOP', 'COUNT'), help=LOG_RANGE_HELP)
     p.add_argument('--namespace', default='', metavar='NS', help=ns_help)
+    p.add_argument('--service', default=SERVICE, metavar='NAME',
+                   help=f'service name, relative to --namespace or absolute, for a node started with -r '
+                        f'{SERVICE}:=NAME (default: {SERVICE})')
     p.add_argument('--timeout', type=float, default=DEFAULT_TIMEOUT_S, metavar='S', help=timeout_help)
     p.add_argument('--format', choices=('table', 'csv', 'json'), default='table',
                    help='output format (default: table); json has keys frequencies_hz, real, imag, unit')
@@ -302,6 +312,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                'metres, positive into the tyre. Example: docs/example_displacement_spectrum.csv.')
     p.add_argument('--csv', required=True, metavar='FILE', help='displacement spectrum (columns above)')
     p.add_argument('--namespace', default='', metavar='NS', help=ns_help)
+    p.add_argument('--topic', default=INPUT_TOPIC, metavar='NAME',
+                   help=f'displacement spectrum topic, relative to --namespace or absolute (default: {INPUT_TOPIC})')
+    p.add_argument('--answer-topic', default=OUTPUT_TOPIC, metavar='NAME',
+                   help=f'hub force topic to wait on, relative to --namespace or absolute (default: {OUTPUT_TOPIC})')
     p.add_argument('--frame-id', metavar='ID', help='header.frame_id (default: the namespace, or tyre_wave_cli)')
     p.add_argument('--component', choices=[*components, 'all'], default='total_n',
                    help='hub force component to print (default: total_n)')
@@ -310,3 +324,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='output format (default: table); with --component all, json is one object with every '
                         'component')
     p.set_defaults(handler=_cmd_send_spectrum)
+
+    from .cli_param import register as register_param
+
+    register_param(sub)

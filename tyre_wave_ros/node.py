@@ -36,10 +36,16 @@ It adds no physics: every number comes from the model library.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import re
+import signal
+import socket
 import sys
 import tempfile
 import threading
-from collections.abc import Sequence
+import time
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,10 +55,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.exceptions import ParameterNotDeclaredException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSpectrum, HubForcePsd, HubForceSpectrum
 from tyre_wave_interfaces.srv import GetDynamicStiffness
@@ -62,14 +71,14 @@ from .model import quantities
 from .model.cache import LruCache
 from .model.hubforce import HubForceCache, hub_force_spectrum
 from .model.parameters import NODE_NAME, PARAMETER_SPECS, ParameterError, ParameterSpec, TyreParameters
-from .params_file import check_params_files, params_files, rekey_params_files
+from .params_file import (MAX_STRING_CHARS, CommandLine, ParamsFile, check_reaches_node, non_ros_arguments,
+                          parameter_source, prepare_command_line, usage, value_text)
 from .psd_conversions import displacement_psd_from_msg, fill_hub_force_psd
 from .signal.errors import SignalError
 from .signal.force_psd import hub_force_psd
 from .node_runtime import ECHO_LIMIT, TEXT_LIMIT, Refused, SequenceGaps, clip, first_non_finite, quoted
 
-__all__ = ['NODE_SETTINGS', 'TyreWaveNode', 'check_params_files', 'main', 'params_files', 'rekey_params_files',
-           'spectrum_qos']
+__all__ = ['NODE_SETTINGS', 'QOS_OVERRIDE_POLICIES', 'TyreWaveNode', 'main', 'spectrum_qos']
 
 SERVICE_NAME = 'get_dynamic_stiffness'
 INPUT_TOPIC = 'contact_patch/displacement_spectrum'
@@ -92,16 +101,18 @@ EXECUTOR_THREADS = 3
 class NodeSetting:
     """A node parameter that is not a tyre parameter; bounds are inclusive."""
 
-    default: int | float
+    default: bool | int | float
     description: str
-    minimum: int | float
-    maximum: int | float
+    minimum: int | float = 0
+    maximum: int | float = 0
     read_only: bool = False
 
     def descriptor(self, name: str) -> ParameterDescriptor:
         """Return the ROS descriptor (range, read-only flag) of this setting."""
         d = ParameterDescriptor(name=name, description=self.description, read_only=self.read_only)
-        if isinstance(self.default, float):
+        if isinstance(self.default, bool):
+            pass
+        elif isinstance(self.default, float):
             d.floating_point_range = [FloatingPointRange(from_value=float(self.minimum),
                                                          to_value=float(self.maximum), step=0.0)]
         else:
@@ -119,18 +130,56 @@ NODE_SETTINGS: dict[str, NodeSetting] = {
         16, 'Number of frequency grids whose transfer functions are kept (each for the hub force and for the '
             'service); least recently used first out. A change empties the caches.', 1, 4096),
     'qos_depth': NodeSetting(
-        1000, 'History depth (KEEP_LAST, RELIABLE, VOLATILE) of contact_patch/displacement_spectrum and '
-              'hub/force_spectrum. Read-only: set it in the params file or with -p.', 1, 100_000, read_only=True),
+        1000, 'Default history depth (KEEP_LAST, RELIABLE, VOLATILE) of contact_patch/displacement_spectrum and '
+              'hub/force_spectrum; qos_overrides.<topic>.<publisher|subscription>.depth overrides it per endpoint. '
+              'Read-only: set it in the params file or with -p.', 1, 100_000, read_only=True),
     'diagnostics_period_s': NodeSetting(
         1.0, 'Seconds between two DiagnosticArray messages on /diagnostics [s]. Read-only.', 0.05, 3600.0,
         read_only=True),
+    'allow_duplicate_name': NodeSetting(
+        False, 'Start even if another node with this fully qualified name is running (both then answer every '
+               'request and spectrum). Read-only.', read_only=True),
+    'duplicate_check_s': NodeSetting(
+        1.0, 'Seconds to look for another node with this fully qualified name before serving [s]; 0 checks only '
+             'what discovery has seen so far. Read-only.', 0.0, 60.0, read_only=True),
 }
+
+#: Policies of the spectrum topics that ``qos_overrides.<topic>.<publisher|subscription>.<policy>`` may set.
+QOS_OVERRIDE_POLICIES = (QoSPolicyKind.RELIABILITY, QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH,
+                         QoSPolicyKind.DURABILITY)
+_QOS_CHOICES = {'reliability': ('reliable', 'best_effort', 'system_default'),
+                'history': ('keep_last', 'keep_all', 'system_default'),
+                'durability': ('volatile', 'transient_local', 'system_default')}
+#: Parameters that rclpy declares on every node (accepted in params files and dumps).
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 
 def spectrum_qos(depth: int) -> QoSProfile:
     """Return the QoS of the spectrum topics: reliable, volatile, keep the last ``depth`` messages."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+
+
+def _check_qos_profile(qos: QoSProfile) -> SetParametersResult:
+    """Validate a spectrum endpoint's QoS after rclpy applied the overrides (QoSOverridingOptions callback)."""
+    if qos.history == HistoryPolicy.KEEP_LAST and not 1 <= qos.depth <= 100_000:
+        return SetParametersResult(successful=False, reason=f'depth {qos.depth} is not in [1, 100000]')
+    return SetParametersResult(successful=True)
+
+
+def _started(instance: str) -> tuple[int, str, int] | None:
+    """Return the sort key (start time ns, host, pid) of a node instance text ``ns:host:pid``, None if malformed."""
+    try:
+        started, host, pid = instance.split(':')
+        return int(started), host, int(pid)
+    except ValueError:
+        return None
+
+
+def _qos_text(qos: QoSProfile) -> str:
+    """Return e.g. ``reliable, volatile, keep_last 1000`` for the start-up line."""
+    history = qos.history.name.lower() + (f' {qos.depth}' if qos.history == HistoryPolicy.KEEP_LAST else '')
+    return f'{qos.reliability.name.lower()}, {qos.durability.name.lower()}, {history}'
 
 
 _SPEC_NAMES = frozenset(s.name for s in PARAMETER_SPECS)
@@ -178,14 +227,15 @@ class _Counters:
 class TyreWaveNode(Node):
     """The tyre model behind a service and a spectrum topic pair, with validated, atomically applied parameters."""
 
-    def __init__(self, argv: Sequence[str] | None = None, **kwargs: Any) -> None:
+    def __init__(self, command_line: CommandLine | None = None, **kwargs: Any) -> None:
         """Declare every parameter, build the tyre from them, and create the service, topics and diagnostics.
 
         Parameters
         ----------
-        argv
-            The command line given to ``rclpy.init``; its ``--params-file``
-            files are checked with :func:`check_params_files`.
+        command_line
+            The checked command line (:func:`~tyre_wave_ros.params_file.prepare_command_line`)
+            that ``rclpy.init`` was given; its params files are checked against
+            this node's name, and errors name the user's files.
         **kwargs
             Passed to :class:`rclpy.node.Node`.
 
@@ -193,60 +243,198 @@ class TyreWaveNode(Node):
         ------
         ParameterError
             A parameter from the params file is unknown, of the wrong type or
-            invalid, the whole set is inconsistent, or a params file has no
-            block that reaches this node; the message names it.
+            invalid, the whole set is inconsistent, a params file has no
+            block that reaches this node, a QoS override is invalid, or
+            another node with this name is running; the message names it.
         """
         super().__init__(NODE_NAME, **kwargs)
-        check_params_files(params_files(argv or ()), self.get_fully_qualified_name())
+        started = time.monotonic()
+        # Who started first, if two nodes with one name meet (on /diagnostics): earlier start, then host, then pid.
+        self._instance = f'{time.time_ns()}:{socket.gethostname()}:{os.getpid()}'
+        self._files: list[ParamsFile] = command_line.files if command_line is not None else []
+        check_reaches_node(self._files, self.get_fully_qualified_name())
         self._lock = threading.Lock()
         self._counters = _Counters()
         self._gaps = SequenceGaps()
         # One group each: a long service request never holds up spectra (and the reverse); spectra stay in order.
         self._service_group = MutuallyExclusiveCallbackGroup()
         self._spectrum_group = MutuallyExclusiveCallbackGroup()
-        self._check_overrides()
         for spec in PARAMETER_SPECS:
             self._declare(spec.name, spec.default, _descriptor(spec))
         for name, setting in NODE_SETTINGS.items():
             self._declare(name, setting.default, setting.descriptor(name))
-        self._tyre = TyreParameters.from_flat(self._tyre_values())
+        self._check_strings()
+        try:
+            self._tyre = TyreParameters.from_flat(self._tyre_values())
+        except ParameterError as exc:
+            raise ParameterError(f'{self._sources_text()}: {exc}') from None
         self._max_frequencies = int(self.get_parameter('max_frequencies').value)
         self._new_caches()
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._check_qos_overrides()
+        self._twins: dict[str, float] = {}   # instance -> monotonic time last seen on /diagnostics
+        self._twin_watch = self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 10)
+        self._duplicates = self._wait_for_duplicates(started)
 
         depth = int(self.get_parameter('qos_depth').value)
         self._service = self.create_service(GetDynamicStiffness, SERVICE_NAME, self._on_get_dynamic_stiffness,
                                             callback_group=self._service_group)
-        self._publisher = self.create_publisher(HubForceSpectrum, OUTPUT_TOPIC, spectrum_qos(depth))
+        self._publisher = self.create_publisher(HubForceSpectrum, OUTPUT_TOPIC, spectrum_qos(depth),
+                                                qos_overriding_options=self._qos_options())
         self._subscription = self.create_subscription(
             DisplacementSpectrum, INPUT_TOPIC, self._on_spectrum, spectrum_qos(depth),
             callback_group=self._spectrum_group,
-            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost))
-        self._psd_publisher = self.create_publisher(HubForcePsd, PSD_OUTPUT_TOPIC, spectrum_qos(depth))
+            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost),
+            qos_overriding_options=self._qos_options())
+        self._psd_publisher = self.create_publisher(HubForcePsd, PSD_OUTPUT_TOPIC, spectrum_qos(depth),
+                                                    qos_overriding_options=self._qos_options())
         self._psd_subscription = self.create_subscription(DisplacementPsd, PSD_INPUT_TOPIC, self._on_psd,
-                                                          spectrum_qos(depth), callback_group=self._spectrum_group)
+                                                          spectrum_qos(depth), callback_group=self._spectrum_group,
+                                                          qos_overriding_options=self._qos_options())
+        self._check_unknown_overrides()
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._diagnostics_timer = self.create_timer(float(self.get_parameter('diagnostics_period_s').value),
                                                     self._publish_diagnostics)
         self.get_logger().info(
-            f'loaded tyre {self._tyre.summary()}; service {self.qualified_name(SERVICE_NAME)} '
+            f'loaded tyre {self._tyre.summary()}; service {self._service.service_name} '
             f'(GetDynamicStiffness, {len(quantities.names())} quantities); '
-            f'{self.qualified_name(INPUT_TOPIC)} -> {self.qualified_name(OUTPUT_TOPIC)} '
-            f'(reliable, depth {depth}); diagnostics on {DIAGNOSTICS_TOPIC}')
+            f'{self._subscription.topic_name} ({_qos_text(self._subscription.qos_profile)}) '
+            f'-> {self._publisher.topic_name} ({_qos_text(self._publisher.qos_profile)}); '
+            f'{self._psd_subscription.topic_name} -> {self._psd_publisher.topic_name}; '
+            f'diagnostics on {DIAGNOSTICS_TOPIC}')
+        if self._duplicates > 1:
+            self.get_logger().warning(self._duplicate_text())
 
     def qualified_name(self, relative: str) -> str:
         """Return ``relative`` resolved in this node's namespace, e.g. ``/front_left/get_dynamic_stiffness``."""
         return f'{self.get_namespace().rstrip("/")}/{relative}'
 
-    # -- parameters --
-    def _check_overrides(self) -> None:
-        known = {s.name for s in PARAMETER_SPECS} | set(NODE_SETTINGS) | {'use_sim_time'}
-        unknown = sorted(set(self._parameter_overrides) - known)
-        if unknown:
-            raise ParameterError(f'unknown parameter(s) {", ".join(map(repr, unknown))} for {NODE_NAME}; '
-                                 'run "tyre-wave params" for the list of known parameters')
+    # -- start-up checks --
+    def _source(self, name: str) -> str:
+        return parameter_source(self._files, self.get_fully_qualified_name(), name)
 
+    def _sources_text(self) -> str:
+        paths = [f.path for f in self._files]
+        return f'params file {", ".join(paths)}' if paths else 'parameters'
+
+    def _check_strings(self) -> None:
+        for name, override in self._parameter_overrides.items():
+            if isinstance(override.value, str) and len(override.value) > MAX_STRING_CHARS:
+                raise ParameterError(f'{self._source(name)}: parameter {name!r} is a string of '
+                                     f'{len(override.value)} characters; at most {MAX_STRING_CHARS} are allowed')
+
+    def _check_unknown_overrides(self) -> None:
+        """Refuse parameters from the command line that neither this node nor rclpy declared (typos)."""
+        unknown = sorted(set(self._parameter_overrides) - set(self._parameters))
+        if not unknown:
+            return
+        sources = sorted({self._source(n) for n in unknown})
+        qos = [n for n in unknown if n.startswith('qos_overrides.')]
+        hint = ('; QoS overrides exist for ' + ', '.join(sorted(
+            f'qos_overrides.{e.topic_name}.{kind}.<{"|".join(p.name.lower() for p in QOS_OVERRIDE_POLICIES)}>'
+            for e, kind in ((self._subscription, 'subscription'), (self._publisher, 'publisher'))))) if qos else ''
+        raise ParameterError(f'{"; ".join(sources)}: unknown parameter(s) {", ".join(map(repr, unknown))} for '
+                             f'{self.get_fully_qualified_name()}; run "tyre-wave params" for the tyre parameters, '
+                             f'docs/node.md for the node settings{hint}')
+
+    def _qos_options(self) -> QoSOverridingOptions:
+        return QoSOverridingOptions(QOS_OVERRIDE_POLICIES, callback=_check_qos_profile)
+
+    def _check_qos_overrides(self) -> None:
+        """Check the values of the spectrum topics' QoS overrides before rclpy applies them."""
+        topics = {self.resolve_topic_name(INPUT_TOPIC): 'subscription', self.resolve_topic_name(OUTPUT_TOPIC):
+                  'publisher', self.resolve_topic_name(PSD_INPUT_TOPIC): 'subscription',
+                  self.resolve_topic_name(PSD_OUTPUT_TOPIC): 'publisher'}
+        for name, override in self._parameter_overrides.items():
+            parts = name.rsplit('.', 2)
+            if not name.startswith('qos_overrides.') or len(parts) != 3:
+                continue
+            topic, entity, policy = parts[0][len('qos_overrides.'):], parts[1], parts[2]
+            if topics.get(topic) != entity:
+                continue        # not one of ours: refused as unknown after the endpoints exist
+            value = override.value
+            if policy == 'depth':
+                ok = isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= 100_000
+                allowed = 'an integer in [1, 100000]'
+            elif policy in _QOS_CHOICES:
+                ok = isinstance(value, str) and value.lower() in _QOS_CHOICES[policy]
+                allowed = 'one of ' + ', '.join(_QOS_CHOICES[policy])
+            else:
+                continue        # refused as unknown
+            if not ok:
+                raise ParameterError(f'{self._source(name)}: parameter {name!r}: value {value_text(value)} is not '
+                                     f'allowed; expected {allowed}')
+
+    def _wait_for_duplicates(self, started: float) -> int:
+        """Return how many nodes with this fully qualified name exist, after up to ``duplicate_check_s`` of discovery.
+
+        Raises
+        ------
+        ParameterError
+            Another node has this name and ``allow_duplicate_name`` is false.
+        """
+        wait_s = float(self.get_parameter('duplicate_check_s').value)
+        allow = bool(self.get_parameter('allow_duplicate_name').value)
+        count = self.nodes_with_my_name()
+        while count < 2 and time.monotonic() - started < wait_s:
+            time.sleep(0.05)
+            count = self.nodes_with_my_name()
+        if count > 1 and not allow:
+            # The graph can still list a node that has just stopped: only a node heard on /diagnostics counts.
+            # _on_diagnostics raises if it started before this one.
+            executor = SingleThreadedExecutor(context=self.context)
+            executor.add_node(self)
+            try:
+                deadline = time.monotonic() + wait_s + 2.0
+                while not self._twins and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.05)
+            finally:
+                executor.remove_node(self)
+                executor.shutdown()
+            count = self.nodes_with_my_name() if self._twins else 1
+        return count
+
+    def nodes_with_my_name(self) -> int:
+        """Return how many nodes (this one included) have this node's fully qualified name.
+
+        The larger of what the ROS graph lists and what /diagnostics showed
+        in the last three diagnostics periods (discovery may lag behind).
+        """
+        me = (self.get_name(), self.get_namespace())
+        listed = sum(1 for entry in self.get_node_names_and_namespaces() if tuple(entry) == me)
+        recent = time.monotonic() - 3 * float(self.get_parameter('diagnostics_period_s').value) - 1.0
+        return max(listed, 1 + sum(1 for seen in getattr(self, '_twins', {}).values() if seen > recent))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """Notice another node with this name by its diagnostics; the later one stops unless duplicates are allowed.
+
+        Raises
+        ------
+        ParameterError
+            (out of the executor, so that main exits with code 2) this node
+            started after the other and ``allow_duplicate_name`` is false.
+        """
+        mine = f'{self.get_fully_qualified_name()}: tyre model'
+        for status in msg.status:
+            if status.name != mine:
+                continue
+            other = next((kv.value for kv in status.values if kv.key == 'instance'), '')
+            if other == self._instance or _started(other) is None:
+                continue
+            self._twins[other] = time.monotonic()
+            if not self.get_parameter('allow_duplicate_name').value and _started(other) < _started(self._instance):
+                pid, host = other.split(':')[2], other.split(':')[1]
+                raise ParameterError(f'another node named {self.get_fully_qualified_name()} (pid {pid} on {host}) '
+                                     'is already running, so both would answer every request and spectrum; start '
+                                     'this one in its own namespace (-r __ns:=/front_left), stop the other, or give '
+                                     '-p allow_duplicate_name:=true')
+
+    def _duplicate_text(self) -> str:
+        return (f'{self._duplicates} nodes named {self.get_fully_qualified_name()} are running; each answers every '
+                'request and spectrum (start them in different namespaces)')
+
+    # -- parameters --
     def _declare(self, name: str, default: Any, descriptor: ParameterDescriptor) -> None:
         override = self._parameter_overrides.get(name)
         if override is not None and isinstance(default, float) and override.type_ == Parameter.Type.INTEGER:
@@ -261,12 +449,13 @@ class TyreWaveNode(Node):
                 allowed = spec.range_text()
             elif name in NODE_SETTINGS:
                 s = NODE_SETTINGS[name]
-                allowed = f'{"an integer" if isinstance(s.default, int) else "a number"} in [{s.minimum}, {s.maximum}]'
+                kind = 'an integer' if isinstance(s.default, int) else 'a number'
+                allowed = 'true or false' if isinstance(s.default, bool) else f'{kind} in [{s.minimum}, {s.maximum}]'
             else:
                 allowed = 'see "tyre-wave params"'
             value = override.value if override is not None else default
-            raise ParameterError(f'parameter {name!r}: value {value!r} is not allowed; expected {allowed} '
-                                 f'({type(exc).__name__})') from None
+            raise ParameterError(f'{self._source(name)}: parameter {name!r}: value {value_text(value)} is not '
+                                 f'allowed; expected {allowed} ({type(exc).__name__})') from None
 
     def _tyre_values(self, changes: Sequence[Parameter] = ()) -> dict[str, Any]:
         values = {s.name: self.get_parameter(s.name).value for s in PARAMETER_SPECS}
@@ -275,12 +464,36 @@ class TyreWaveNode(Node):
                 values[p.name] = p.value
         return values
 
+    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
+        """Set parameters as rclpy does, counting every refusal on /diagnostics.
+
+        rclpy's SetParameters and SetParametersAtomically services both end
+        here, so refusals by type, range or read-only flag (decided by rclpy
+        before the on-set callback) are counted as well as the node's own.
+        """
+        try:
+            result = super().set_parameters_atomically(parameter_list)
+        except ParameterNotDeclaredException as exc:
+            self._count_rejected_update(f'{exc}')
+            raise
+        if not result.successful:
+            self._count_rejected_update(result.reason)
+        return result
+
+    def _count_rejected_update(self, reason: str) -> None:
+        with self._lock:
+            self._counters.parameter_updates_rejected += 1
+            self._counters.last_error = f'parameter update rejected: {value_text(reason, 300)}'
+
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Accept a set of changes only if the whole resulting tyre is valid (nothing half-applied)."""
         try:
             for p in params:
                 if p.type_ == Parameter.Type.NOT_SET and (p.name in NODE_SETTINGS or p.name in _SPEC_NAMES):
                     raise ParameterError(f'parameter {p.name!r} cannot be deleted; set a new value instead')
+                if isinstance(p.value, str) and len(p.value) > MAX_STRING_CHARS:
+                    raise ParameterError(f'parameter {p.name!r}: a string of {len(p.value)} characters; at most '
+                                         f'{MAX_STRING_CHARS} are allowed')
                 if p.name in NODE_SETTINGS:
                     continue  # type, range and read-only are checked by rclpy from the descriptor
                 spec = next((s for s in PARAMETER_SPECS if s.name == p.name), None)
@@ -289,9 +502,6 @@ class TyreWaveNode(Node):
                 spec.check(p.value)
             TyreParameters.from_flat(self._tyre_values(params))
         except ParameterError as exc:
-            with self._lock:
-                self._counters.parameter_updates_rejected += 1
-                self._counters.last_error = f'parameter update rejected: {exc}'
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
@@ -303,6 +513,8 @@ class TyreWaveNode(Node):
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
         """Swap in the new tyre, limits and empty caches together (the on-set callback has validated them)."""
+        if not any(p.name in _SPEC_NAMES or p.name in NODE_SETTINGS for p in params):
+            return  # use_sim_time and other built-ins: the tyre is unchanged
         try:
             tyre = TyreParameters.from_flat(self._tyre_values())
         except ParameterError as exc:  # cannot happen after _validate_parameters; never raise into the executor
@@ -506,8 +718,19 @@ class TyreWaveNode(Node):
                 'service_cache_misses': service_cache.misses,
             }
             last_error = c.last_error
-        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: tyre model', hardware_id=tyre.name)
-        if new_failures:
+        duplicates = self.nodes_with_my_name()
+        values['nodes_with_this_name'] = duplicates
+        values['instance'] = self._instance
+        if duplicates > 1 and duplicates != self._duplicates:
+            self.get_logger().warning(f'{duplicates} nodes named {self.get_fully_qualified_name()} are running; each '
+                                      'answers every request and spectrum (start them in different namespaces)')
+        self._duplicates = duplicates
+        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: tyre model',
+                                  hardware_id=self.get_fully_qualified_name())
+        if duplicates > 1:
+            status.level = DiagnosticStatus.WARN
+            status.message = self._duplicate_text()
+        elif new_failures:
             status.level = DiagnosticStatus.WARN
             status.message = (f'{new_failures} bad or lost request(s)/spectra since the last report; '
                               f'last: {last_error}')
@@ -551,24 +774,76 @@ def _transfer_checked(cache: HubForceCache, tyre: TyreParameters, f: np.ndarray)
     return transfer
 
 
-def main(args: Sequence[str] | None = None) -> int:
-    """Run the node until SIGINT; exit 0 on a clean shutdown, 2 on a bad parameter."""
-    node = None
-    with tempfile.TemporaryDirectory(prefix='tyre_wave_node_params_') as tmp:
-        argv = rekey_params_files(sys.argv if args is None else args, tmp)
-        rclpy.init(args=argv)
+@contextlib.contextmanager
+def _stderr_kept_on_success() -> Iterator[None]:
+    """Hold back what C code writes to stderr in the block; pass it on only if the block did not raise."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        ok = False
         try:
-            node = TyreWaveNode(argv=argv)
-            rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=EXECUTOR_THREADS))
-        except ParameterError as exc:
-            print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
-            return 2
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
+            yield
+            ok = True
         finally:
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
+            os.dup2(saved, 2)
+            os.close(saved)
+            if ok:
+                held.seek(0)
+                sys.stderr.write(held.read().decode(errors='replace'))
+
+
+def _start(argv: list[str], tmp: str) -> TyreWaveNode:
+    """Check the command line, initialise rclpy and construct the node; every refusal is a ParameterError."""
+    command_line = prepare_command_line(argv, tmp)
+    try:
+        with _stderr_kept_on_success():      # rcl logs its own "Failed to parse global arguments" line
+            rclpy.init(args=command_line.argv)
+        return TyreWaveNode(command_line)
+    except (_rclpy.RCLError, rclpy.exceptions.NameValidationException) as exc:
+        text = re.sub(r', at /\S+:\d+', '', str(exc)).replace('failed to initialize rcl: ', '').strip()
+        raise ParameterError(f'ROS refused the command line: {command_line.user_path(text)}') from None
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until SIGINT or SIGTERM; exit 0 on a clean shutdown, 2 on a bad start (one line on stderr)."""
+    argv = list(sys.argv if args is None else args)
+    if {'-h', '--help'} & set(non_ros_arguments(argv)):
+        print(usage(), end='')
+        return 0
+    signalled = threading.Event()
+
+    def on_signal(number: int, frame: Any) -> None:
+        signalled.set()
+        raise KeyboardInterrupt
+
+    # Before rclpy.init: rclpy's own handlers (installed by init) pass the signal on to these.
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, on_signal)
+    node = None
+    try:
+        with tempfile.TemporaryDirectory(prefix='tyre_wave_node_params_') as tmp:
+            try:
+                node = _start(argv, tmp)
+                rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=EXECUTOR_THREADS))
+            except ParameterError as exc:
+                print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
+                return 2
+            except (KeyboardInterrupt, ExternalShutdownException):
+                pass
+            except Exception:
+                if rclpy.ok() and not signalled.is_set():
+                    raise
+                # Cut short by the signal (a publish or take on a finished context, a conversion interrupted by
+                # KeyboardInterrupt inside rclpy's C++): a shutdown, not an error.
+            finally:
+                for number in (signal.SIGINT, signal.SIGTERM):
+                    signal.signal(number, signal.SIG_IGN)     # a second Ctrl-C must not interrupt the clean-up
+                if node is not None:
+                    node.destroy_node()
+                rclpy.try_shutdown()
+    except KeyboardInterrupt:
+        pass                                                  # interrupted before or after rclpy
     return 0
 
 

@@ -572,7 +572,7 @@ def _ros_parameters(document: Any, source: str, node_name: str) -> dict[str, Any
 #: and those rclpy declares itself.  :func:`load_tyre_yaml` ignores them, so one file
 #: serves the node and every CLI command (docs/parameters.md).
 NODE_ONLY_PARAMETERS = frozenset({
-    'max_frequencies', 'cache_size', 'qos_depth', 'diagnostics_period_s',
+    'max_frequencies', 'cache_size', 'qos_depth', 'diagnostics_period_s', 'allow_duplicate_name', 'duplicate_check_s',
     'use_sim_time', 'start_type_description_service',
 })
 #: Prefixes of node-only parameter families (rclpy's QoS overrides, ``qos_overrides./topic.publisher.depth``).
