@@ -820,12 +820,13 @@ def main(args: Sequence[str] | None = None) -> int:
     # Before rclpy.init: rclpy's own handlers (installed by init) pass the signal on to these.
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, on_signal)
-    node = None
+    node = executor = None
     try:
         with tempfile.TemporaryDirectory(prefix='tyre_wave_node_params_') as tmp:
             try:
                 node = _start(argv, tmp)
-                rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=EXECUTOR_THREADS))
+                executor = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
+                rclpy.spin(node, executor=executor)
             except ParameterError as exc:
                 print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
                 return 2
@@ -839,6 +840,8 @@ def main(args: Sequence[str] | None = None) -> int:
             finally:
                 for number in (signal.SIGINT, signal.SIGTERM):
                     signal.signal(number, signal.SIG_IGN)     # a second Ctrl-C must not interrupt the clean-up
+                if executor is not None:
+                    executor.shutdown(timeout_sec=5.0)        # let running callbacks finish before the node goes
                 if node is not None:
                     node.destroy_node()
                 rclpy.try_shutdown()
