@@ -482,38 +482,79 @@ def _sidewall_modules():
     return averaging, strip
 
 
+#: Constants of the continuous dominant-wavenumber rule (:func:`dominant_belt_wavenumber`,
+#: docs/belt.md "Dominant belt wavenumber"): score ``s = |Im k|/|Re k| + KX_P_TANGENTIAL T``
+#: (``T`` the tangential share ``|u/w|**2/(1 + |u/w|**2)``); ranking temperature ``KX_SIGMA``;
+#: a wave counts fully as travelling at ``s <= KX_S_TRAVELLING``, not at all at ``s >= KX_S_NONE``.
+KX_P_TANGENTIAL = 0.3
+KX_SIGMA = 0.02
+KX_S_TRAVELLING = 0.5
+KX_S_NONE = 1.0
+
+
+def _smooth_step(x: np.ndarray) -> np.ndarray:
+    """C-infinity step: 0 for ``x <= 0``, 1 for ``x >= 1``, ``e(x)/(e(x) + e(1-x))`` between, ``e(x) = exp(-1/x)``."""
+    x = np.clip(x, 0.0, 1.0)
+    with np.errstate(divide='ignore', over='ignore'):
+        a = np.where(x > 0, np.exp(-1.0 / np.where(x > 0, x, 1.0)), 0.0)
+        b = np.where(x < 1, np.exp(-1.0 / np.where(x < 1, 1.0 - x, 1.0)), 0.0)
+    return a / (a + b)
+
+
 def dominant_belt_wavenumber(ring: RingProperties, frequency_hz: np.ndarray,
                              k_r: np.ndarray | complex = 0.0, k_c: np.ndarray | complex = 0.0) -> np.ndarray:
     """Real wavenumber k_x (1/m) of the dominant travelling transverse belt wave (Section 3.3), shape (n,).
 
-    Of the three forward roots of the foundation-coupled ring, the *travelling*
-    ones have ``|Im k| < |Re k|``.  Among them the transverse ones (mainly radial,
-    ``|u/w| <= 1``) are preferred, and of those the most propagating (smallest
-    ``|Im k| / |Re k|``) is taken; if no travelling root is transverse, the most
-    propagating travelling root; its ``|Re k|`` is returned.  If no root travels,
-    0: below the cut-on of the belt on its side-wall foundation (about 50 Hz for
-    the default tyre) no travelling wave drives the side-wall and the static
-    stiffness is unchanged, as Section 3.3 states ("the static stiffness does not
-    involve travelling waves"); at the cut-on ``Re k`` is small (0.5 1/m against
-    the side-wall's ~20 1/m), so the switch is immaterial.
+    Section 3.3: "the belt wavenumber k_x is the dominant travelling transverse
+    wave of the belt", selected from the dispersion curve of the belt on its
+    side-wall foundation (Part 1), and no travelling wave below the belt's
+    cut-on, so that "the static stiffness does not involve travelling waves".
+    "Travelling" and "transverse" are graded properties of each forward root
+    ``k_j`` (``|u/w|`` from :func:`wave_ratios`):
 
-    Why both rules (found by plotting k_x and the side-wall stiffness): the
-    transverse filter alone rejects the mixed n = 1 wave below 85 Hz, where it is
-    the only travelling wave (``k_x`` would jump 0 -> 4 1/m at 85 Hz); the
-    "most propagating" rule alone jumps between the longitudinal belt wave
-    (12 1/m) and the flexural one (47 1/m) near 584 Hz, which puts a step into
-    the side-wall stiffness.  The combined rule is continuous for the default tyre.
+    * the decay per radian of phase ``q_j = |Im k_j| / |Re k_j|`` (0 for a free
+      wave; the amplitude left after one wavelength is ``exp(-2 pi q_j)``);
+    * the tangential share of the displacement ``T_j = |u/w|**2 / (1 + |u/w|**2)``.
+
+    The score ``s_j = q_j + p T_j`` (``p = KX_P_TANGENTIAL``) orders the roots
+    (lower: more propagating and more radial).  The rule is the soft-min
+    (Boltzmann-weighted) choice of the lowest score, times how far the chosen
+    wave travels::
+
+        k_x = sum_j pi_j g(s_j) |Re k_j|,   pi_j = exp(-s_j/sigma) / sum_i exp(-s_i/sigma)
+
+    with ``sigma = KX_SIGMA`` and ``g`` a C-infinity step of the score: 1 at
+    ``s <= KX_S_TRAVELLING`` (travels over more than about two wavelengths
+    per e-fold of decay), 0 at ``s >= KX_S_NONE`` (``|Im k| >= |Re k|`` for a
+    radial wave: the old travelling threshold).  Hence k_x is exactly 0 where
+    no root travels (below the belt cut-on, about 50 Hz), rises smoothly
+    through the cut-on, and is a smooth function of frequency and of every tyre
+    parameter, symmetric in the three roots (independent of their sorting), a
+    pure function of (tyre, f) (no frequency grid, no root tracking).  As
+    ``sigma -> 0`` and the two thresholds meet, it is the discrete choice used
+    before, which jumped.
+
+    Why these constants (docs/belt.md, measured): ``KX_S_NONE = 1`` keeps the
+    complex near-field pairs (``k`` and ``-conj(k)``, ``q`` = 1.00-1.10 for the
+    Table 1 tyre up to 110 Hz, 2.4 for the default tyre) out: the old rule's
+    ``q < 1`` took such a pair for 0.045 Hz near 107.7 Hz (k_x 4.3 -> 11.36 -> 4.3).
+    ``p = 0.3`` ranks a transverse wave above a circumferential one of similar
+    ``q`` (385 Hz, 584 Hz and 2 kHz for the default tyre) but still accepts the
+    mixed n = 1 wave above the cut-on, where it is the only travelling one.
+    ``sigma = 0.02`` blends two waves only where their scores are within a few
+    hundredths.
     """
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
     k = wavenumbers(ring, f, k_r, k_c)
     ru, _ = wave_ratios(ring, f, k, k_r, k_c)
-    quality = np.abs(k.imag) / np.maximum(np.abs(k.real), 1e-300)
-    travelling = quality < 1.0
-    transverse = travelling & (np.abs(ru) <= 1.0)
-    use = np.where(transverse.any(axis=-1, keepdims=True), transverse, travelling)
-    idx = np.argmin(np.where(use, quality, np.inf), axis=-1)[..., None]
-    k_x = np.abs(np.take_along_axis(k.real, idx, axis=-1)[..., 0])
-    return np.where(travelling.any(axis=-1), k_x, 0.0)
+    q = np.abs(k.imag) / np.maximum(np.abs(k.real), 1e-300)
+    u2 = np.abs(ru) ** 2
+    tangential = np.where(np.isfinite(u2), u2 / (1.0 + np.where(np.isfinite(u2), u2, 0.0)), 1.0)
+    score = q + KX_P_TANGENTIAL * tangential
+    rank = np.exp(-(score - np.min(score, axis=-1, keepdims=True)) / KX_SIGMA)
+    rank = rank / np.sum(rank, axis=-1, keepdims=True)
+    travels = _smooth_step((KX_S_NONE - score) / (KX_S_NONE - KX_S_TRAVELLING))
+    return np.sum(rank * travels * np.abs(k.real), axis=-1)
 
 
 @dataclass(frozen=True)
