@@ -16,6 +16,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
   <!-- tyre-wave campaign and fit -\-starts (Dask). ros/rosdistro rosdep/python.yaml has no python3-dask or
        python3-distributed key (checked December 2026); these are the Debian/Ubuntu package names, which a
        rosdep key would map to. pip installs the exact pins of requirements.txt. -->

@@ -17,6 +17,9 @@ pytestmark = pytest.mark.ros
 
 INPUT = '/contact_patch/displacement_spectrum'
 
+#: The answers are compared with the exact library to 1e-9: keep the node's certified surrogate (1e-7) off.
+EXACT = ('-p', 'surrogate.enabled:=false')
+
 
 def _check_answers(source_bag, record, namespace, expected_stamps):
     """Every recorded input has exactly one answer equal to transfer x displacement, with the input's header."""
@@ -45,7 +48,7 @@ def test_replay_as_fast_as_possible_records_one_answer_per_input(tmp_path, start
     bag = make_bag(tmp_path / 'example', 'sqlite3', messages=25, bins=128)
     params = tmp_path / 'any_namespace.yaml'     # keyed "/**" so that the node in /bagtest takes it
     params.write_text(DEFAULT_CONFIG.read_text().replace('tyre_wave_node:\n', '/**:\n', 1))
-    proc = start_node('--params-file', str(params), namespace='/bagtest')
+    proc = start_node('--params-file', str(params), *EXACT, namespace='/bagtest')
     record = tmp_path / 'record'
     try:
         rc = cli('replay', bag, '--namespace', '/bagtest', '--rate', '0', '--record-out', record, '--wait', '30')
@@ -58,7 +61,7 @@ def test_replay_as_fast_as_possible_records_one_answer_per_input(tmp_path, start
 
 def test_replay_time_window_at_rate_from_mcap(tmp_path, start_node):
     bag = make_bag(tmp_path / 'example', 'mcap', messages=20, bins=32)
-    proc = start_node('--params-file', str(DEFAULT_CONFIG))
+    proc = start_node('--params-file', str(DEFAULT_CONFIG), *EXACT)
     record = tmp_path / 'record'
     try:
         # Messages every 0.1 s: [0.5 s, 1.5 s) holds numbers 5 to 14; at rate 20 that takes 0.05 s.
@@ -153,7 +156,7 @@ def test_replay_skips_a_bad_message_and_converts_float64_multiarray(tmp_path, st
             data = np.concatenate([f, (x * (i + 1)).real, (x * (i + 1)).imag])
             writer.write(flat, ts + 1, store.serialize_cdr(t[FLOAT64_MULTI_ARRAY](layout=layout, data=data),
                                                             FLOAT64_MULTI_ARRAY))
-    proc = start_node('--params-file', str(DEFAULT_CONFIG))
+    proc = start_node('--params-file', str(DEFAULT_CONFIG), *EXACT)
     try:
         rc_good = cli('replay', bag, '--rate', '0', '--record-out', tmp_path / 'rec_good')
         rc_flat = cli('replay', bag, '--topic', '/rig/flat', '--rate', '0', '--record-out', tmp_path / 'rec_flat')

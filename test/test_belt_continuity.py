@@ -98,6 +98,7 @@ def test_transfers_continuous_on_fine_grids(name):
             assert excess <= LIMIT, f'{name} {q}: step {excess:.3g} at {f[i]:.4f} Hz'
 
 
+@pytest.mark.slow
 def test_continuous_in_pressure():
     # Continuity in a parameter: 101 pressures 1.9-2.1 bar at the frequencies where the old rule
     # switched (50.65 Hz cut-on, 107.7 Hz for Table 1) and at the 584 Hz longitudinal/flexural crossing.

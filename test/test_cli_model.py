@@ -24,7 +24,8 @@ def test_stiffness_json_matches_library(capsys):
     assert main(['stiffness', '--config', str(TABLE1_CONFIG), '--quantity', 'sidewall_vertical_input',
                  '--frequencies-hz', '1', '300', '2000', '--format', 'json']) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {'frequencies_hz', 'real', 'imag', 'unit'}
+    assert set(out) == {'frequencies_hz', 'real', 'imag', 'unit', 'method'}
+    assert out['method'] == 'exact'      # auto: 3 frequencies do not pay for a surrogate build
     expected, unit = quantities.evaluate('sidewall_vertical_input', load_tyre_yaml(TABLE1_CONFIG), [1, 300, 2000])
     assert out['unit'] == unit == 'N/m^2'
     assert out['frequencies_hz'] == [1.0, 300.0, 2000.0]

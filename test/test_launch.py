@@ -156,7 +156,10 @@ def test_documented_plain_commands_start_four_wheels_each_with_its_own_tyre(star
                 assert response.success, f'{wheel} {name}: {response.message}'
                 got = np.asarray(response.value.real) + 1j * np.asarray(response.value.imag)
                 expected, _ = quantities.evaluate(name, tyres[wheel], freqs)
-                np.testing.assert_allclose(got, expected, rtol=1e-12, equal_nan=True, err_msg=f'{wheel} {name}')
+                # Exact until each node's certified surrogate is built, then within surrogate.tolerance
+                # (1e-7 relative, docs/surrogate.md); exactness itself is tested with the surrogate off.
+                np.testing.assert_allclose(got, expected, rtol=tyres[wheel].surrogate.tolerance, atol=0,
+                                           equal_nan=True, err_msg=f'{wheel} {name}')
                 answers[wheel, name] = got
         # The wheels really have different tyres: some quantity differs between every pair of wheels.
         for a in WHEELS:

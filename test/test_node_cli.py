@@ -35,7 +35,7 @@ def assert_one_line_error(result: subprocess.CompletedProcess, *fragments: str) 
 @pytest.fixture(scope='module')
 def node(ros_domain_id):
     # config/default_tyre.yaml is keyed 'tyre_wave_node:'; the node reads it in a namespace too.
-    yield from managed_node(['--params-file', str(DEFAULT_CONFIG)], NS)
+    yield from managed_node(['--params-file', str(DEFAULT_CONFIG), '-p', 'surrogate.enabled:=false'], NS)
 
 
 def test_call_stiffness_prints_the_library_values(node):

@@ -23,8 +23,10 @@ DEFAULT_PRESSURE = 2.0e5
 @pytest.fixture(scope='module')
 def node(ros_domain_id):
     # config/default_tyre.yaml is keyed 'tyre_wave_node:'; the node reads it in a namespace too.
+    # surrogate.enabled false: these tests compare with the exact library to 1e-12 (the surrogate's
+    # answers are tested against its certified bound in test_node_surrogate.py).
     yield from managed_node(['--params-file', str(DEFAULT_CONFIG), '-p', f'max_frequencies:={MAX_FREQUENCIES}',
-                             '-p', 'diagnostics_period_s:=0.2'], NS)
+                             '-p', 'diagnostics_period_s:=0.2', '-p', 'surrogate.enabled:=false'], NS)
 
 
 @pytest.fixture(scope='module')
@@ -41,7 +43,7 @@ def restore_tyre(ros):
     yield
     from tyre_wave_ros.model import default_tyre
 
-    results = ros.set_parameters(NS, default_tyre().to_flat(), atomically=True)
+    results = ros.set_parameters(NS, default_tyre().replace(surrogate__enabled=False).to_flat(), atomically=True)
     assert results[0].successful, results[0].reason
 
 

@@ -21,7 +21,8 @@ COMPONENTS = ('total', 'contact_patch', 'free_belt', 'free_acoustic', 'forced_ac
 @pytest.fixture(scope='module')
 def node(ros_domain_id):
     # config/default_tyre.yaml is keyed 'tyre_wave_node:'; the node reads it in a namespace too.
-    yield from managed_node(['--params-file', str(DEFAULT_CONFIG), '-p', 'diagnostics_period_s:=0.2'], NS)
+    yield from managed_node(['--params-file', str(DEFAULT_CONFIG), '-p', 'diagnostics_period_s:=0.2',
+                             '-p', 'surrogate.enabled:=false'], NS)    # compared with the exact library
 
 
 @pytest.fixture(scope='module')
@@ -41,7 +42,7 @@ def restore_tyre(ros):
     yield
     from tyre_wave_ros.model import default_tyre
 
-    result = ros.set_parameters(NS, default_tyre().to_flat(), atomically=True)[0]
+    result = ros.set_parameters(NS, default_tyre().replace(surrogate__enabled=False).to_flat(), atomically=True)[0]
     assert result.successful, result.reason
 
 

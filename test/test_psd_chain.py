@@ -32,7 +32,10 @@ CHUNK = 512
 
 @pytest.fixture(scope='module')
 def tyre_node(ros_domain_id):
-    yield from managed_node(['--params-file', str(DEFAULT_CONFIG), '-p', 'diagnostics_period_s:=0.2'], NS)
+    # surrogate.enabled false: the chain is compared with the exact `tyre-wave stiffness` to 1e-9 (the node's
+    # certified surrogate, 1e-7, is tested in test_node_surrogate.py).
+    yield from managed_node(['--params-file', str(DEFAULT_CONFIG), '-p', 'diagnostics_period_s:=0.2',
+                             '-p', 'surrogate.enabled:=false'], NS)
 
 
 @pytest.fixture(scope='module')

@@ -11,7 +11,7 @@ from typing import TextIO
 import numpy as np
 
 from .cli import CliError
-from .model import quantities
+from .model import quantities, surrogate
 from .model.parameters import PARAMETER_SPECS, ParameterError, TyreParameters, dump_tyre_yaml, load_tyre_yaml
 
 __all__ = ['format_values', 'frequencies_from_args', 'load_config', 'register']
@@ -54,11 +54,12 @@ def frequencies_from_args(args: argparse.Namespace) -> np.ndarray:
         raise CliError(str(exc)) from None
 
 
-def format_values(frequency_hz: np.ndarray, values: np.ndarray, unit: str, fmt: str, out: TextIO) -> None:
-    """Write ``values(frequency_hz)`` as a table, CSV or JSON to ``out``."""
+def format_values(frequency_hz: np.ndarray, values: np.ndarray, unit: str, fmt: str, out: TextIO,
+                  extra: dict | None = None) -> None:
+    """Write ``values(frequency_hz)`` as a table, CSV or JSON to ``out`` (``extra`` keys are added to JSON)."""
     if fmt == 'json':
         json.dump({'frequencies_hz': frequency_hz.tolist(), 'real': values.real.tolist(),
-                   'imag': values.imag.tolist(), 'unit': unit}, out)
+                   'imag': values.imag.tolist(), 'unit': unit} | (extra or {}), out)
         out.write('\n')
         return
     if fmt == 'csv':
@@ -99,10 +100,20 @@ def _cmd_stiffness(args: argparse.Namespace) -> int:
     tyre = load_config(args.config)
     f = frequencies_from_args(args)
     try:
-        values, unit = quantities.evaluate(args.quantity, tyre, f)
-    except quantities.QuantityError as exc:
+        quantities.get(args.quantity)
+        if args.method == 'auto':
+            try:
+                with np.errstate(all='ignore'):
+                    surrogate.auto_build(tyre, args.quantity, f)
+            except (ValueError, ArithmeticError):
+                pass            # the surrogate cannot be built for this tyre: auto answers exactly (or says why)
+        result = quantities.evaluate_detailed(args.quantity, tyre, f, method=args.method)
+    except (quantities.QuantityError, surrogate.SurrogateError) as exc:
         raise CliError(str(exc)) from None
-    format_values(f, values, unit, args.format, sys.stdout)
+    extra = {'method': result.method}
+    if result.error_bound is not None:
+        extra['error_bound'] = result.error_bound
+    format_values(f, result.values, result.unit, args.format, sys.stdout, extra)
     return 0
 
 
@@ -271,7 +282,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument('--log-range', nargs=3, type=float, metavar=('START', 'STOP', 'COUNT'),
                    help=LOG_RANGE_HELP)
     p.add_argument('--format', choices=('table', 'csv', 'json'), default='table',
-                   help='output format (default: table); json has keys frequencies_hz, real, imag, unit')
+                   help='output format (default: table); json has keys frequencies_hz, real, imag, unit, '
+                        'method and, for the surrogate, error_bound (certified max relative error)')
+    p.add_argument('--method', choices=quantities.METHODS, default='auto',
+                   help='exact: the model itself; surrogate: the certified Chebyshev surrogate (built first, '
+                        '~1 s; an error above surrogate.max_frequency_hz); auto (default, as the node): the '
+                        f'surrogate for requests of at least {surrogate.AUTO_BUILD_MIN_FREQUENCIES} '
+                        'frequencies inside its band, else exact')
     p.set_defaults(handler=_cmd_stiffness)
 
     p = sub.add_parser(

@@ -63,6 +63,7 @@ from .conversions import SpectrumError, check_frequencies, displacement_from_msg
 from .model import quantities
 from .model.cache import LruCache
 from .model.hubforce import HubForceCache, hub_force_spectrum
+from .surrogate_service import SurrogateService
 from .model.parameters import NODE_NAME, PARAMETER_SPECS, ParameterError, ParameterSpec, TyreParameters
 from .psd_conversions import displacement_psd_from_msg, fill_hub_force_psd
 from .signal.errors import SignalError
@@ -213,6 +214,8 @@ class TyreWaveNode(Node):
         self._tyre = TyreParameters.from_flat(self._tyre_values())
         self._max_frequencies = int(self.get_parameter('max_frequencies').value)
         self._new_caches()
+        self._surrogates = SurrogateService(self.get_logger())   # built on a worker thread; exact until ready
+        self._surrogates.rebuild(self._tyre)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -314,6 +317,7 @@ class TyreWaveNode(Node):
             self._max_frequencies = int(self.get_parameter('max_frequencies').value)
             self._new_caches()
             self._counters.parameter_updates += 1
+        self._surrogates.rebuild(tyre)
         self.get_logger().info(f'parameters {", ".join(p.name for p in params)} changed; tyre now {tyre.summary()}')
 
     @property
@@ -374,7 +378,8 @@ class TyreWaveNode(Node):
             return self._refuse_request(response, clip(str(exc), TEXT_LIMIT))
         except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
             return self._refuse_request(response, clip(f'internal error reading the request: {exc}', TEXT_LIMIT))
-        answer = self._cached(cache, (name, tyre, f.tobytes()), lambda: _evaluate_checked(name, tyre, f),
+        answer = self._cached(cache, (name, tyre, f.tobytes()),
+                              lambda: _evaluate_checked(name, tyre, f, self._surrogates),
                               f'{SERVICE_NAME} {name!r}')
         if isinstance(answer, Refused):
             return self._refuse_request(response, f'{name}: {answer.reason}')
@@ -415,7 +420,8 @@ class TyreWaveNode(Node):
                                           throttle_duration_sec=WARNING_THROTTLE_S)
             f, x = displacement_from_msg(msg, max_count)
             f = HubForceCache.grid(f)
-            transfer = self._cached(cache, HubForceCache.key(tyre, f), lambda: _transfer_checked(cache, tyre, f),
+            transfer = self._cached(cache, HubForceCache.key(tyre, f),
+                                    lambda: _transfer_checked(cache, tyre, f, self._surrogates),
                                     INPUT_TOPIC)
             if isinstance(transfer, Refused):
                 raise SpectrumError(transfer.reason)
@@ -447,7 +453,8 @@ class TyreWaveNode(Node):
             f, s = displacement_psd_from_msg(msg, max_count)
             f = HubForceCache.grid(f)
             # Computed outside the lock (the service runs in another thread); a failing grid is cached as refused.
-            transfer = self._cached(cache, HubForceCache.key(tyre, f), lambda: _transfer_checked(cache, tyre, f),
+            transfer = self._cached(cache, HubForceCache.key(tyre, f),
+                                    lambda: _transfer_checked(cache, tyre, f, self._surrogates),
                                     PSD_INPUT_TOPIC)
             if isinstance(transfer, Refused):
                 raise SpectrumError(transfer.reason)
@@ -507,6 +514,7 @@ class TyreWaveNode(Node):
                 'service_cache_misses': service_cache.misses,
             }
             last_error = c.last_error
+        values.update(self._surrogates.diagnostics())
         status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: tyre model', hardware_id=tyre.name)
         if new_failures:
             status.level = DiagnosticStatus.WARN
@@ -527,8 +535,15 @@ class TyreWaveNode(Node):
             self.get_logger().error(f'diagnostics failed: {exc!r}', throttle_duration_sec=WARNING_THROTTLE_S)
 
 
-def _evaluate_checked(name: str, tyre: TyreParameters, f: np.ndarray) -> tuple[np.ndarray, str] | Refused:
-    """Evaluate quantity ``name`` in chunks of :data:`EVALUATION_CHUNK`; a non-finite value is a refusal."""
+def _evaluate_checked(name: str, tyre: TyreParameters, f: np.ndarray,
+                      surrogates: SurrogateService | None = None) -> tuple[np.ndarray, str] | Refused:
+    """Evaluate quantity ``name`` in chunks of :data:`EVALUATION_CHUNK`; a non-finite value is a refusal.
+
+    The certified surrogate of ``surrogates`` answers instead where it is ready and covers ``f``.
+    """
+    hit = surrogates.try_evaluate(name, tyre, f) if surrogates is not None else None
+    if hit is not None:
+        return hit
     parts, unit = [], ''
     for i in range(0, f.size, EVALUATION_CHUNK):
         values, unit = quantities.evaluate(name, tyre, f[i:i + EVALUATION_CHUNK])
@@ -541,9 +556,15 @@ def _evaluate_checked(name: str, tyre: TyreParameters, f: np.ndarray) -> tuple[n
     return values, unit
 
 
-def _transfer_checked(cache: HubForceCache, tyre: TyreParameters, f: np.ndarray) -> Any:
-    """Return the hub-force transfer of ``tyre`` on ``f``, or a :class:`Refused` if any part is not finite."""
-    transfer = cache.compute(tyre, f)
+def _transfer_checked(cache: HubForceCache, tyre: TyreParameters, f: np.ndarray,
+                      surrogates: SurrogateService | None = None) -> Any:
+    """Return the hub-force transfer of ``tyre`` on ``f``, or a :class:`Refused` if any part is not finite.
+
+    From the certified surrogate of ``surrogates`` where it is ready and covers ``f``.
+    """
+    transfer = surrogates.hub_transfer(tyre, f) if surrogates is not None else None
+    if transfer is None:
+        transfer = cache.compute(tyre, f)
     bad = first_non_finite(getattr(transfer, a) for a in ('total', 'contact_patch', 'free_belt', 'free_acoustic',
                                                           'forced_acoustic', 'circumferential'))
     if bad is not None:

@@ -226,7 +226,8 @@ class Validator:
 
     def __init__(self, tyre: TyreParameters, cache: HubForceCache | None = None) -> None:
         self.tyre = tyre
-        self.cache = cache if cache is not None else HubForceCache()   # an empty cache is falsy (len 0)
+        # an empty cache is falsy (len 0); auto: the certified surrogate once new grids pay for it
+        self.cache = cache if cache is not None else HubForceCache(method='auto')
         self.bands = third_octave_bands()
         self._grids: dict[bytes, _Grid] = {}
         self.band_pred = np.zeros(self.bands.centre_hz.size)

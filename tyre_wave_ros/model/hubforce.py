@@ -135,11 +135,13 @@ def free_belt_integrals(kappa: np.ndarray, theta_ct: float) -> tuple[np.ndarray,
     return i_cos, j_sin
 
 
-def _components(tyre: TyreParameters, f: np.ndarray) -> HubForceTransfer:
+def _components(tyre: TyreParameters, f: np.ndarray,
+                found: beltmod.BeltFoundation | None = None) -> HubForceTransfer:
     fe = np.maximum(f, beltmod.STATIC_FREQUENCY_HZ)
     a = tyre.belt.radius_m
     theta_ct = tyre.contact_half_angle_rad
-    found = beltmod.belt_foundation(tyre, fe)
+    if found is None:
+        found = beltmod.belt_foundation(tyre, fe)
     k_r, k_c = found.per_area(tyre.belt.width_m)
     k_hub_r = found.radial_transfer             # K_r at the hub (module docstring)
     k_hub_c = found.circumferential_transfer
@@ -164,20 +166,23 @@ def _components(tyre: TyreParameters, f: np.ndarray) -> HubForceTransfer:
                             bool(tyre.coupling.include_circumferential_term))
 
 
-def hub_force_transfer(tyre: TyreParameters, frequency_hz, chunk_size: int | None = None) -> HubForceTransfer:
+def hub_force_transfer(tyre: TyreParameters, frequency_hz, chunk_size: int | None = None,
+                       foundation: beltmod.BeltFoundation | None = None) -> HubForceTransfer:
     """Hub force per contact-patch displacement of ``tyre`` at ``frequency_hz`` (Hz, >= 0), N/m.
 
     At 0 Hz the static limit is returned (the structural parts are evaluated
     at :data:`.belt.STATIC_FREQUENCY_HZ`; the acoustic parts vanish as omega**2).
     ``chunk_size``, if given, evaluates at most that many frequencies at a time
     (each frequency is independent), which bounds the working memory of a long
-    grid (about 2.5 kB per frequency in one pass).
+    grid (about 2.5 kB per frequency in one pass).  ``foundation``: :func:`.belt.belt_foundation`
+    of ``tyre`` at these frequencies, if already computed (e.g. for the line mobilities too; then
+    in one pass).
     """
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1)
     if f.size and (not np.all(np.isfinite(f)) or np.any(f < 0)):
         raise ValueError('frequency_hz must be finite and >= 0 Hz')
-    if chunk_size is None or f.size <= chunk_size:
-        return _components(tyre, f)
+    if foundation is not None or chunk_size is None or f.size <= chunk_size:
+        return _components(tyre, f, foundation)
     parts = [_components(tyre, f[i:i + chunk_size]) for i in range(0, f.size, chunk_size)]
     arrays = {fl.name: np.concatenate([getattr(p, fl.name) for p in parts])
               for fl in fields(HubForceTransfer) if fl.name != 'includes_circumferential'}
@@ -206,11 +211,20 @@ class HubForceCache(LruCache):
         Number of (tyre, grid) entries kept; the least recently used is dropped.
     chunk_size : int or None
         Passed to :func:`hub_force_transfer` (bounded working memory on long grids).
+    method : str
+        ``'exact'``, or ``'auto'``: use the certified surrogate (:mod:`.surrogate`) where it covers
+        the grid; it is built (hub force and mobilities, about 1 s) once the new grids of a tyre
+        have reached :data:`.surrogate.AUTO_BUILD_MIN_FREQUENCIES` frequencies in all (the exact work
+        a build costs), unless ``tyre.surrogate.enabled`` is false.
     """
 
-    def __init__(self, maxsize: int = 16, chunk_size: int | None = None) -> None:
+    def __init__(self, maxsize: int = 16, chunk_size: int | None = None, method: str = 'exact') -> None:
+        if method not in ('exact', 'auto'):
+            raise ValueError(f"method must be 'exact' or 'auto', not {method!r}")
         super().__init__(maxsize)
         self.chunk_size = chunk_size
+        self.method = method
+        self._new_grids: dict[TyreParameters, int] = {}
 
     @staticmethod
     def grid(frequency_hz) -> np.ndarray:
@@ -222,15 +236,29 @@ class HubForceCache(LruCache):
         """Return the cache key of ``tyre`` on the grid ``f`` (from :meth:`grid`)."""
         return (tyre, f.shape, f.tobytes())
 
-    def compute(self, tyre: TyreParameters, f: np.ndarray) -> HubForceTransfer:
-        """Compute the transfer of ``tyre`` on ``f`` with read-only arrays (not stored; see :meth:`get`)."""
-        value = hub_force_transfer(tyre, f, self.chunk_size)
+    def compute(self, tyre: TyreParameters, f: np.ndarray, surrogate=None) -> HubForceTransfer:
+        """Compute the transfer of ``tyre`` on ``f`` with read-only arrays (not stored; see :meth:`get`).
+
+        ``surrogate``: a :class:`.surrogate.TyreSurrogate` of ``tyre`` to use where it covers ``f``.
+        """
+        value = self._surrogate_transfer(tyre, f, surrogate) or hub_force_transfer(tyre, f, self.chunk_size)
         for fl in fields(value):
             if fl.name != 'includes_circumferential':
                 getattr(value, fl.name).setflags(write=False)   # shared between callers: read-only
         return value
 
-    def get(self, tyre: TyreParameters, frequency_hz) -> HubForceTransfer:
+    def get(self, tyre: TyreParameters, frequency_hz, surrogate=None) -> HubForceTransfer:
         """Return the transfer of ``tyre`` on ``frequency_hz``, computing it only on the first request."""
         f = self.grid(frequency_hz)
-        return super().get(self.key(tyre, f), lambda: self.compute(tyre, f))
+        return super().get(self.key(tyre, f), lambda: self.compute(tyre, f, surrogate))
+
+    def _surrogate_transfer(self, tyre: TyreParameters, f: np.ndarray, surrogate) -> HubForceTransfer | None:
+        if surrogate is None and self.method == 'auto':
+            from . import surrogate as sg     # the surrogate samples this module: import late
+            surrogate = sg.lookup(tyre)
+            seen = self._new_grids[tyre] = self._new_grids.get(tyre, 0) + f.size
+            if (surrogate is None or 'tyre' not in surrogate.families) and seen >= sg.AUTO_BUILD_MIN_FREQUENCIES:
+                surrogate = sg.auto_build(tyre, 'hub_force_per_displacement', force=True)
+        if surrogate is None or surrogate.tyre != tyre or not tyre.surrogate.enabled:
+            return None
+        return surrogate.hub_force_transfer(f)

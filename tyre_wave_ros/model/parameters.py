@@ -46,6 +46,7 @@ __all__ = [
     'ParameterError',
     'ParameterSpec',
     'SidewallParameters',
+    'SurrogateParameters',
     'TyreParameters',
     'flatten_parameters',
     'dump_tyre_yaml',
@@ -258,6 +259,17 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec('coupling.include_circumferential_term', bool, False, '-',
                   'Keep the circumferential side-wall term 2 K_c a int u sin(theta) of Eq. (50), '
                   'which the paper drops.'),
+    # --- certified surrogate (model/surrogate.py; not physics: how the model is evaluated) ---
+    ParameterSpec('surrogate.enabled', bool, True, '-',
+                  'Build the certified surrogate and use it for method auto (the node, tyre-wave stiffness '
+                  'and validate); false: always evaluate the model exactly.'),
+    _f('surrogate.max_frequency_hz', 3000.0, 'Hz',
+       'Upper end of the band 0..max covered by the Chebyshev-panel surrogate; higher frequencies '
+       'are always evaluated exactly.', 1.0, 20000.0),
+    _f('surrogate.tolerance', 1.0e-7, '-',
+       'Certified maximum relative error of the surrogate (coefficient tail x 8 and exact checks '
+       'between nodes, relative to the smallest modulus on the panel); panels are split until met.',
+       1.0e-12, 1.0e-2),
 )
 
 _SPEC_INDEX = {spec.name: spec for spec in PARAMETER_SPECS}
@@ -436,6 +448,19 @@ class CouplingParameters:
 
 
 @dataclass(frozen=True)
+class SurrogateParameters:
+    """Band and tolerance of the certified surrogate (:mod:`.surrogate`); no effect on the physics."""
+
+    enabled: bool = True
+    max_frequency_hz: float = 3000.0
+    tolerance: float = 1.0e-7
+
+    def __post_init__(self) -> None:
+        """Validate every field."""
+        _checked(SurrogateParameters, self, 'surrogate')
+
+
+@dataclass(frozen=True)
 class TyreParameters:
     """A whole tyre: side-wall, belt, contact patch, cavity and coupling choices."""
 
@@ -445,6 +470,7 @@ class TyreParameters:
     contact: ContactParameters
     cavity: CavityParameters
     coupling: CouplingParameters
+    surrogate: SurrogateParameters = SurrogateParameters()
 
     def __post_init__(self) -> None:
         """Check the consistency between sections."""
@@ -505,12 +531,13 @@ class TyreParameters:
             contact=ContactParameters(**section('contact')),
             cavity=CavityParameters(**section('cavity')),
             coupling=CouplingParameters(**section('coupling')),
+            surrogate=SurrogateParameters(**section('surrogate')),
         )
 
     def to_flat(self) -> dict[str, Any]:
         """Return the flat ROS-parameter mapping of this tyre (inverse of :meth:`from_flat`)."""
         out: dict[str, Any] = {'tyre_name': self.name, 'pressure_pa': self.pressure_pa}
-        for prefix in ('sidewall', 'belt', 'contact', 'cavity', 'coupling'):
+        for prefix in ('sidewall', 'belt', 'contact', 'cavity', 'coupling', 'surrogate'):
             obj = getattr(self, prefix)
             for field, flat in _section_fields(prefix).items():
                 out[flat] = getattr(obj, field)

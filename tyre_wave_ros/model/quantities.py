@@ -16,9 +16,13 @@ import numpy as np
 
 from .parameters import TyreParameters
 
-__all__ = ['FREQUENCY_RANGE_TEXT', 'MAX_FREQUENCY_HZ', 'MIN_FREQUENCY_HZ', 'Quantity', 'QuantityError',
-           'QuantityEvaluationError', 'evaluate', 'frequency_allowed', 'get', 'names', 'register',
-           'validate_frequencies']
+__all__ = ['FREQUENCY_RANGE_TEXT', 'MAX_FREQUENCY_HZ', 'METHODS', 'MIN_FREQUENCY_HZ', 'Evaluation', 'Quantity',
+           'QuantityError', 'QuantityEvaluationError', 'evaluate', 'evaluate_detailed', 'frequency_allowed', 'get',
+           'names', 'register', 'validate_frequencies']
+
+#: Evaluation methods: the exact model, the certified surrogate (an error where it does not cover the
+#: request), or ``auto``: the surrogate where one is built and covers the request, else exact.
+METHODS = ('exact', 'surrogate', 'auto')
 
 #: Signature of a quantity: (tyre, frequency_hz of shape (n,)) -> complex array of shape (n,).
 QuantityFunction = Callable[[TyreParameters, np.ndarray], np.ndarray]
@@ -159,28 +163,9 @@ def _short(exc: BaseException, limit: int = 300) -> str:
     return text if len(text) <= limit else text[:limit] + '...'
 
 
-def evaluate(name: str, tyre: TyreParameters, frequency_hz: object,
-             max_count: int | None = None) -> tuple[np.ndarray, str]:
-    """Evaluate quantity ``name`` for ``tyre`` at ``frequency_hz``.
-
-    Returns
-    -------
-    values, unit:
-        Complex array of shape ``(n_freq,)`` in request order, every value
-        finite, and its unit.
-
-    Raises
-    ------
-    QuantityError
-        Unknown name or frequencies outside :func:`validate_frequencies`.
-    QuantityEvaluationError
-        The model gives no finite answer for this tyre at these frequencies
-        (a singular boundary problem, an inconsistent parameter set, an
-        overflow); the message names the quantity, the frequency and the reason.
-        A non-finite number is never returned.
-    """
-    quantity = get(name)
-    f = validate_frequencies(frequency_hz, max_count)
+def _evaluate_exact(quantity: Quantity, tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
+    """Evaluate the exact model with the finiteness checks of :func:`evaluate`."""
+    name = quantity.name
     # Floating-point exceptions inside the model are not reported as numpy warnings: either
     # they are harmless (an evanescent wave underflowing to 0, an overflowing term that a
     # division takes back to a finite value) or they leave a non-finite value, which the check
@@ -198,4 +183,90 @@ def evaluate(name: str, tyre: TyreParameters, frequency_hz: object,
         raise QuantityEvaluationError(
             f'{name} is not finite at frequencies_hz[{i}] = {float(f[i]):g} Hz ({complex(values[i])}); '
             'the model has no answer there for this tyre')
-    return values, quantity.unit
+    return values
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Values of a quantity with how they were obtained.
+
+    Attributes
+    ----------
+    values : ndarray (n,), complex
+    unit : str
+    method : str
+        ``'exact'`` or ``'surrogate'`` (what was used, also for ``method='auto'``).
+    error_bound : float or None
+        Certified relative error bound of the surrogate values, None when exact.
+    """
+
+    values: np.ndarray
+    unit: str
+    method: str
+    error_bound: float | None = None
+
+
+def evaluate_detailed(name: str, tyre: TyreParameters, frequency_hz: object, max_count: int | None = None,
+                      method: str = 'exact', surrogate: object | None = None) -> Evaluation:
+    """Evaluate quantity ``name`` for ``tyre`` at ``frequency_hz`` by ``method`` (see :data:`METHODS`).
+
+    ``surrogate`` is a :class:`.surrogate.TyreSurrogate` of this tyre to use; without it, ``auto`` uses
+    one stored with :func:`.surrogate.store` and ``surrogate`` builds one (and stores it).  The
+    surrogate answers only if it covers every frequency (all in ``[0, surrogate.max_frequency_hz]`` and
+    on certified panels); otherwise ``auto`` evaluates the whole request exactly and ``surrogate``
+    raises :class:`QuantityError`.  Errors as :func:`evaluate`.
+    """
+    if method not in METHODS:
+        raise QuantityError(f'method {method!r} is not known; use one of {", ".join(METHODS)}')
+    quantity = get(name)
+    f = validate_frequencies(frequency_hz, max_count)
+    if method != 'exact':
+        from . import surrogate as sg   # above the exact modules, below this registry's callers
+        model = surrogate if surrogate is not None else sg.lookup(tyre)
+        if method == 'auto' and not tyre.surrogate.enabled:
+            model = None
+        family = sg.family_of(name)
+        if method == 'surrogate' and family is None:
+            raise QuantityError(f'quantity {name!r} has no surrogate; use method exact or auto')
+        if method == 'surrogate' and (model is None or model.tyre != tyre or family[0] not in model.families):
+            try:
+                with sg.single_blas_thread(), np.errstate(all='ignore'):
+                    model = sg.build_surrogate(tyre, families=(family[0],))
+            except (ValueError, ArithmeticError) as exc:   # the exact model failed at a sample
+                raise QuantityEvaluationError(f'{name}: the surrogate cannot be built for this tyre: '
+                                              f'{_short(exc)}') from None
+            sg.store(model)
+        if model is not None and model.tyre == tyre and model.covers(name, f):
+            values, bound = model.evaluate(name, f)
+            return Evaluation(np.asarray(values, dtype=complex).reshape(f.shape), quantity.unit, 'surrogate', bound)
+        if method == 'surrogate':
+            idx = model.families[family[0]].panels(f)
+            i = int(np.argmax(idx < 0))
+            raise QuantityError(f'the surrogate of {name!r} does not cover frequencies_hz[{i}] = {float(f[i]):g} Hz '
+                                f'(certified band 0-{tyre.surrogate.max_frequency_hz:g} Hz, parameter '
+                                'surrogate.max_frequency_hz); use method exact or auto')
+    return Evaluation(_evaluate_exact(quantity, tyre, f), quantity.unit, 'exact', None)
+
+
+def evaluate(name: str, tyre: TyreParameters, frequency_hz: object,
+             max_count: int | None = None, method: str = 'exact') -> tuple[np.ndarray, str]:
+    """Evaluate quantity ``name`` for ``tyre`` at ``frequency_hz`` (``method``: :func:`evaluate_detailed`).
+
+    Returns
+    -------
+    values, unit:
+        Complex array of shape ``(n_freq,)`` in request order, every value
+        finite, and its unit.
+
+    Raises
+    ------
+    QuantityError
+        Unknown name or frequencies outside :func:`validate_frequencies`.
+    QuantityEvaluationError
+        The model gives no finite answer for this tyre at these frequencies
+        (a singular boundary problem, an inconsistent parameter set, an
+        overflow); the message names the quantity, the frequency and the reason.
+        A non-finite number is never returned.
+    """
+    result = evaluate_detailed(name, tyre, frequency_hz, max_count, method)
+    return result.values, result.unit

@@ -1,0 +1,504 @@
+"""Certified piecewise-Chebyshev surrogates of the model quantities (issue 11, point 2).
+
+A surrogate replaces the exact model on ``0 <= f <= surrogate.max_frequency_hz``
+by Chebyshev panels: on each panel ``[a, b]`` every quantity of a *family* (the
+quantities one exact evaluation yields together, e.g. the six hub-force
+components) is the degree-``n`` interpolant in the ``n + 1`` Chebyshev-Lobatto
+points ``f_j = (a + b)/2 + (b - a)/2 cos(pi j / n)``.  The panels are chosen
+adaptively (bisection) until each is **certified**:
+
+* the coefficient tail, ``SAFETY * (|c_(n-1)| + |c_n|)``, estimates the
+  interpolation error on the panel (for an analytic function the coefficients
+  fall geometrically and the error is of the size of the last ones);
+* the exact model is evaluated at ``CHECK_POINTS`` points of the panel that are
+  *not* interpolation nodes (the midpoints, in the angle ``theta`` of
+  ``x = cos(theta)``, between nodes at both ends and in the middle of the panel),
+  and the interpolant is compared with it there;
+* the panel's bound for a quantity is ``max(tail, largest check error)``
+  divided by the smallest modulus of that quantity on the panel: of its samples
+  (nodes and check points) and of the interpolant at 129 points across the
+  panel.  It is a bound on the *relative* error ``|s - e| / |e|``; where a
+  quantity dips deep (an anti-resonance) the small modulus makes the bound
+  larger, so such panels are split further.  A panel is accepted when the bound of every quantity of the family
+  is ``<= surrogate.tolerance``.  A panel narrower than ``MIN_PANEL_WIDTH_HZ``
+  that still fails is kept *uncertified*: frequencies in it (as above the band)
+  use the exact model.
+
+Zeros: the line mobilities are ``i omega`` times a compliance that is finite
+at 0 Hz, so the compliance ``Y / (i 2 pi f)`` is interpolated (at
+``f < STATIC_FREQUENCY_HZ`` the model freezes the structure there, and so does
+the surrogate) and the relative error of the mobility is that of the
+compliance.  The side-wall root 2 is ``~ omega`` at 0 Hz: ``k_2 / f`` is
+interpolated likewise.  Any other quantity that passes through zero inside the
+band gets an uncertified panel there and is served exactly.
+
+This module knows nothing of threads: :func:`build_surrogate` is a plain,
+deterministic function of the tyre (the node decides when and where to run
+it, with one BLAS thread: :func:`single_blas_thread`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import belt as beltmod
+from . import hubforce
+from .parameters import TyreParameters
+from .sidewall import sidewall_stiffness_matrices, sidewall_wavenumbers
+from .strip import sidewall_circumferential_stiffness
+
+__all__ = [
+    'DEGREE',
+    'FAMILIES',
+    'Family',
+    'FamilySurrogate',
+    'SurrogateError',
+    'TyreSurrogate',
+    'auto_build',
+    'blas_controller',
+    'build_surrogate',
+    'family_of',
+    'lookup',
+    'single_blas_thread',
+    'store',
+]
+
+#: Polynomial degree on each panel (n + 1 = 17 interpolation nodes).
+DEGREE = 16
+#: Safety factor on the coefficient tail (the tail was found within a factor 2 of the true error).
+SAFETY = 8.0
+#: Indices j of the check points ``theta = pi (j + 1/2) / n`` (between nodes j and j + 1).
+CHECK_POINTS = (0, DEGREE // 4, DEGREE // 2, DEGREE - 1)
+#: Initial uniform panels over the band.
+INITIAL_PANELS = 128
+#: Smallest bound stated: the exact model is itself smooth only to about 1e-12-1e-10 relative (rounding
+#: in its root polishing and guarded solves, worst where a transfer is small by cancellation: third
+#: differences on 1e-3 Hz grids, test_belt_continuity.py), so no bound below 1e-10 is claimed.
+ROUNDING_FLOOR = 1.0e-10
+#: Narrowest panel that is split further, Hz.
+MIN_PANEL_WIDTH_HZ = 1.0e-3
+
+
+class SurrogateError(ValueError):
+    """The surrogate cannot answer (frequency outside the certified band, unknown quantity)."""
+
+
+@dataclass(frozen=True)
+class Family:
+    """Quantities that one exact evaluation gives together.
+
+    ``exact(tyre, f)`` returns a ``(n, len(quantities))`` complex array of the
+    quantities as registered.  ``zeros[i] = (p, frozen)`` says how quantity i
+    vanishes at 0 Hz: it is interpolated as ``value / (2 pi phi)**p`` with
+    ``phi = max(f, STATIC_FREQUENCY_HZ)`` if ``frozen`` (the model freezes the
+    quantity's frequency there) and ``phi = f`` otherwise (then the value at
+    ``f < STATIC_FREQUENCY_HZ`` is taken from the static frequency, a relative
+    change of order ``(1e-3 Hz / f_resonance)**2``); ``(0, False)``: as it is.
+    """
+
+    name: str
+    quantities: tuple[str, ...]
+    exact: Callable[[TyreParameters, np.ndarray], np.ndarray]
+    zeros: tuple[tuple[int, bool], ...]
+
+
+_HUB_FIELDS = ('total', 'contact_patch', 'free_belt', 'free_acoustic', 'forced_acoustic', 'circumferential')
+
+
+def _tyre(tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
+    """Hub force and line mobilities from one side-wall foundation (the bulk of the work)."""
+    found = beltmod.belt_foundation(tyre, np.maximum(f, beltmod.STATIC_FREQUENCY_HZ))
+    h = hubforce.hub_force_transfer(tyre, f, foundation=found)
+    m = beltmod.belt_line_mobilities(tyre, f, foundation=found)
+    return np.stack([getattr(h, name) for name in _HUB_FIELDS]
+                    + [m.radial_input, m.radial_transfer_180deg, m.tangential_input], axis=-1)
+
+
+def _sidewall(tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
+    s = sidewall_stiffness_matrices(tyre.sidewall, f)
+    k0, kt = sidewall_circumferential_stiffness(tyre.sidewall, f)
+    return np.stack([s.vertical_input, s.vertical_transfer, s.horizontal_input, s.horizontal_transfer, k0, kt],
+                    axis=-1)
+
+
+def _roots(tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
+    return np.asarray(sidewall_wavenumbers(tyre.sidewall, f), dtype=complex)
+
+
+#: The families, keyed by name; every registered quantity not named here is always evaluated exactly.
+FAMILIES: dict[str, Family] = {fam.name: fam for fam in (
+    Family('tyre', ('hub_force_per_displacement', 'hub_force_contact_patch', 'hub_force_free_belt',
+                    'hub_force_free_acoustic', 'hub_force_forced_acoustic', 'hub_force_circumferential',
+                    'belt_radial_line_input_mobility', 'belt_radial_line_transfer_mobility_180deg',
+                    'belt_tangential_line_input_mobility'),
+           _tyre, ((0, False), (0, False), (0, False), (2, False), (2, True), (0, False)) + ((1, False),) * 3),
+    Family('sidewall', ('sidewall_vertical_input', 'sidewall_vertical_transfer', 'sidewall_horizontal_input',
+                        'sidewall_horizontal_transfer', 'sidewall_circumferential_input',
+                        'sidewall_circumferential_transfer'), _sidewall, ((0, False),) * 6),
+    Family('sidewall_wavenumber', ('sidewall_wavenumber_root1', 'sidewall_wavenumber_root2',
+                                   'sidewall_wavenumber_root3'), _roots, ((0, False), (1, False), (0, False))),
+)}
+
+_QUANTITY_FAMILY = {q: (fam.name, i) for fam in FAMILIES.values() for i, q in enumerate(fam.quantities)}
+
+
+def family_of(quantity: str) -> tuple[str, int] | None:
+    """Return ``(family name, column)`` of a quantity, or None if it has no surrogate."""
+    return _QUANTITY_FAMILY.get(quantity)
+
+
+def _scale(family: Family, f: np.ndarray) -> np.ndarray:
+    """``(2 pi phi)**p`` of every column, shape ``(n, q)`` (see :class:`Family`)."""
+    f = np.asarray(f, dtype=float)
+    floor = np.maximum(f, beltmod.STATIC_FREQUENCY_HZ)
+    cols = [(2.0 * np.pi * (floor if frozen else f)) ** p for p, frozen in family.zeros]
+    return np.stack(cols, axis=-1)
+
+
+def _from_smooth(zeros: tuple[tuple[int, bool], ...], f: np.ndarray, values: np.ndarray, column: int) -> np.ndarray:
+    p, frozen = zeros[column]
+    if p == 0:
+        return values
+    phi = np.maximum(f, beltmod.STATIC_FREQUENCY_HZ) if frozen else f
+    return values * (2.0 * np.pi * phi) ** p
+
+
+def _exact_smooth(family: Family, tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
+    """Return the family's exact values divided by their zero factors (:class:`Family`), shape ``(n, q)``."""
+    values = np.array(family.exact(tyre, f), dtype=complex)
+    if not any(p for p, _ in family.zeros):
+        return values
+    g = np.empty_like(values)
+    low = f < beltmod.STATIC_FREQUENCY_HZ
+    high = ~low
+    g[high] = values[high] / _scale(family, f[high])
+    if np.any(low):
+        fs = np.array([beltmod.STATIC_FREQUENCY_HZ])
+        at_static = np.array(family.exact(tyre, fs), dtype=complex) / _scale(family, fs)
+        for i, (p, frozen) in enumerate(family.zeros):
+            g[low, i] = values[low, i] / _scale(family, f[low])[:, i] if (p == 0 or frozen) else at_static[0, i]
+    return g
+
+
+def _lobatto(n: int) -> np.ndarray:
+    return np.cos(np.pi * np.arange(n + 1) / n)
+
+
+def _coefficient_matrix(n: int) -> np.ndarray:
+    """``c = M @ v``: Chebyshev coefficients of the interpolant of the values v at the Lobatto points."""
+    j = np.arange(n + 1)
+    m = np.cos(np.pi * np.outer(j, j) / n) * (2.0 / n)
+    m[:, 0] *= 0.5
+    m[:, n] *= 0.5
+    m[0, :] *= 0.5
+    m[n, :] *= 0.5
+    return m
+
+
+def _chebyshev_matrix(x: np.ndarray, n: int) -> np.ndarray:
+    """``T_k(x)`` for k = 0..n, shape ``x.shape + (n + 1,)``."""
+    t = np.empty(np.shape(x) + (n + 1,))
+    t[..., 0] = 1.0
+    if n:
+        t[..., 1] = x
+    for k in range(2, n + 1):
+        t[..., k] = 2.0 * x * t[..., k - 1] - t[..., k - 2]
+    return t
+
+
+_NODES = _lobatto(DEGREE)
+_COEF = _coefficient_matrix(DEGREE)
+_CHECK_X = np.cos(np.pi * (np.asarray(CHECK_POINTS) + 0.5) / DEGREE)
+_CHECK_T = _chebyshev_matrix(_CHECK_X, DEGREE)
+#: A dense set of points per panel where the interpolant's smallest modulus is looked for (anti-resonances).
+_DENSE_T = _chebyshev_matrix(np.cos(np.linspace(0.0, np.pi, 8 * DEGREE + 1)), DEGREE)
+
+
+@dataclass(frozen=True)
+class FamilySurrogate:
+    """The panels of one family.
+
+    Attributes
+    ----------
+    family : str
+    edges_hz : ndarray (p + 1,)
+        Panel edges, increasing, from 0 to the band limit.
+    coefficients : ndarray (p, n + 1, q), complex
+        Chebyshev coefficients of each quantity (smooth form) on each panel.
+    bound : ndarray (p, q)
+        Certified relative error bound of each quantity on each panel.
+    certified : ndarray (p,), bool
+        False where a panel of the minimum width still failed (served exactly).
+    samples : int
+        Exact evaluations spent on the build (nodes and checks, all attempts).
+    build_time_s : float
+    zeros : tuple
+        The family's zero factors (:class:`Family`).
+    """
+
+    family: str
+    edges_hz: np.ndarray
+    coefficients: np.ndarray
+    bound: np.ndarray
+    certified: np.ndarray
+    samples: int
+    build_time_s: float
+    zeros: tuple[tuple[int, bool], ...] = ()
+
+    @property
+    def max_frequency_hz(self) -> float:
+        """Upper end of the band, Hz."""
+        return float(self.edges_hz[-1])
+
+    def panels(self, frequency_hz: np.ndarray) -> np.ndarray:
+        """Panel index of each frequency; -1 outside the band or in an uncertified panel."""
+        f = np.asarray(frequency_hz, dtype=float)
+        idx = np.clip(np.searchsorted(self.edges_hz, f, side='right') - 1, 0, self.certified.size - 1)
+        ok = (f >= 0) & (f <= self.edges_hz[-1]) & self.certified[idx]
+        return np.where(ok, idx, -1)
+
+    def evaluate(self, column: int, frequency_hz: np.ndarray) -> tuple[np.ndarray, float]:
+        """Values of quantity ``column`` and the largest bound of the panels used.
+
+        Raises
+        ------
+        SurrogateError
+            A frequency is outside ``[0, max_frequency_hz]`` or in an uncertified panel.
+        """
+        values, bounds = self.evaluate_columns(frequency_hz, (column,))
+        return values[:, 0], float(bounds[0])
+
+    def evaluate_columns(self, frequency_hz: np.ndarray, columns) -> tuple[np.ndarray, np.ndarray]:
+        """Values ``(m, len(columns))`` of several quantities at once and the largest bound of each."""
+        f = np.asarray(frequency_hz, dtype=float)
+        idx = self.panels(f)
+        if np.any(idx < 0):
+            i = int(np.argmax(idx < 0))
+            raise SurrogateError(f'frequency {float(f[i]):g} Hz is not covered by the certified surrogate '
+                                 f'(band 0-{self.max_frequency_hz:g} Hz, surrogate.max_frequency_hz)')
+        cols = list(columns)
+        a, b = self.edges_hz[idx], self.edges_hz[idx + 1]
+        x = np.clip((2.0 * f - a - b) / (b - a), -1.0, 1.0)
+        t = _chebyshev_matrix(x, DEGREE)
+        smooth = np.einsum('mk,mkq->mq', t, self.coefficients[idx][:, :, cols])
+        out = np.stack([_from_smooth(self.zeros, f, smooth[:, j], c) for j, c in enumerate(cols)], axis=-1)
+        return out, np.max(self.bound[idx][:, cols], axis=0)
+
+
+def _fit_panels(family: Family, tyre: TyreParameters, a: np.ndarray, b: np.ndarray):
+    """Sample, fit and certify the panels ``[a_i, b_i]``; returns (coefficients, bounds, samples)."""
+    mid, half = 0.5 * (a + b), 0.5 * (b - a)
+    f_nodes = mid[:, None] + half[:, None] * _NODES[None, :]
+    f_check = mid[:, None] + half[:, None] * _CHECK_X[None, :]
+    f_all = np.concatenate([f_nodes, f_check], axis=1).reshape(-1)
+    f_all = np.clip(f_all, 0.0, None)
+    values = _exact_smooth(family, tyre, f_all).reshape(a.size, DEGREE + 1 + len(CHECK_POINTS), -1)
+    v_nodes, v_check = values[:, :DEGREE + 1], values[:, DEGREE + 1:]
+    coef = np.einsum('kj,pjq->pkq', _COEF, v_nodes)
+    tail = SAFETY * (np.abs(coef[:, -1]) + np.abs(coef[:, -2]))
+    check_err = np.max(np.abs(np.einsum('ck,pkq->pcq', _CHECK_T, coef) - v_check), axis=1)
+    # Relative to the smallest modulus on the panel: of the samples, and of the interpolant on a dense
+    # set (a dip between the samples would otherwise make the pointwise relative error exceed the bound).
+    scale = np.minimum(np.min(np.abs(values), axis=1),
+                       np.min(np.abs(np.einsum('dk,pkq->pdq', _DENSE_T, coef)), axis=1))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        bound = np.maximum(tail, check_err) / scale
+    bound = np.where(np.isfinite(bound), np.maximum(bound, ROUNDING_FLOOR), np.inf)
+    return coef, bound, f_all.size
+
+
+def build_family(family: Family, tyre: TyreParameters, max_frequency_hz: float, tolerance: float) -> FamilySurrogate:
+    """Build the certified panels of ``family`` for ``tyre`` on ``[0, max_frequency_hz]`` (see the module text)."""
+    t0 = time.perf_counter()
+    edges = np.linspace(0.0, max_frequency_hz, INITIAL_PANELS + 1)
+    a, b = edges[:-1], edges[1:]
+    done_a, done_b, done_c, done_bound, done_ok = [], [], [], [], []
+    samples = 0
+    while a.size:
+        coef, bound, n = _fit_panels(family, tyre, a, b)
+        samples += n
+        worst = np.max(bound, axis=1)
+        ok = worst <= tolerance
+        narrow = (b - a) <= 2.0 * MIN_PANEL_WIDTH_HZ
+        keep = ok | narrow
+        done_a.append(a[keep])
+        done_b.append(b[keep])
+        done_c.append(coef[keep])
+        done_bound.append(bound[keep])
+        done_ok.append(ok[keep])
+        split_a, split_b = a[~keep], b[~keep]
+        m = 0.5 * (split_a + split_b)
+        a, b = np.concatenate([split_a, m]), np.concatenate([m, split_b])
+    lo = np.concatenate(done_a)
+    order = np.argsort(lo)
+    edges = np.append(lo[order], np.concatenate(done_b)[order][-1])
+    return FamilySurrogate(family.name, edges, np.concatenate(done_c)[order], np.concatenate(done_bound)[order],
+                           np.concatenate(done_ok)[order], samples, time.perf_counter() - t0, family.zeros)
+
+
+@dataclass(frozen=True)
+class TyreSurrogate:
+    """The surrogates of every family for one tyre.
+
+    Attributes
+    ----------
+    tyre : TyreParameters
+    families : dict
+        Family name -> :class:`FamilySurrogate`.
+    build_time_s : float
+    """
+
+    tyre: TyreParameters
+    families: dict[str, FamilySurrogate]
+    build_time_s: float
+
+    @property
+    def samples(self) -> int:
+        """Exact evaluations spent on the build."""
+        return sum(s.samples for s in self.families.values())
+
+    @property
+    def panels(self) -> int:
+        """Number of panels over all families."""
+        return sum(s.certified.size for s in self.families.values())
+
+    @property
+    def certified_bound(self) -> float:
+        """The largest certified relative error bound of any quantity on any certified panel."""
+        return max(float(np.max(np.where(s.certified[:, None], s.bound, 0.0))) for s in self.families.values())
+
+    @property
+    def uncertified_panels(self) -> int:
+        """Panels served by the exact model (they failed at the minimum width)."""
+        return sum(int(np.sum(~s.certified)) for s in self.families.values())
+
+    def covers(self, quantity: str, frequency_hz: np.ndarray) -> bool:
+        """Return True if every frequency of ``frequency_hz`` is on a certified panel of ``quantity``'s family."""
+        fam = family_of(quantity)
+        if fam is None or fam[0] not in self.families:
+            return False
+        return bool(np.all(self.families[fam[0]].panels(frequency_hz) >= 0))
+
+    def evaluate(self, quantity: str, frequency_hz: np.ndarray) -> tuple[np.ndarray, float]:
+        """Values of ``quantity`` at ``frequency_hz`` and their error bound; :class:`SurrogateError` if not covered."""
+        fam = family_of(quantity)
+        if fam is None or fam[0] not in self.families:
+            raise SurrogateError(f'quantity {quantity!r} has no surrogate; use the exact method')
+        return self.families[fam[0]].evaluate(fam[1], frequency_hz)
+
+    def hub_force_transfer(self, frequency_hz) -> hubforce.HubForceTransfer | None:
+        """Return the hub-force components from the surrogate, or None if a frequency is not covered."""
+        f = np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1)
+        fam = self.families.get('tyre')
+        if fam is None or np.any(fam.panels(f) < 0):
+            return None
+        values, _ = fam.evaluate_columns(f, range(len(_HUB_FIELDS)))
+        parts = {name: values[:, i] for i, name in enumerate(_HUB_FIELDS)}
+        return hubforce.HubForceTransfer(frequency_hz=f, **parts,
+                                         includes_circumferential=bool(self.tyre.coupling.include_circumferential_term))
+
+
+_CONTROLLER: list = []
+
+
+def blas_controller():
+    """Return the process's threadpoolctl controller, scanning the loaded libraries once (None if missing).
+
+    Call it from the main thread before any worker thread uses :func:`single_blas_thread`: the scan
+    runs Python inside the dynamic loader's ``dl_iterate_phdr`` lock, and a scan on a worker thread
+    deadlocks with a main thread that imports an extension module (``dlopen`` under the GIL) -- seen
+    with the node importing its message type support while the first build started.
+    """
+    if not _CONTROLLER:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:  # pragma: no cover - pinned in requirements.txt
+            _CONTROLLER.append(None)
+        else:
+            _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0]
+
+
+@contextlib.contextmanager
+def single_blas_thread() -> Iterator[None]:
+    """Run the block with one BLAS/OpenMP thread (threadpoolctl); a no-op if threadpoolctl is missing.
+
+    A multi-threaded OpenBLAS on a busy 2-core machine made one fit 150x slower
+    (issue 11); the batched 3x3/6x6 solves of the model gain nothing from threads.
+    The limit is process-wide while the block runs.  See :func:`blas_controller`.
+    """
+    controller = blas_controller()
+    if controller is None:  # pragma: no cover
+        yield
+        return
+    with controller.limit(limits=1):
+        yield
+
+
+def build_surrogate(tyre: TyreParameters, families: tuple[str, ...] | None = None,
+                    max_frequency_hz: float | None = None, tolerance: float | None = None) -> TyreSurrogate:
+    """Build the certified surrogate of ``tyre`` (all families unless ``families`` names some).
+
+    ``max_frequency_hz`` and ``tolerance`` default to ``tyre.surrogate``.  Deterministic;
+    call it inside :func:`single_blas_thread` when other work shares the machine.
+    """
+    t0 = time.perf_counter()
+    f_max = tyre.surrogate.max_frequency_hz if max_frequency_hz is None else float(max_frequency_hz)
+    tol = tyre.surrogate.tolerance if tolerance is None else float(tolerance)
+    names = tuple(FAMILIES) if families is None else tuple(families)
+    unknown = [n for n in names if n not in FAMILIES]
+    if unknown:
+        raise SurrogateError(f'unknown surrogate family {unknown[0]!r}; known: {", ".join(FAMILIES)}')
+    built = {name: build_family(FAMILIES[name], tyre, f_max, tol) for name in names}
+    return TyreSurrogate(tyre, built, time.perf_counter() - t0)
+
+
+#: A one-shot front end (the CLI) builds a surrogate for ``auto`` only for at least this many
+#: frequencies: the exact hub force costs about 0.1 ms per frequency, a build about 1-2 s.
+AUTO_BUILD_MIN_FREQUENCIES = 20000
+
+
+def auto_build(tyre: TyreParameters, quantity: str, frequency_hz: np.ndarray | None = None,
+               force: bool = False) -> TyreSurrogate | None:
+    """Build and store the surrogate of ``quantity``'s family if a request this large pays for it (or ``force``).
+
+    Returns the stored surrogate (new or already there), or None (no family, too few frequencies).
+    """
+    fam = family_of(quantity)
+    have = lookup(tyre)
+    if fam is None or not tyre.surrogate.enabled:
+        return None
+    if have is not None and fam[0] in have.families:
+        return have
+    if not force and np.size(frequency_hz) < AUTO_BUILD_MIN_FREQUENCIES:
+        return None
+    with single_blas_thread():
+        built = build_surrogate(tyre, families=(fam[0],))
+    if have is not None:
+        built = TyreSurrogate(tyre, have.families | built.families, have.build_time_s + built.build_time_s)
+    store(built)
+    return built
+
+
+#: Surrogates that method ``auto`` may use, keyed by tyre (the most recent STORE_SIZE).
+STORE_SIZE = 4
+_STORE: OrderedDict[TyreParameters, TyreSurrogate] = OrderedDict()
+
+
+def store(surrogate: TyreSurrogate) -> None:
+    """Make ``surrogate`` the one :func:`lookup` returns for its tyre (used by method ``auto``)."""
+    _STORE[surrogate.tyre] = surrogate
+    _STORE.move_to_end(surrogate.tyre)
+    while len(_STORE) > STORE_SIZE:
+        _STORE.popitem(last=False)
+
+
+def lookup(tyre: TyreParameters) -> TyreSurrogate | None:
+    """Return the stored surrogate of ``tyre``, or None."""
+    return _STORE.get(tyre)
