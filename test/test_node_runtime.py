@@ -28,8 +28,10 @@ TEXT_BOUND = 2100
 
 @pytest.fixture(scope='module')
 def node(ros_domain_id):
+    # surrogate.enabled false: these tests need long exact evaluations and compare with the exact library
+    # to 1e-12 (the node's certified surrogate is tested in test_node_surrogate.py).
     yield from managed_node(['--params-file', str(DEFAULT_CONFIG), '-p', 'diagnostics_period_s:=0.2',
-                             '-p', f'qos_depth:={DEPTH}'], NS)
+                             '-p', f'qos_depth:={DEPTH}', '-p', 'surrogate.enabled:=false'], NS)
 
 
 @pytest.fixture(scope='module')
@@ -49,7 +51,8 @@ def restore_tyre(ros):
     yield
     from tyre_wave_ros.model import default_tyre
 
-    result = ros.set_parameters(NS, {**default_tyre().to_flat(), 'max_frequencies': 65536}, atomically=True)[0]
+    result = ros.set_parameters(NS, {**default_tyre().replace(surrogate__enabled=False).to_flat(),
+                                     'max_frequencies': 65536}, atomically=True)[0]
     assert result.successful, result.reason
 
 
