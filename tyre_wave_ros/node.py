@@ -239,6 +239,13 @@ class TyreWaveNode(Node):
             f'{self.qualified_name(INPUT_TOPIC)} -> {self.qualified_name(OUTPUT_TOPIC)} '
             f'(reliable, depth {depth}); diagnostics on {DIAGNOSTICS_TOPIC}')
 
+    def destroy_node(self) -> None:
+        """Stop the surrogate worker (a running build stops within one round of samples), then destroy the node."""
+        surrogates = getattr(self, '_surrogates', None)     # absent if __init__ failed early
+        if surrogates is not None:
+            surrogates.close()
+        super().destroy_node()
+
     def qualified_name(self, relative: str) -> str:
         """Return ``relative`` resolved in this node's namespace, e.g. ``/front_left/get_dynamic_stiffness``."""
         return f'{self.get_namespace().rstrip("/")}/{relative}'

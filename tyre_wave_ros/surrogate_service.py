@@ -70,6 +70,7 @@ class SurrogateService:
         self._last_ready_after_s: float | None = None
         self.answers_surrogate = 0
         self.answers_exact = 0
+        self._closed = False
         sg.blas_controller()      # scan the BLAS libraries here, never on the worker (deadlock, see there)
         self._thread = threading.Thread(target=self._run, name='surrogate-build', daemon=True)
         self._thread.start()
@@ -88,12 +89,22 @@ class SurrogateService:
             self._requested_at = time.perf_counter()
             self._wake.notify()
 
+    def close(self, timeout_s: float = 5.0) -> None:
+        """Stop the worker (a running build stops at its next round of samples) and wait for it."""
+        with self._wake:
+            self._closed = True
+            self._generation += 1
+            self._wake.notify()
+        self._thread.join(timeout_s)
+
     def _run(self) -> None:
         _background_priority()
         while True:
             with self._wake:
-                while self._state != 'building':
+                while self._state != 'building' and not self._closed:
                     self._wake.wait()
+                if self._closed:
+                    return
                 tyre, generation = self._wanted, self._generation
             self._build(tyre, generation)
 
@@ -110,10 +121,13 @@ class SurrogateService:
                     if not self._current(generation):
                         return                       # a newer tyre was asked for: drop this build
                     built[name] = sg.build_family(sg.FAMILIES[name], tyre, tyre.surrogate.max_frequency_hz,
-                                                  tyre.surrogate.tolerance)
+                                                  tyre.surrogate.tolerance,
+                                                  cancelled=lambda: not self._current(generation))
                     with self._lock:
                         if generation == self._generation:
                             self._partial = dict(built)
+        except sg.BuildCancelled:
+            return                                   # superseded by a newer tyre, or closing
         except Exception as exc:  # noqa: BLE001 - the worker must survive any model failure
             with self._lock:
                 if generation == self._generation:

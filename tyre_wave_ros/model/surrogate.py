@@ -54,6 +54,7 @@ from .sidewall import sidewall_stiffness_matrices, sidewall_wavenumbers
 from .strip import sidewall_circumferential_stiffness
 
 __all__ = [
+    'BuildCancelled',
     'DEGREE',
     'FAMILIES',
     'Family',
@@ -87,6 +88,10 @@ MIN_PANEL_WIDTH_HZ = 1.0e-3
 
 class SurrogateError(ValueError):
     """The surrogate cannot answer (frequency outside the certified band, unknown quantity)."""
+
+
+class BuildCancelled(Exception):
+    """A build was stopped by its ``cancelled`` callback (a newer tyre, or shutdown)."""
 
 
 @dataclass(frozen=True)
@@ -313,14 +318,21 @@ def _fit_panels(family: Family, tyre: TyreParameters, a: np.ndarray, b: np.ndarr
     return coef, bound, f_all.size
 
 
-def build_family(family: Family, tyre: TyreParameters, max_frequency_hz: float, tolerance: float) -> FamilySurrogate:
-    """Build the certified panels of ``family`` for ``tyre`` on ``[0, max_frequency_hz]`` (see the module text)."""
+def build_family(family: Family, tyre: TyreParameters, max_frequency_hz: float, tolerance: float,
+                 cancelled: Callable[[], bool] | None = None) -> FamilySurrogate:
+    """Build the certified panels of ``family`` for ``tyre`` on ``[0, max_frequency_hz]`` (see the module text).
+
+    ``cancelled``, if given, is asked before each round of exact samples; when it returns True the
+    build stops with :class:`BuildCancelled`.
+    """
     t0 = time.perf_counter()
     edges = np.linspace(0.0, max_frequency_hz, INITIAL_PANELS + 1)
     a, b = edges[:-1], edges[1:]
     done_a, done_b, done_c, done_bound, done_ok = [], [], [], [], []
     samples = 0
     while a.size:
+        if cancelled is not None and cancelled():
+            raise BuildCancelled(family.name)
         coef, bound, n = _fit_panels(family, tyre, a, b)
         samples += n
         worst = np.max(bound, axis=1)
