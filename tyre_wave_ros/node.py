@@ -70,6 +70,7 @@ from .conversions import SpectrumError, check_frequencies, displacement_from_msg
 from .model import quantities
 from .model.cache import LruCache
 from .model.hubforce import HubForceCache, hub_force_spectrum
+from .surrogate_service import SurrogateService
 from .model.parameters import NODE_NAME, PARAMETER_SPECS, ParameterError, ParameterSpec, TyreParameters
 from .params_file import (MAX_STRING_CHARS, CommandLine, ParamsFile, check_reaches_node, non_ros_arguments,
                           parameter_source, prepare_command_line, usage, value_text)
@@ -274,6 +275,8 @@ class TyreWaveNode(Node):
         self._twins: dict[str, float] = {}   # instance -> monotonic time last seen on /diagnostics
         self._twin_watch = self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 10)
         self._duplicates = self._wait_for_duplicates(started)
+        self._surrogates = SurrogateService(self.get_logger())   # built on a worker thread; exact until ready
+        self._surrogates.rebuild(self._tyre)
 
         depth = int(self.get_parameter('qos_depth').value)
         self._service = self.create_service(GetDynamicStiffness, SERVICE_NAME, self._on_get_dynamic_stiffness,
@@ -305,6 +308,13 @@ class TyreWaveNode(Node):
             f'diagnostics on {DIAGNOSTICS_TOPIC}')
         if self._duplicates > 1:
             self.get_logger().warning(self._duplicate_text())
+
+    def destroy_node(self) -> None:
+        """Stop the surrogate worker (a running build stops within one round of samples), then destroy the node."""
+        surrogates = getattr(self, '_surrogates', None)     # absent if __init__ failed early
+        if surrogates is not None:
+            surrogates.close()
+        super().destroy_node()
 
     def qualified_name(self, relative: str) -> str:
         """Return ``relative`` resolved in this node's namespace, e.g. ``/front_left/get_dynamic_stiffness``."""
@@ -525,6 +535,7 @@ class TyreWaveNode(Node):
             self._max_frequencies = int(self.get_parameter('max_frequencies').value)
             self._new_caches()
             self._counters.parameter_updates += 1
+        self._surrogates.rebuild(tyre)
         self.get_logger().info(f'parameters {", ".join(p.name for p in params)} changed; tyre now {tyre.summary()}')
 
     @property
@@ -585,7 +596,8 @@ class TyreWaveNode(Node):
             return self._refuse_request(response, clip(str(exc), TEXT_LIMIT))
         except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
             return self._refuse_request(response, clip(f'internal error reading the request: {exc}', TEXT_LIMIT))
-        answer = self._cached(cache, (name, tyre, f.tobytes()), lambda: _evaluate_checked(name, tyre, f),
+        answer = self._cached(cache, (name, tyre, f.tobytes()),
+                              lambda: _evaluate_checked(name, tyre, f, self._surrogates),
                               f'{SERVICE_NAME} {name!r}')
         if isinstance(answer, Refused):
             return self._refuse_request(response, f'{name}: {answer.reason}')
@@ -626,7 +638,8 @@ class TyreWaveNode(Node):
                                           throttle_duration_sec=WARNING_THROTTLE_S)
             f, x = displacement_from_msg(msg, max_count)
             f = HubForceCache.grid(f)
-            transfer = self._cached(cache, HubForceCache.key(tyre, f), lambda: _transfer_checked(cache, tyre, f),
+            transfer = self._cached(cache, HubForceCache.key(tyre, f),
+                                    lambda: _transfer_checked(cache, tyre, f, self._surrogates),
                                     INPUT_TOPIC)
             if isinstance(transfer, Refused):
                 raise SpectrumError(transfer.reason)
@@ -658,7 +671,8 @@ class TyreWaveNode(Node):
             f, s = displacement_psd_from_msg(msg, max_count)
             f = HubForceCache.grid(f)
             # Computed outside the lock (the service runs in another thread); a failing grid is cached as refused.
-            transfer = self._cached(cache, HubForceCache.key(tyre, f), lambda: _transfer_checked(cache, tyre, f),
+            transfer = self._cached(cache, HubForceCache.key(tyre, f),
+                                    lambda: _transfer_checked(cache, tyre, f, self._surrogates),
                                     PSD_INPUT_TOPIC)
             if isinstance(transfer, Refused):
                 raise SpectrumError(transfer.reason)
@@ -721,6 +735,7 @@ class TyreWaveNode(Node):
         duplicates = self.nodes_with_my_name()
         values['nodes_with_this_name'] = duplicates
         values['instance'] = self._instance
+        values.update(self._surrogates.diagnostics())
         if duplicates > 1 and duplicates != self._duplicates:
             self.get_logger().warning(f'{duplicates} nodes named {self.get_fully_qualified_name()} are running; each '
                                       'answers every request and spectrum (start them in different namespaces)')
@@ -749,8 +764,15 @@ class TyreWaveNode(Node):
             self.get_logger().error(f'diagnostics failed: {exc!r}', throttle_duration_sec=WARNING_THROTTLE_S)
 
 
-def _evaluate_checked(name: str, tyre: TyreParameters, f: np.ndarray) -> tuple[np.ndarray, str] | Refused:
-    """Evaluate quantity ``name`` in chunks of :data:`EVALUATION_CHUNK`; a non-finite value is a refusal."""
+def _evaluate_checked(name: str, tyre: TyreParameters, f: np.ndarray,
+                      surrogates: SurrogateService | None = None) -> tuple[np.ndarray, str] | Refused:
+    """Evaluate quantity ``name`` in chunks of :data:`EVALUATION_CHUNK`; a non-finite value is a refusal.
+
+    The certified surrogate of ``surrogates`` answers instead where it is ready and covers ``f``.
+    """
+    hit = surrogates.try_evaluate(name, tyre, f) if surrogates is not None else None
+    if hit is not None:
+        return hit
     parts, unit = [], ''
     for i in range(0, f.size, EVALUATION_CHUNK):
         values, unit = quantities.evaluate(name, tyre, f[i:i + EVALUATION_CHUNK])
@@ -763,9 +785,15 @@ def _evaluate_checked(name: str, tyre: TyreParameters, f: np.ndarray) -> tuple[n
     return values, unit
 
 
-def _transfer_checked(cache: HubForceCache, tyre: TyreParameters, f: np.ndarray) -> Any:
-    """Return the hub-force transfer of ``tyre`` on ``f``, or a :class:`Refused` if any part is not finite."""
-    transfer = cache.compute(tyre, f)
+def _transfer_checked(cache: HubForceCache, tyre: TyreParameters, f: np.ndarray,
+                      surrogates: SurrogateService | None = None) -> Any:
+    """Return the hub-force transfer of ``tyre`` on ``f``, or a :class:`Refused` if any part is not finite.
+
+    From the certified surrogate of ``surrogates`` where it is ready and covers ``f``.
+    """
+    transfer = surrogates.hub_transfer(tyre, f) if surrogates is not None else None
+    if transfer is None:
+        transfer = cache.compute(tyre, f)
     bad = first_non_finite(getattr(transfer, a) for a in ('total', 'contact_patch', 'free_belt', 'free_acoustic',
                                                           'forced_acoustic', 'circumferential'))
     if bad is not None:
