@@ -17,6 +17,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- The surrogate builds with one BLAS thread (threadpoolctl). python3-threadpoolctl is the Debian/Ubuntu
+       package name; not verified as a rosdistro rosdep key. -->
   <exec_depend>python3-threadpoolctl</exec_depend>
   <!-- tyre-wave campaign and fit -\-starts (Dask). ros/rosdistro rosdep/python.yaml has no python3-dask or
        python3-distributed key (checked December 2026); these are the Debian/Ubuntu package names, which a

@@ -19,8 +19,9 @@ ROSDEP_KEYS = {
 }
 #: Imports without a rosdep key in rosdistro (installed with pip, as the README says).
 NO_ROSDEP_KEY = {'rosbags'}
-#: Imports declared by their Debian package name, with a comment that rosdistro has no key for them (campaign).
-DEBIAN_NAME_ONLY = {'dask': 'python3-dask', 'distributed': 'python3-distributed'}
+#: Imports declared by their Debian package name, with a comment that no rosdistro key is known (campaign, surrogate).
+DEBIAN_NAME_ONLY = {'dask': 'python3-dask', 'distributed': 'python3-distributed',
+                    'threadpoolctl': 'python3-threadpoolctl'}   # surrogate builds: one BLAS thread
 
 
 def _imports() -> set[str]:
