@@ -42,6 +42,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 CONFIG = REPO / 'config' / 'default_tyre.yaml'
+#: Extra node arguments for A/B runs, e.g. BENCH_NODE_ARGS='-p surrogate.enabled:=false'.
+NODE_EXTRA = os.environ.get('BENCH_NODE_ARGS', '').split()
 SIZES = (16, 1024, 8192)
 BINS = 1024
 
@@ -61,7 +63,7 @@ def reserve_domain(stack: contextlib.ExitStack) -> int:
 def start_node(log: Path) -> subprocess.Popen:
     exe = BIN / 'tyre_wave_node'
     cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'tyre_wave_ros.node']
-    return subprocess.Popen([*cmd, '--ros-args', '--params-file', str(CONFIG)], stdout=log.open('wb'),
+    return subprocess.Popen([*cmd, '--ros-args', '--params-file', str(CONFIG), *NODE_EXTRA], stdout=log.open('wb'),
                             stderr=subprocess.STDOUT, cwd=REPO)
 
 

@@ -31,7 +31,8 @@ def node(ros_domain_id):
     # surrogate.enabled false: these tests need long exact evaluations and compare with the exact library
     # to 1e-12 (the node's certified surrogate is tested in test_node_surrogate.py).
     yield from managed_node(['--params-file', str(DEFAULT_CONFIG), '-p', 'diagnostics_period_s:=0.2',
-                             '-p', f'qos_depth:={DEPTH}', '-p', 'surrogate.enabled:=false'], NS)
+                             '-p', f'qos_depth:={DEPTH}', '-p', 'surrogate.enabled:=false',
+                             '-p', 'executor_threads:=3'], NS)
 
 
 @pytest.fixture(scope='module')

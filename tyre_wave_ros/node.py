@@ -94,8 +94,6 @@ WARNING_THROTTLE_S = 5.0
 MAX_FREQUENCIES_LIMIT = 65536
 #: Frequencies evaluated at a time in the service and for a hub-force transfer (bounds the working memory).
 EVALUATION_CHUNK = 4096
-#: Executor threads: the service, the spectra and the parameter services/diagnostics each have their own group.
-EXECUTOR_THREADS = 3
 
 
 @dataclass(frozen=True)
@@ -140,6 +138,12 @@ NODE_SETTINGS: dict[str, NodeSetting] = {
     'allow_duplicate_name': NodeSetting(
         False, 'Start even if another node with this fully qualified name is running (both then answer every '
                'request and spectrum). Read-only.', read_only=True),
+    'executor_threads': NodeSetting(
+        1, 'Executor threads. 1 (default): one SingleThreadedExecutor, the fastest for spectra (>= 1000/s '
+           'lossless here); a long exact service request then holds spectra until it is answered. 2-8: a '
+           'MultiThreadedExecutor with the service, the spectra and the parameter services in separate callback '
+           'groups, so a long request blocks neither, at a measured cost of spectrum throughput (about 170/s here, '
+           'docs/node.md). Read-only.', 1, 8, read_only=True),
     'duplicate_check_s': NodeSetting(
         1.0, 'Seconds to look for another node with this fully qualified name before serving [s]; 0 checks only '
              'what discovery has seen so far. Read-only.', 0.0, 60.0, read_only=True),
@@ -853,7 +857,9 @@ def main(args: Sequence[str] | None = None) -> int:
         with tempfile.TemporaryDirectory(prefix='tyre_wave_node_params_') as tmp:
             try:
                 node = _start(argv, tmp)
-                executor = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
+                threads = int(node.get_parameter('executor_threads').value)
+                executor = (MultiThreadedExecutor(num_threads=threads) if threads > 1
+                            else SingleThreadedExecutor())
                 rclpy.spin(node, executor=executor)
             except ParameterError as exc:
                 print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)

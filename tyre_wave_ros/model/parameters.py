@@ -600,6 +600,7 @@ def _ros_parameters(document: Any, source: str, node_name: str) -> dict[str, Any
 #: serves the node and every CLI command (docs/parameters.md).
 NODE_ONLY_PARAMETERS = frozenset({
     'max_frequencies', 'cache_size', 'qos_depth', 'diagnostics_period_s', 'allow_duplicate_name', 'duplicate_check_s',
+    'executor_threads',
     'use_sim_time', 'start_type_description_service',
 })
 #: Prefixes of node-only parameter families (rclpy's QoS overrides, ``qos_overrides./topic.publisher.depth``).
