@@ -111,3 +111,18 @@ def test_estimate_output_validates_without_a_measurement(tmp_path, capsys):
     assert main(['validate', str(tmp_path / 'est' / 'estimates'), '--topic', '/contact_patch/displacement_psd',
                  '--out', str(tmp_path / 'val'), '--no-plots']) == 0
     assert '4 messages: 0 compared, 4 predicted only, 0 skipped' in capsys.readouterr().out
+
+
+def test_psd_validate_refuses_an_output_inside_its_input_bag_and_leaves_it_intact(tmp_path, capsys):
+    # Issue 10 point 1 for PSD input: --out inside the input, with --overwrite, used to write into the recording.
+    from tyre_wave_ros.signal import road_psd_temporal
+
+    road = road_psd_temporal(F, 15.0, 'E')
+    _write_bag(tmp_path / 'bag', [(road, road)])
+    before = sorted((p.name, p.stat().st_size) for p in (tmp_path / 'bag').rglob('*'))
+    assert main(['validate', str(tmp_path / 'bag'), '--config', str(DEFAULT_CONFIG), '--topic',
+                 '/contact_patch/displacement_psd', '--out', str(tmp_path / 'bag'), '--overwrite',
+                 '--no-plots']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'input bag' in err[0]
+    assert sorted((p.name, p.stat().st_size) for p in (tmp_path / 'bag').rglob('*')) == before

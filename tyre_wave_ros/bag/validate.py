@@ -386,6 +386,23 @@ def _within(inner: Path, outer: Path) -> bool:
     return inner == outer or outer in inner.parents
 
 
+def skipper(bag_path: str | Path, strict: bool, warn: Callable[[str], None]) -> Callable[[str, str, str], None]:
+    """Return ``skip(kind, where, reason)``: raise with ``strict``, else warn (the first MAX_WARNINGS) and go on."""
+    warnings = 0
+
+    def skip(kind: str, where: str, reason: str) -> None:
+        nonlocal warnings
+        text = f'bag {bag_path}: {where}: {reason}'
+        if strict:
+            raise BagError(text)
+        warnings += 1
+        if warnings <= MAX_WARNINGS:
+            warn(f'warning: {text}; {kind} skipped')
+        elif warnings == MAX_WARNINGS + 1:
+            warn('warning: further skipped messages are only counted (see the report)')
+    return skip
+
+
 def check_outputs(bag_path: str | Path, out_dir: str | Path, plots: bool = True) -> None:
     """Refuse an output that would destroy or be written into the input bag (symlinks resolved).
 
@@ -557,18 +574,7 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
     check_outputs(bag_path, out_dir, plots)
     validator = Validator(tyre, cache)
     store = typestore()
-    warnings = 0
-
-    def skip(kind: str, where: str, reason: str) -> None:
-        nonlocal warnings
-        text = f'bag {bag_path}: {where}: {reason}'
-        if strict:
-            raise BagError(text)
-        warnings += 1
-        if warnings <= MAX_WARNINGS:
-            warn(f'warning: {text}; {kind} skipped')
-        elif warnings == MAX_WARNINGS + 1:
-            warn('warning: further skipped messages are only counted (see the report)')
+    skip = skipper(bag_path, strict, warn)
 
     with Bag(bag_path) as bag:
         disp_topic = bag.topic(topic, DISPLACEMENT_TYPES)

@@ -35,7 +35,6 @@ from .io import Bag, Spectrum, _header, atomic_bag_writer, stamp_ns
 from .progress import Progress
 from .typestore import DISPLACEMENT_PSD, HUB_FORCE_PSD, typestore
 from .validate import (
-    MAX_WARNINGS,
     PAIR_WINDOW_NS,
     PREDICTIONS_BAG,
     MessageRow,
@@ -44,6 +43,8 @@ from .validate import (
     _bag_storage,
     _pair,
     _Pending,
+    check_outputs,
+    skipper,
     write_report,
 )
 
@@ -84,20 +85,10 @@ def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | 
     warn = warn or (lambda text: print(text, file=sys.stderr))
     out_dir = Path(out_dir)
     bag_path = Path(bag_path)
+    check_outputs(bag_path, out_dir, plots)
     validator = Validator(tyre)
     store = typestore()
-    warnings = 0
-
-    def skip(kind: str, where: str, reason: str) -> None:
-        nonlocal warnings
-        text = f'bag {bag_path}: {where}: {reason}'
-        if strict:
-            raise BagError(text)
-        warnings += 1
-        if warnings <= MAX_WARNINGS:
-            warn(f'warning: {text}; {kind} skipped')
-        elif warnings == MAX_WARNINGS + 1:
-            warn('warning: further skipped messages are only counted (see the report)')
+    skip = skipper(bag_path, strict, warn)
 
     with Bag(bag_path) as bag:
         psd_topic = bag.topic(topic, (DISPLACEMENT_PSD,))
