@@ -825,12 +825,17 @@ def _stderr_kept_on_success() -> Iterator[None]:
                 sys.stderr.write(held.read().decode(errors='replace'))
 
 
-def _start(argv: list[str], tmp: str) -> TyreWaveNode:
-    """Check the command line, initialise rclpy and construct the node; every refusal is a ParameterError."""
+def _start(argv: list[str], tmp: str, initialised: threading.Event) -> TyreWaveNode:
+    """Check the command line, initialise rclpy and construct the node; every refusal is a ParameterError.
+
+    ``initialised`` is set once rclpy's signal handlers are installed (from then on a signal shuts the
+    context down instead of raising KeyboardInterrupt).
+    """
     command_line = prepare_command_line(argv, tmp)
     try:
         with _stderr_kept_on_success():      # rcl logs its own "Failed to parse global arguments" line
             rclpy.init(args=command_line.argv)
+        initialised.set()
         return TyreWaveNode(command_line)
     except (_rclpy.RCLError, rclpy.exceptions.NameValidationException) as exc:
         text = re.sub(r', at /\S+:\d+', '', str(exc)).replace('failed to initialize rcl: ', '').strip()
@@ -844,10 +849,15 @@ def main(args: Sequence[str] | None = None) -> int:
         print(usage(), end='')
         return 0
     signalled = threading.Event()
+    initialised = threading.Event()
 
     def on_signal(number: int, frame: Any) -> None:
         signalled.set()
-        raise KeyboardInterrupt
+        if not initialised.is_set():
+            raise KeyboardInterrupt
+        # After rclpy.init its own handler has already shut the context down, so spin returns. Raising here
+        # too would interrupt whatever bytecode runs next, e.g. a Future.__del__ during garbage collection,
+        # which Python reports as "Exception ignored ... Traceback" (seen under load in the signal test).
 
     # Before rclpy.init: rclpy's own handlers (installed by init) pass the signal on to these.
     for number in (signal.SIGINT, signal.SIGTERM):
@@ -856,7 +866,7 @@ def main(args: Sequence[str] | None = None) -> int:
     try:
         with tempfile.TemporaryDirectory(prefix='tyre_wave_node_params_') as tmp:
             try:
-                node = _start(argv, tmp)
+                node = _start(argv, tmp, initialised)
                 threads = int(node.get_parameter('executor_threads').value)
                 executor = (MultiThreadedExecutor(num_threads=threads) if threads > 1
                             else SingleThreadedExecutor())
