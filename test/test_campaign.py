@@ -221,11 +221,19 @@ def test_a_killed_worker_loses_nothing(tmp_path, cluster):
 
 @pytest.mark.slow
 def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
-    """The default LocalCluster: interrupt a campaign, re-run it, get the same results without recomputing."""
+    """The default LocalCluster: interrupt a campaign, re-run it, get the same results without recomputing.
+
+    The interrupt must land while bags remain. With only small bags the campaign could finish before the
+    signal arrived (that once made this test fail), and Dask does not run one worker's tasks in submission
+    order (tried: a bag submitted later finished first). So one large bag (about half a second) is among them:
+    whichever result comes first, the signal 10 ms later finds the large bag or the small ones after it undone.
+    """
     bags = campaign_dir / 'bags'
     out = tmp_path / 'out'
     single = next(_example(tmp_path / 'single' / 'x', 5).glob('*.db3'))      # a single .db3 file as a bag
-    inputs = [str(bags), str(single)]
+    large = tmp_path / 'large'
+    assert cli('make-example-bag', large, '--messages', '300', '--bins', '1024', '--seed', '11') == 0
+    inputs = [str(single), str(large), str(bags)]
     code = 'import sys; from tyre_wave_ros.cli import main; sys.exit(main(sys.argv[1:]))'
     first = subprocess.Popen([sys.executable, '-c', code, 'campaign', *inputs, '--workers', '1', '--out', str(out),
                               '--no-plots'], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -237,21 +245,22 @@ def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
     _, stderr = first.communicate(timeout=120)
     assert first.returncode == 130, stderr
     done = {p.parent.name: p.stat().st_mtime_ns for p in out.glob(f'*/{ROW_FILE}')}
-    assert 1 <= len(done) < len(GOOD), done
+    assert 1 <= len(done) < len(GOOD) + 2, done     # some, not all, of the six good bags
     assert _rows(out)    # the table of what was done is there (written after every bag)
 
     second = run_cli('campaign', *inputs, '--out', str(out), '--no-plots', timeout=300)   # default: a worker per CPU
     assert second.returncode == 1, second.stderr    # the corrupt and the foreign bag, tried again
-    assert f'{len(done)} of {len(GOOD) + 3} bags done before' in second.stderr
+    assert f'{len(done)} of {len(GOOD) + 4} bags done before' in second.stderr
     assert 'dashboard: http://' in second.stderr
     assert f'{len(done)} reused' in second.stdout
     # Finished bags were not recomputed; the others were, with the same numbers as validate alone.
     assert {p.parent.name: p.stat().st_mtime_ns for p in out.glob(f'*/{ROW_FILE}') if p.parent.name in done} == done
     rows = _rows(out)
-    assert [r['output'] for r in rows] == [*NAMES, 'zz_corrupt', 'zz_foreign', 'x']
-    for row, name in zip(rows[:len(NAMES)], NAMES, strict=True):
+    assert [r['output'] for r in rows] == ['x', 'large', *NAMES, 'zz_corrupt', 'zz_foreign']
+    for row, name in zip(rows[2:2 + len(NAMES)], NAMES, strict=True):
         _check_against_validate(row, campaign_dir / 'reference' / name)
-    assert rows[-3]['error'] and rows[-2]['error'] and rows[-1]['error'] == ''
+    assert rows[0]['error'] == rows[1]['error'] == '' and rows[-2]['error'] and rows[-1]['error']
+    assert int(rows[1]['messages']) == 300
     assert (out / 'campaign.md').is_file() and not list(out.glob('.*.tmp'))   # atomic: no temporary file left
 
 
