@@ -7,6 +7,9 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 CONFIG ?= config/default_tyre.yaml
 PYTEST_ARGS ?=
+# pytest-xdist workers for make test, each with its own ROS domain: two per CPU, since the tests spend much of
+# their time waiting for subprocesses, DDS discovery and timeouts (on 2 CPUs: 237 s with 2 workers, 206 s with 4).
+TEST_JOBS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 1) * 2 )))
 
 .PHONY: setup run test test-fast lint bench figures clean help
 
@@ -25,10 +28,10 @@ run: setup
 	$(VENV)/bin/tyre_wave_node --ros-args --params-file $(CONFIG)
 
 test: setup
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(TEST_JOBS) $(PYTEST_ARGS)
 
 test-fast: setup
-	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(TEST_JOBS) -m "not slow" $(PYTEST_ARGS)
 
 lint: setup
 	$(VENV)/bin/ruff check .

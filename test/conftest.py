@@ -111,13 +111,22 @@ class NodeProcess:
         return self.proc.returncode
 
 
+#: Prepended to every test node's arguments unless ``start_node(..., surrogate=True)``: building the certified
+#: surrogate costs 0.3-0.5 CPU-s per start (measured: 1.2-1.6 against 0.9-1.2 user-s for a node that lives 6 s).
+#: Tests of start-up, parameters, names and signals do not need it (the test's own arguments come later, so
+#: they win); the surrogate in the node is tested in test_node_surrogate.py, and the smoke, documented-command
+#: and signal tests start with it.
+NO_SURROGATE = ('-p', 'surrogate.enabled:=false')
+
+
 @pytest.fixture()
 def start_node(ros_domain_id: int) -> Iterator[object]:
     """Start ``tyre_wave_node`` subprocesses; any still running are stopped after the test."""
     started: list[NodeProcess] = []
 
-    def start(*args: str, namespace: str = '', env: dict[str, str] | None = None) -> NodeProcess:
-        ros_args = list(args)
+    def start(*args: str, namespace: str = '', env: dict[str, str] | None = None,
+              surrogate: bool = False) -> NodeProcess:
+        ros_args = ([] if surrogate else list(NO_SURROGATE)) + list(args)
         if namespace:
             ros_args += ['-r', f'__ns:={namespace}']
         proc = NodeProcess(ros_args, namespace, env)

@@ -30,7 +30,7 @@ def test_walkthrough_commands_run_as_written(tmp_path, monkeypatch, start_node):
     try:
         for command in commands:
             if command[0] == 'tyre_wave_node':
-                proc = start_node(*command[2:])        # the node runs in the repository, where config/ is
+                proc = start_node(*command[2:], surrogate=True)   # as written; run in the repository (config/)
                 continue
             assert cli(*command[1:]) == 0, command
     finally:

@@ -207,7 +207,7 @@ def test_documented_plain_commands_start_four_wheels_each_with_its_own_tyre(star
         argv = shlex.split(command)
         assert argv[:2] == ['tyre_wave_node', '--ros-args']
         args = [str(tmp_path / a) if a.startswith('config/') else a for a in argv[2:]]
-        procs[wheel] = start_node(*args)
+        procs[wheel] = start_node(*args, surrogate=True)      # the documented command, nothing added
     tyres = {w: load_tyre_yaml(tmp_path / 'config' / f'{w}.yaml', node_name=keys[w]) for w in WHEELS}
     assert len({t.pressure_pa for t in tyres.values()}) == 4
 

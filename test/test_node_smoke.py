@@ -21,7 +21,7 @@ def _client(context: object, name: str):
 def test_node_serves_rejects_unknown_quantity_and_stops_cleanly(rclpy_context, start_node):
     from tyre_wave_ros.model import quantities
 
-    proc = start_node('--params-file', str(DEFAULT_CONFIG))
+    proc = start_node('--params-file', str(DEFAULT_CONFIG), surrogate=True)     # as users start it
     node, client, srv = _client(rclpy_context, proc.service_name())
     try:
         wait_for_service(node, client, proc)

@@ -307,7 +307,8 @@ def test_sigint_and_sigterm_while_spectra_stream_exit_0_without_traceback(ros, s
     runs = 0
     for batch in range(5):                    # 5 x 4 nodes = 20 runs, each signalled while spectra stream
         namespaces = [f'/sig{batch}_{k}' for k in range(4)]
-        procs = [start_node('-p', 'duplicate_check_s:=0.0', namespace=ns) for ns in namespaces]
+        # The first batch also builds the surrogate (signalled while its worker thread builds).
+        procs = [start_node('-p', 'duplicate_check_s:=0.0', namespace=ns, surrogate=batch == 0) for ns in namespaces]
         pubs = [ros.node.create_publisher(DisplacementSpectrum, f'{ns}/contact_patch/displacement_spectrum',
                                           spectrum_qos(1000)) for ns in namespaces]
         try:
@@ -354,7 +355,8 @@ def _wait_until_loaded(proc, library: str, timeout_s: float = 60.0) -> None:
                          ids=['importing_numpy', 'rcl_loaded_term', 'rcl_loaded_int', 'just_started'])
 def test_signal_during_start_up_exits_0_without_traceback(start_node, moment, number):
     # (A signal while Python itself starts, before any of the package runs, is Python's: not tested.)
-    proc = start_node('--params-file', str(DEFAULT_CONFIG), namespace=f'/early_{number}_{len(moment)}')
+    proc = start_node('--params-file', str(DEFAULT_CONFIG), namespace=f'/early_{number}_{len(moment)}',
+                      surrogate=True)       # the worker thread building it is part of start-up
     if moment == 'loaded tyre':
         deadline = time.monotonic() + 60
         while moment not in proc.output() and time.monotonic() < deadline:
