@@ -278,7 +278,7 @@ def test_send_spectrum_with_a_huge_displacement_exits_non_zero_in_one_line(tmp_p
     """Against the real node: the answer overflows (or the node refuses it); either way exit 2, one line."""
     csv = tmp_path / 'huge.csv'
     csv.write_text('frequency_hz,real_m,imag_m\n10,1e305,1e305\n20,1e305,0\n')
-    result = run_cli('send-spectrum', '--csv', str(csv), '--namespace', '/hardening', '--timeout', '3')  # refused: waits
+    result = run_cli('send-spectrum', '--csv', str(csv), '--namespace', '/hardening', '--timeout', '3')   # 3 s
     assert_one_line_error(result, 'tyre-wave send-spectrum: error: ')
 
 

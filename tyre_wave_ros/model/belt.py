@@ -43,7 +43,6 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import special
 
 from .parameters import BeltParameters, SidewallParameters, TyreParameters
 
@@ -460,6 +459,8 @@ def ring_forced_response_fourier(ring: RingProperties, frequency_hz: np.ndarray,
         gf = _order_compliance(ring, omega, nf, k_r, k_c, load) * nf ** 2
         basis = np.stack([nf ** (-2.0 * m) for m in range(4)], axis=-1)            # (6, 4)
         coef = np.linalg.lstsq(basis, gf.T, rcond=None)[0]                          # (4, n_freq)
+        from scipy import special   # here, not at import: scipy costs 0.3 s of every process's start
+
         first = n_max + 1
         for m in range(4):
             s = 2.0 * m + 2.0

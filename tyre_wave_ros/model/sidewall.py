@@ -44,7 +44,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from .parameters import SidewallParameters
 from .wave_equation import (
@@ -657,6 +656,8 @@ def _state_space(m: SidewallModuli, f, omega, n_sub=None) -> SidewallStiffness:
                 f'side-wall boundary problem at {f[0]:g} Hz: the wave basis is ill-conditioned and the state-space '
                 f'solution would need {n_sub} pieces ({f.size * size * size * 16 / 1e6:.0f} MB); no answer')
     h = ls / n_sub
+    from scipy.linalg import expm   # here, not at import: scipy costs 0.3 s of every process's start
+
     trans = expm(mat * h)                                                      # (n,6,6)
     r0, rl, forces = _state_rows(m)
     nf = f.size
