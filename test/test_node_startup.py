@@ -295,6 +295,27 @@ def test_start_up_line_and_clients_use_the_remapped_names(ros, start_node):
 
 # -- issue 10 point 6: signals ------------------------------------------------------------------------------------
 
+def test_an_executor_cut_short_by_a_signal_prints_nothing(ros_domain_id):
+    """A signal between rclpy.init and the executor: the context is shut down and rclpy's executor constructor
+    fails half-way; its __del__ then printed "Exception ignored ... AttributeError: _sigint_gc" (seen once in
+    the signal test below under load). Deterministic here: construct both on a shut-down context."""
+    import subprocess
+    import sys
+
+    code = ('import gc, rclpy\n'
+            'from tyre_wave_ros.node import _MultiThreadedExecutor, _SingleThreadedExecutor\n'
+            'rclpy.init(); rclpy.shutdown()\n'
+            'for cls in (_SingleThreadedExecutor, _MultiThreadedExecutor):\n'
+            '    try:\n'
+            '        cls()\n'
+            '    except Exception as exc:\n'
+            '        print("refused", type(exc).__name__)\n'
+            '    gc.collect()\n')
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, cwd=REPO, timeout=60)
+    assert run.returncode == 0 and run.stdout.count('refused') == 2, run
+    assert 'Exception ignored' not in run.stderr and 'Traceback' not in run.stderr, run.stderr
+
+
 @pytest.mark.slow
 def test_sigint_and_sigterm_while_spectra_stream_exit_0_without_traceback(ros, start_node):
     from tyre_wave_interfaces.msg import DisplacementSpectrum

@@ -845,6 +845,16 @@ def _start(argv: list[str], tmp: str, initialised: threading.Event) -> TyreWaveN
         raise ParameterError(f'ROS refused the command line: {command_line.user_path(text)}') from None
 
 
+class _SingleThreadedExecutor(SingleThreadedExecutor):
+    #: rclpy's ``Executor.__del__`` reads ``self._sigint_gc``; a constructor cut short (a signal has shut the
+    #: context down) never sets it, and the AttributeError was printed as "Exception ignored ... Traceback".
+    _sigint_gc = None
+
+
+class _MultiThreadedExecutor(MultiThreadedExecutor):
+    _sigint_gc = None     # as in _SingleThreadedExecutor
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM; exit 0 on a clean shutdown, 2 on a bad start (one line on stderr)."""
     argv = list(sys.argv if args is None else args)
@@ -871,8 +881,8 @@ def main(args: Sequence[str] | None = None) -> int:
             try:
                 node = _start(argv, tmp, initialised)
                 threads = int(node.get_parameter('executor_threads').value)
-                executor = (MultiThreadedExecutor(num_threads=threads) if threads > 1
-                            else SingleThreadedExecutor())
+                executor = (_MultiThreadedExecutor(num_threads=threads) if threads > 1
+                            else _SingleThreadedExecutor())
                 rclpy.spin(node, executor=executor)
             except ParameterError as exc:
                 print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
