@@ -169,3 +169,15 @@ def call(node: object, client: object, request: object, timeout_s: float = 20.0)
         executor.shutdown()
     assert future.done(), f'no answer from {client.srv_name} within {timeout_s} s'
     return future.result()
+
+
+#: Modules with the longest tests (the colcon build; twenty signalled nodes), run first so that, with
+#: ``make test``'s pytest-xdist workers, they do not start last and leave the other workers idle at the end.
+#: Whole modules move, so module-scoped fixtures are still set up once per worker.
+LONGEST_FIRST = ('test_colcon.py', 'test_node_startup.py', 'test_campaign.py')
+
+
+def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list) -> None:
+    """Run :data:`LONGEST_FIRST` modules first (stable: every other test keeps its order)."""
+    items.sort(key=lambda item: LONGEST_FIRST.index(item.path.name) if item.path.name in LONGEST_FIRST
+               else len(LONGEST_FIRST))

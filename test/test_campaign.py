@@ -88,15 +88,18 @@ def cluster(tmp_path_factory):
             client.wait_for_workers(2, timeout=60)
         yield address, workers, elsewhere
     finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        # Workers first, then the scheduler: a worker terminated together with its scheduler waits for it
+        # (teardown took 31 s under load), one terminated first says goodbye and exits at once.
+        for group in (procs[1:], procs[:1]):
+            for p in group:
+                if p.poll() is None:
+                    p.terminate()
+            for p in group:
+                try:
+                    p.wait(timeout=15)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
 
 
 def _start_worker(address: str, cwd: Path, name: str) -> tuple[str, subprocess.Popen]:
