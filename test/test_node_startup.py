@@ -296,9 +296,12 @@ def test_start_up_line_and_clients_use_the_remapped_names(ros, start_node):
 # -- issue 10 point 6: signals ------------------------------------------------------------------------------------
 
 def test_an_executor_cut_short_by_a_signal_prints_nothing(ros_domain_id):
-    """A signal between rclpy.init and the executor: the context is shut down and rclpy's executor constructor
-    fails half-way; its __del__ then printed "Exception ignored ... AttributeError: _sigint_gc" (seen once in
-    the signal test below under load). Deterministic here: construct both on a shut-down context."""
+    """A signal between rclpy.init and the executor leaves no traceback.
+
+    The context is shut down and rclpy's executor constructor fails half-way; its __del__ then printed
+    "Exception ignored ... AttributeError: _sigint_gc" (seen once in the signal test below under load).
+    Deterministic here: construct both on a shut-down context.
+    """
     import subprocess
     import sys
 
