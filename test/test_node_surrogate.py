@@ -94,6 +94,7 @@ def test_spectra_from_the_surrogate_within_bound(ros):
 def test_parameter_change_rebuilds_for_the_new_tyre(ros):
     from tyre_wave_ros.model import default_tyre
 
+    _ready(ros, '2')     # the first build done (this test may be the first of the module on its worker)
     results = ros.set_parameters(NS, {'pressure_pa': 1.7e5})
     assert [r.successful for r in results] == [True], results
     tyre = default_tyre().replace(pressure_pa=1.7e5)

@@ -217,6 +217,18 @@ def _chebyshev_matrix(x: np.ndarray, n: int) -> np.ndarray:
     return t
 
 
+def _chebyshev_rows(x: np.ndarray, n: int) -> np.ndarray:
+    """``T_k(x)`` for k = 0..n of a 1-D ``x``, shape ``(n + 1, x.size)`` (rows: contiguous writes)."""
+    t = np.empty((n + 1, x.size))
+    t[0] = 1.0
+    if n:
+        t[1] = x
+    for k in range(2, n + 1):
+        np.multiply(2.0 * x, t[k - 1], out=t[k])
+        t[k] -= t[k - 2]
+    return t
+
+
 _NODES = _lobatto(DEGREE)
 _COEF = _coefficient_matrix(DEGREE)
 _CHECK_X = np.cos(np.pi * (np.asarray(CHECK_POINTS) + 0.5) / DEGREE)
@@ -290,10 +302,13 @@ class FamilySurrogate:
         cols = list(columns)
         a, b = self.edges_hz[idx], self.edges_hz[idx + 1]
         x = np.clip((2.0 * f - a - b) / (b - a), -1.0, 1.0)
-        t = _chebyshev_matrix(x, DEGREE)
-        smooth = np.einsum('mk,mkq->mq', t, self.coefficients[idx][:, :, cols])
+        t = _chebyshev_rows(x, DEGREE)
+        # Columns first (a small copy of every panel), then the panels of the frequencies: gathering all
+        # columns per frequency first copied up to Q times more (0.27 of 0.58 ms for 1024 frequencies).
+        coef = self.coefficients[:, :, cols][idx]                                   # (m, K, q)
+        smooth = np.einsum('km,mkq->mq', t, coef)
         out = np.stack([_from_smooth(self.zeros, f, smooth[:, j], c) for j, c in enumerate(cols)], axis=-1)
-        return out, np.max(self.bound[idx][:, cols], axis=0)
+        return out, np.max(self.bound[:, cols][idx], axis=0)
 
 
 def _fit_panels(family: Family, tyre: TyreParameters, a: np.ndarray, b: np.ndarray):
