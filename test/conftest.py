@@ -174,7 +174,7 @@ def call(node: object, client: object, request: object, timeout_s: float = 20.0)
 #: Modules with the longest tests (the colcon build; twenty signalled nodes), run first so that, with
 #: ``make test``'s pytest-xdist workers, they do not start last and leave the other workers idle at the end.
 #: Whole modules move, so module-scoped fixtures are still set up once per worker.
-LONGEST_FIRST = ('test_colcon.py', 'test_node_startup.py', 'test_campaign.py')
+LONGEST_FIRST = ('test_colcon.py', 'test_node_startup.py', 'test_node_signals.py', 'test_campaign.py')
 
 
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list) -> None:
