@@ -781,9 +781,10 @@ def _evaluate_checked(name: str, tyre: TyreParameters, f: np.ndarray,
     if hit is not None:
         return hit
     parts, unit = [], ''
-    for i in range(0, f.size, EVALUATION_CHUNK):
-        values, unit = quantities.evaluate(name, tyre, f[i:i + EVALUATION_CHUNK])
-        parts.append(np.asarray(values, dtype=complex))
+    with surrogates.foreground() if surrogates is not None else contextlib.nullcontext():   # a build pauses
+        for i in range(0, f.size, EVALUATION_CHUNK):
+            values, unit = quantities.evaluate(name, tyre, f[i:i + EVALUATION_CHUNK])
+            parts.append(np.asarray(values, dtype=complex))
     values = np.concatenate(parts)
     bad = first_non_finite([values])
     if bad is not None:
@@ -800,7 +801,8 @@ def _transfer_checked(cache: HubForceCache, tyre: TyreParameters, f: np.ndarray,
     """
     transfer = surrogates.hub_transfer(tyre, f) if surrogates is not None else None
     if transfer is None:
-        transfer = cache.compute(tyre, f)
+        with surrogates.foreground() if surrogates is not None else contextlib.nullcontext():  # a build pauses
+            transfer = cache.compute(tyre, f)
     bad = first_non_finite(getattr(transfer, a) for a in ('total', 'contact_patch', 'free_belt', 'free_acoustic',
                                                           'forced_acoustic', 'circumferential'))
     if bad is not None:

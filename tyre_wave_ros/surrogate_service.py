@@ -12,9 +12,11 @@ nothing of this thread.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -31,6 +33,11 @@ BUILD_ORDER = ('tyre', 'sidewall', 'sidewall_wavenumber')
 
 #: OS priority increment (nice) of the worker thread: it gives way to the executor and the DDS threads.
 WORKER_NICE = 10
+
+#: Longest pause of the build per chunk of samples while exact answers are being computed (``foreground``):
+#: the build waits for them (they would share the GIL with it), but a steady stream of exact work must not
+#: keep the surrogate from ever being ready.
+MAX_PAUSE_S = 0.2
 
 
 def _background_priority() -> None:
@@ -71,6 +78,9 @@ class SurrogateService:
         self.answers_surrogate = 0
         self.answers_exact = 0
         self._closed = False
+        self._foreground = 0
+        self._idle = threading.Event()
+        self._idle.set()
         sg.blas_controller()      # scan the BLAS libraries here, never on the worker (deadlock, see there)
         self._thread = threading.Thread(target=self._run, name='surrogate-build', daemon=True)
         self._thread.start()
@@ -112,6 +122,29 @@ class SurrogateService:
         with self._lock:
             return generation == self._generation
 
+    def _pause_then_check(self, generation: int) -> bool:
+        """Between chunks of a build: wait while exact answers are computed (at most MAX_PAUSE_S); True if cancelled."""
+        self._idle.wait(MAX_PAUSE_S)
+        return not self._current(generation)
+
+    @contextlib.contextmanager
+    def foreground(self) -> Iterator[None]:
+        """Mark exact work the node is doing now: a running build pauses at its next chunk of samples.
+
+        Both run in one process and share the GIL, so an exact answer computed during a build took up to
+        167 ms instead of about 30 (quiet machine, new 1024-frequency grids).
+        """
+        with self._lock:
+            self._foreground += 1
+            self._idle.clear()
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._foreground -= 1
+                if not self._foreground:
+                    self._idle.set()
+
     def _build(self, tyre: TyreParameters, generation: int) -> None:
         t0 = time.perf_counter()
         built: dict[str, sg.FamilySurrogate] = {}
@@ -122,7 +155,7 @@ class SurrogateService:
                         return                       # a newer tyre was asked for: drop this build
                     built[name] = sg.build_family(sg.FAMILIES[name], tyre, tyre.surrogate.max_frequency_hz,
                                                   tyre.surrogate.tolerance,
-                                                  cancelled=lambda: not self._current(generation))
+                                                  cancelled=lambda: self._pause_then_check(generation))
                     with self._lock:
                         if generation == self._generation:
                             self._partial = dict(built)

@@ -311,14 +311,25 @@ class FamilySurrogate:
         return out, np.max(self.bound[:, cols][idx], axis=0)
 
 
-def _fit_panels(family: Family, tyre: TyreParameters, a: np.ndarray, b: np.ndarray):
+#: Exact samples evaluated at once during a build; between two chunks the build may be cancelled or paused
+#: (the node pauses it while it computes an exact answer: both compete for the GIL on one process).
+SAMPLE_CHUNK = 256
+
+
+def _fit_panels(family: Family, tyre: TyreParameters, a: np.ndarray, b: np.ndarray,
+                cancelled: Callable[[], bool] | None = None):
     """Sample, fit and certify the panels ``[a_i, b_i]``; returns (coefficients, bounds, samples)."""
     mid, half = 0.5 * (a + b), 0.5 * (b - a)
     f_nodes = mid[:, None] + half[:, None] * _NODES[None, :]
     f_check = mid[:, None] + half[:, None] * _CHECK_X[None, :]
     f_all = np.concatenate([f_nodes, f_check], axis=1).reshape(-1)
     f_all = np.clip(f_all, 0.0, None)
-    values = _exact_smooth(family, tyre, f_all).reshape(a.size, DEGREE + 1 + len(CHECK_POINTS), -1)
+    chunks = []
+    for i in range(0, f_all.size, SAMPLE_CHUNK):     # pointwise in frequency: chunking changes no value
+        if i and cancelled is not None and cancelled():
+            raise BuildCancelled(family.name)
+        chunks.append(_exact_smooth(family, tyre, f_all[i:i + SAMPLE_CHUNK]))
+    values = np.concatenate(chunks).reshape(a.size, DEGREE + 1 + len(CHECK_POINTS), -1)
     v_nodes, v_check = values[:, :DEGREE + 1], values[:, DEGREE + 1:]
     coef = np.einsum('kj,pjq->pkq', _COEF, v_nodes)
     tail = SAFETY * (np.abs(coef[:, -1]) + np.abs(coef[:, -2]))
@@ -337,8 +348,9 @@ def build_family(family: Family, tyre: TyreParameters, max_frequency_hz: float, 
                  cancelled: Callable[[], bool] | None = None) -> FamilySurrogate:
     """Build the certified panels of ``family`` for ``tyre`` on ``[0, max_frequency_hz]`` (see the module text).
 
-    ``cancelled``, if given, is asked before each round of exact samples; when it returns True the
-    build stops with :class:`BuildCancelled`.
+    ``cancelled``, if given, is asked before each round and each chunk (:data:`SAMPLE_CHUNK`) of exact
+    samples; when it returns True the build stops with :class:`BuildCancelled`. It may also block, to
+    pause the build.
     """
     t0 = time.perf_counter()
     edges = np.linspace(0.0, max_frequency_hz, INITIAL_PANELS + 1)
@@ -348,7 +360,7 @@ def build_family(family: Family, tyre: TyreParameters, max_frequency_hz: float, 
     while a.size:
         if cancelled is not None and cancelled():
             raise BuildCancelled(family.name)
-        coef, bound, n = _fit_panels(family, tyre, a, b)
+        coef, bound, n = _fit_panels(family, tyre, a, b, cancelled)
         samples += n
         worst = np.max(bound, axis=1)
         ok = worst <= tolerance
