@@ -53,6 +53,19 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     _domain_stack.close()
 
 
+@pytest.fixture(autouse=True)
+def _no_stored_surrogate() -> Iterator[None]:
+    """Each test starts without the process-wide surrogates of method ``auto`` (``surrogate.store``).
+
+    A surrogate stored by one test made ``auto`` answers of a later test in the same process differ from
+    exact ones at 1e-9 (test_psd_chain, when an xdist worker had run a surrogate module before it).
+    """
+    from tyre_wave_ros.model import surrogate
+
+    surrogate.clear_store()
+    yield
+
+
 @pytest.fixture(scope='session')
 def ros_domain_id() -> int:
     """Return the ROS_DOMAIN_ID reserved for this test process."""

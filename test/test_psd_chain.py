@@ -123,13 +123,19 @@ def chain(ros):
 
 
 def _stiffness_cli_transfer(frequency_hz: np.ndarray) -> np.ndarray:
-    """|H|: the hub force per displacement exactly as ``tyre-wave stiffness --format json`` prints it."""
+    """|H|: the hub force per displacement exactly as ``tyre-wave stiffness --method exact`` prints it.
+
+    ``--method exact``, like the node here: the default ``auto`` uses a surrogate stored in this process by
+    an earlier test (certified 1e-7), which made this 1e-9 comparison fail when such a module had run
+    before on the same xdist worker.
+    """
     from tyre_wave_ros.cli import main
 
     out = io.StringIO()
     with redirect_stdout(out):
         assert main(['stiffness', '--config', str(DEFAULT_CONFIG), '--quantity', 'hub_force_per_displacement',
-                     '--format', 'json', '--frequencies-hz', *[repr(float(f)) for f in frequency_hz]]) == 0
+                     '--method', 'exact', '--format', 'json',
+                     '--frequencies-hz', *[repr(float(f)) for f in frequency_hz]]) == 0
     data = json.loads(out.getvalue())
     assert data['frequencies_hz'] == list(frequency_hz) and data['unit'] == 'N/m'
     return np.array(data['real']) + 1j * np.array(data['imag'])

@@ -541,3 +541,8 @@ def store(surrogate: TyreSurrogate) -> None:
 def lookup(tyre: TyreParameters) -> TyreSurrogate | None:
     """Return the stored surrogate of ``tyre``, or None."""
     return _STORE.get(tyre)
+
+
+def clear_store() -> None:
+    """Forget every stored surrogate (method ``auto`` is then exact until :func:`store` is called again)."""
+    _STORE.clear()
