@@ -2,7 +2,7 @@
 #
 # header.stamp: time the spectrum refers to (for example the end of the analysis window).
 # header.frame_id: the wheel, for example "front_left".
-# frequencies_hz: analysis frequencies in Hz, finite and >= 0, any order.
+# frequencies_hz: analysis frequencies in Hz, each 0 or from 1e-6 to 1e6, any order.
 # displacement_m: complex displacement amplitude in metres at each frequency
 #   (same length as frequencies_hz), time convention exp(+j*omega*t).
 std_msgs/Header header
