@@ -47,6 +47,17 @@ class CliError(Exception):
     """An expected failure: bad arguments, a bad config or input file; printed as one line."""
 
 
+def positive_int(text: str) -> int:
+    """Return ``text`` as a whole number >= 1 (an argparse ``type`` for counts: messages, bins, workers, starts)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text}')
+    return value
+
+
 class ArgumentParser(argparse.ArgumentParser):
     """An argparse parser whose errors are one line and exit code 2."""
 

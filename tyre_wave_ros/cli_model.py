@@ -10,7 +10,7 @@ from typing import TextIO
 
 import numpy as np
 
-from .cli import CliError
+from .cli import CliError, positive_int
 from .model import quantities, surrogate
 from .model.parameters import PARAMETER_SPECS, ParameterError, TyreParameters, dump_tyre_yaml, load_tyre_yaml
 
@@ -84,16 +84,6 @@ def _quantity_help() -> str:
 FREQUENCIES_HELP = f'frequencies in Hz: {quantities.FREQUENCY_RANGE_TEXT}'
 LOG_RANGE_HELP = (f'COUNT log-spaced frequencies from START to STOP Hz, {quantities.MIN_FREQUENCY_HZ:g} <= START '
                   f'< STOP <= {quantities.MAX_FREQUENCY_HZ:g}')
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text!r}') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text}')
-    return value
 
 
 def _cmd_stiffness(args: argparse.Namespace) -> int:
@@ -314,7 +304,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='float parameters to fit, e.g. sidewall.shear_modulus_pa belt.loss_factor_bending_shear')
     p.add_argument('--phase-weight', type=float, default=0.0, metavar='DB_PER_RAD',
                    help='weight of phase errors, dB per radian (default 0: levels only)')
-    p.add_argument('--max-evaluations', type=_positive_int, default=200, metavar='N',
+    p.add_argument('--max-evaluations', type=positive_int, default=200, metavar='N',
                    help='model evaluation budget, a whole number >= 1 (default: 200)')
     p.add_argument('--out', metavar='FILE', help='write the fitted tyre as a params YAML file')
     p.add_argument('--quiet', action='store_true', help='no progress line')

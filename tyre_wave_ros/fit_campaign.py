@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
-from .cli import CliError
+from .cli import CliError, positive_int
 
 if TYPE_CHECKING:   # imported when used, so that `tyre-wave --help` does not load scipy.stats
     from .model.fitting import Measurement
@@ -23,19 +23,9 @@ if TYPE_CHECKING:   # imported when used, so that `tyre-wave --help` does not lo
 __all__ = ['add_arguments', 'bounds_from_args', 'run_multistart_cli', 'wants_multistart']
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text}') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text}')
-    return value
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add ``--starts``, ``--seed``, ``--bound`` and ``--workers | --scheduler`` to the ``fit`` parser."""
-    p.add_argument('--starts', type=_positive_int, default=1, metavar='K',
+    p.add_argument('--starts', type=positive_int, default=1, metavar='K',
                    help='multi-start: K fits, from the --config values and K-1 seeded Latin-hypercube points over '
                         'the parameter bounds, in parallel on Dask; keeps the best and reports the spread of the '
                         'fitted values across the starts that reach the best cost (default: 1, a single fit)')
@@ -44,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='narrow the allowed range of a fitted parameter (and so the region of the starts), in its '
                         'unit; repeatable (default: the schema range, see "tyre-wave params")')
     g = p.add_mutually_exclusive_group()
-    g.add_argument('--workers', type=_positive_int, metavar='N',
+    g.add_argument('--workers', type=positive_int, metavar='N',
                    help='with --starts: local Dask worker processes (default: the number of CPUs)')
     g.add_argument('--scheduler', metavar='ADDRESS',
                    help='with --starts: an existing Dask cluster, e.g. tcp://host:8786')

@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from ..cli import CliError
+from ..cli import CliError, positive_int
 
 __all__ = ['register']
 
@@ -117,13 +117,6 @@ def _non_negative(text: str) -> float:
     return value
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text}')
-    return value
-
-
 def _add_progress(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument('--progress', dest='progress', action='store_true', default=None,
@@ -144,9 +137,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('out', metavar='OUT', help='new bag folder (must not exist)')
     p.add_argument('--storage', choices=STORAGE_CHOICES, default='sqlite3', help='storage plugin (default: sqlite3)')
     p.add_argument('--config', metavar='FILE', help=f'nominal tyre: {config_help}')
-    p.add_argument('--messages', type=_positive_int, default=300, metavar='N',
+    p.add_argument('--messages', type=positive_int, default=300, metavar='N',
                    help='number of spectra, one every 0.1 s (default: 300)')
-    p.add_argument('--bins', type=_positive_int, default=1024, metavar='N',
+    p.add_argument('--bins', type=positive_int, default=1024, metavar='N',
                    help='frequency bins of 3.125 Hz each, from 3.125 Hz (default: 1024, up to 3.2 kHz)')
     p.add_argument('--seed', type=int, default=2006, help='random seed (default: 2006)')
     p.set_defaults(handler=_cmd_make_example_bag)
@@ -198,7 +191,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='seconds to wait for the node to appear (default: 30)')
     p.add_argument('--answer-timeout', type=_non_negative, default=10.0, metavar='S',
                    help='seconds to wait for outstanding answers after the last message (default: 10)')
-    p.add_argument('--window', type=_positive_int, default=8, metavar='N',
+    p.add_argument('--window', type=positive_int, default=8, metavar='N',
                    help='with --rate 0: at most N messages awaiting an answer (default: 8)')
     p.add_argument('--strict', action='store_true', help='stop at the first malformed message (exit code 2)')
     _add_progress(p)

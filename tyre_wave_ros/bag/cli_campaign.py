@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..cli import CliError
+from ..cli import CliError, positive_int
 
 __all__ = ['register']
 
@@ -47,16 +47,6 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text}') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text}')
-    return value
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``campaign`` to ``tyre-wave``."""
     p = sub.add_parser(
@@ -72,7 +62,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='tyre parameter file (ROS 2 parameter YAML); default: the embedded default tyre')
     p.add_argument('--out', required=True, metavar='DIR', help='output folder (created if needed)')
     g = p.add_mutually_exclusive_group()
-    g.add_argument('--workers', type=_positive_int, metavar='N',
+    g.add_argument('--workers', type=positive_int, metavar='N',
                    help='local worker processes (default: the number of CPUs)')
     g.add_argument('--scheduler', metavar='ADDRESS',
                    help='run on an existing Dask cluster, e.g. tcp://host:8786 (started with "dask scheduler" and '
