@@ -62,23 +62,57 @@ current() {
 touch_stamp() { mkdir -p "$stamps"; touch "$stamps/$1"; }
 
 # --- 2. the virtual environment ------------------------------------------------
+# Without pip: ensurepip alone takes 4 s, and pip, setuptools and wheel are pinned in requirements.txt.
 if [ ! -x "$py" ]; then
   say "creating $venv with $base_python"
-  "$base_python" -m venv "$venv"
+  "$base_python" -m venv --without-pip "$venv"
   rm -rf "$stamps"
 fi
 
+# The installer: uv (pinned here; kept in .venv/.setup, not in the venv's site-packages) installs the
+# pinned wheels in parallel: 21 s with pip -> 2-3 s on a 2-core machine, from nothing. It is fetched
+# with the base interpreter's pip. Where that is not possible, or with SETUP_INSTALLER=pip, pip does
+# the same work (bootstrapped from the venv's own ensurepip, offline).
+UV_REQUIREMENT=uv==0.13.15
+uv_dir="$venv/.setup/uv"
+uv=""
+if [ "${SETUP_INSTALLER:-uv}" != pip ]; then
+  if [ -x "$uv_dir/bin/uv" ] && [ "$(cat "$uv_dir/.requirement" 2>/dev/null)" = "$UV_REQUIREMENT" ]; then
+    uv="$uv_dir/bin/uv"
+  elif "$base_python" -m pip --version >/dev/null 2>&1 \
+       && rm -rf "$uv_dir" \
+       && "$base_python" -m pip install --quiet --disable-pip-version-check --no-warn-script-location \
+            --target "$uv_dir" "$UV_REQUIREMENT" >"$venv/.setup-uv.log" 2>&1 \
+       && "$uv_dir/bin/uv" --version >/dev/null 2>&1; then
+    printf '%s' "$UV_REQUIREMENT" >"$uv_dir/.requirement"
+    uv="$uv_dir/bin/uv"
+  else
+    say "could not install $UV_REQUIREMENT with $base_python -m pip (log: $venv/.setup-uv.log); using pip"
+  fi
+fi
+if [ -z "$uv" ] && [ ! -x "$venv/bin/pip" ]; then
+  "$py" -m ensurepip --default-pip >/dev/null 2>&1 || die "$py -m ensurepip failed"
+fi
+# Copies, not hard links into uv's cache: tools/fix_cmake_paths.py edits files of the venv in place.
+uv_pip() { "$uv" pip "$1" --quiet --python "$py" --link-mode=copy "${@:2}"; }
+
 # --- 3. pinned requirements ------------------------------------------------------
 if ! current requirements requirements.txt; then
-  say "installing pinned requirements (about 25 s from nothing with pip's cache)"
-  # requirements.txt pins the whole closure, so pip's resolver has nothing to decide (--no-deps; `pip check`
-  # below proves the set is complete and consistent), and byte-compiling every module of every wheel is left
-  # to the first import of the few that are used (--no-compile). Together: 51 s -> 24 s on a 2-core machine.
-  "$py" -m pip install --quiet --disable-pip-version-check --no-deps --no-compile -r requirements.txt 2>&1 \
-    | grep -v "is ignored: it is neither a file nor a directory" || true
-  [ "${PIPESTATUS[0]}" -eq 0 ] || die "pip install -r requirements.txt failed"
-  "$py" -m pip check --disable-pip-version-check >/dev/null 2>&1 \
-    || die "requirements.txt is not a complete, consistent set of pins: $("$py" -m pip check 2>&1 | head -n 3 | tr '\n' ' ')"
+  # requirements.txt pins the whole closure, so the resolver has nothing to decide (--no-deps; the check
+  # below proves the set is complete and consistent), and byte-compiling is done in the background below.
+  if [ -n "$uv" ]; then
+    say "installing pinned requirements with $UV_REQUIREMENT (a few seconds)"
+    uv_pip install --no-deps -r requirements.txt || die "uv pip install -r requirements.txt failed"
+    "$uv" pip check --quiet --python "$py" >/dev/null 2>&1 \
+      || die "requirements.txt is not a complete, consistent set of pins: $("$uv" pip check --python "$py" 2>&1 | tail -n 3 | tr '\n' ' ')"
+  else
+    say "installing pinned requirements with pip (about 25 s from nothing with pip's cache)"
+    "$py" -m pip install --quiet --disable-pip-version-check --no-deps --no-compile -r requirements.txt 2>&1 \
+      | grep -v "is ignored: it is neither a file nor a directory" || true
+    [ "${PIPESTATUS[0]}" -eq 0 ] || die "pip install -r requirements.txt failed"
+    "$py" -m pip check --disable-pip-version-check >/dev/null 2>&1 \
+      || die "requirements.txt is not a complete, consistent set of pins: $("$py" -m pip check 2>&1 | head -n 3 | tr '\n' ' ')"
+  fi
   # Byte-compile in the background on every CPU while the interfaces build (pip would do it one file at a
   # time; and with PYTHONDONTWRITEBYTECODE=1, as on these machines, nothing would ever be cached otherwise).
   site_packages=$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
@@ -121,9 +155,13 @@ fi
 # --- 6. this package, editable ---------------------------------------------------------
 if ! current package setup.py setup.cfg pyproject.toml package.xml; then
   say "installing tyre_wave_ros (editable) into the venv"
-  "$py" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e . 2>&1 \
-    | grep -v "is ignored: it is neither a file nor a directory" || true
-  [ "${PIPESTATUS[0]}" -eq 0 ] || die "pip install -e . failed"
+  if [ -n "$uv" ]; then
+    uv_pip install --no-deps --no-build-isolation -e . || die "uv pip install -e . failed"
+  else
+    "$py" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e . 2>&1 \
+      | grep -v "is ignored: it is neither a file nor a directory" || true
+    [ "${PIPESTATUS[0]}" -eq 0 ] || die "pip install -e . failed"
+  fi
   touch_stamp package
 fi
 
