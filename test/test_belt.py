@@ -217,3 +217,31 @@ def test_cubic_solver_against_numpy_roots():
     special = bm._cubic_roots(np.array([[1, -3, 3, -1], [1, -4, 5, -2]], dtype=complex))
     np.testing.assert_allclose(special[0], 1.0, atol=1e-12)
     assert _match(special[1], np.array([2.0, 1.0, 1.0])) < 1e-7
+
+
+# ---------------------------------------------------------------------------
+# The Hurwitz zeta of the Fourier tail (replaces scipy.special.zeta in the model)
+# ---------------------------------------------------------------------------
+
+def test_hurwitz_zeta_closed_forms():
+    # zeta(2, 1) = pi^2/6, zeta(4, 1) = pi^4/90, zeta(2, 1/2) = (2^2 - 1) zeta(2) = pi^2/2,
+    # zeta(2, q) - zeta(2, q + 1) = q^-2 (the recurrence), all to a few ulp.
+    assert bm.hurwitz_zeta(2.0, 1.0) == pytest.approx(np.pi ** 2 / 6, rel=4e-16)
+    assert bm.hurwitz_zeta(4.0, 1.0) == pytest.approx(np.pi ** 4 / 90, rel=4e-16)
+    assert bm.hurwitz_zeta(2.0, 0.5) == pytest.approx(np.pi ** 2 / 2, rel=4e-16)
+    for q in (0.3, 19.5, 401.0):
+        assert bm.hurwitz_zeta(6.0, q) - bm.hurwitz_zeta(6.0, q + 1.0) == pytest.approx(q ** -6.0, rel=1e-12)
+
+
+@pytest.mark.parametrize('s', [1.5, 2.0, 3.0, 4.0, 6.0, 8.0])
+def test_hurwitz_zeta_equals_scipy(s):
+    from scipy.special import zeta
+
+    for q in (0.01, 0.5, 1.0, 1.5, 7.0, 19.9, 20.0, 200.5, 201.0, 401.0, 1e4, 1e7):
+        assert bm.hurwitz_zeta(s, q) == pytest.approx(float(zeta(s, q)), rel=1e-15, abs=0.0), (s, q)
+
+
+@pytest.mark.parametrize(('s', 'q'), [(1.0, 1.0), (0.5, 2.0), (2.0, 0.0), (2.0, -1.0), (float('nan'), 1.0)])
+def test_hurwitz_zeta_refuses_outside_its_domain(s, q):
+    with pytest.raises(ValueError, match='s > 1 and q > 0'):
+        bm.hurwitz_zeta(s, q)

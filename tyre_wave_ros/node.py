@@ -303,9 +303,6 @@ class TyreWaveNode(Node):
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._diagnostics_timer = self.create_timer(float(self.get_parameter('diagnostics_period_s').value),
                                                     self._publish_diagnostics)
-        # The model imports scipy at its first evaluation (so that refused starts and clients skip its 0.3 s);
-        # a started node pays it here rather than in its first answer.
-        import scipy.special  # noqa: F401
         self.get_logger().info(
             f'loaded tyre {self._tyre.summary()}; service {self._service.service_name} '
             f'(GetDynamicStiffness, {len(quantities.names())} quantities); '

@@ -422,6 +422,37 @@ def _order_compliance(ring: RingProperties, omega: np.ndarray, n: np.ndarray, k_
     return (l11 * l33 - l13 * l31) / det
 
 
+#: ``B_2j / (2j)!`` for j = 1..8 (Bernoulli numbers B_2 = 1/6, B_4 = -1/30, ..., B_16 = -3617/510).
+_BERNOULLI_OVER_FACTORIAL = tuple(b / math.factorial(2 * j) for j, b in enumerate(
+    (1 / 6, -1 / 30, 1 / 42, -1 / 30, 5 / 66, -691 / 2730, 7 / 6, -3617 / 510), start=1))
+
+
+def hurwitz_zeta(s: float, q: float) -> float:
+    """Hurwitz zeta ``zeta(s, q) = sum_{k>=0} (q + k)^(-s)`` for real ``s > 1``, ``q > 0``.
+
+    Euler-Maclaurin: the first ``N`` terms summed directly, with ``N`` such that
+    ``q + N >= 20``, then the integral ``(q+N)^(1-s)/(s-1)``, the half end term
+    and eight Bernoulli corrections ``B_2j/(2j)! s(s+1)...(s+2j-2) (q+N)^(1-s-2j)``.
+    The first neglected correction is below ``1e-17`` of the sum for ``s <= 8``
+    (the belt's tail uses ``s = 2, 4, 6, 8`` at ``q >= 200``). It equals
+    ``scipy.special.zeta(s, q)`` within 1e-15 (``test/test_belt.py``), without
+    importing scipy.special (0.2 s of every process that evaluates the belt).
+    """
+    s = float(s)
+    q = float(q)
+    if not s > 1.0 or not q > 0.0:
+        raise ValueError(f'hurwitz_zeta needs s > 1 and q > 0, got s={s!r}, q={q!r}')
+    n_direct = max(0, math.ceil(20.0 - q))
+    head = math.fsum((q + k) ** -s for k in range(n_direct))
+    x = q + n_direct
+    total = x ** (1.0 - s) / (s - 1.0) + 0.5 * x ** -s
+    rising = s                                   # s (s+1) ... (s+2j-2)
+    for j, coefficient in enumerate(_BERNOULLI_OVER_FACTORIAL, start=1):
+        total += coefficient * rising * x ** (1.0 - s - 2 * j)
+        rising *= (s + 2 * j - 1) * (s + 2 * j)
+    return head + total
+
+
 def ring_forced_response_fourier(ring: RingProperties, frequency_hz: np.ndarray,
                                  k_r: np.ndarray | complex = 0.0, k_c: np.ndarray | complex = 0.0,
                                  load: str = 'radial', n_max: int = 400, tail: bool = True
@@ -459,15 +490,13 @@ def ring_forced_response_fourier(ring: RingProperties, frequency_hz: np.ndarray,
         gf = _order_compliance(ring, omega, nf, k_r, k_c, load) * nf ** 2
         basis = np.stack([nf ** (-2.0 * m) for m in range(4)], axis=-1)            # (6, 4)
         coef = np.linalg.lstsq(basis, gf.T, rcond=None)[0]                          # (4, n_freq)
-        from scipy import special   # here, not at import: scipy costs 0.3 s of every process's start
-
         first = n_max + 1
         for m in range(4):
             s = 2.0 * m + 2.0
-            plain = special.zeta(s, first)
+            plain = hurwitz_zeta(s, first)
             j_even = math.ceil(first / 2)              # even n = 2j >= first
             j_odd = math.ceil((first - 1) / 2)         # odd n = 2j + 1 >= first
-            alt = 2.0 ** -s * (special.zeta(s, j_even) - special.zeta(s, j_odd + 0.5))
+            alt = 2.0 ** -s * (hurwitz_zeta(s, j_even) - hurwitz_zeta(s, j_odd + 0.5))
             s0 = s0 + 2.0 * coef[m] * plain
             spi = spi + 2.0 * coef[m] * alt
     q = 1.0 / (2.0 * np.pi * ring.radius_m)
