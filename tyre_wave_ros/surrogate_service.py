@@ -198,12 +198,12 @@ class SurrogateService:
                      frequency_hz: np.ndarray) -> tuple[np.ndarray, str] | None:
         """Return ``(values, unit)`` from the surrogate of ``tyre`` if it is ready and covers the grid, else None."""
         sur = self.surrogate_for(tyre)
-        f = np.asarray(frequency_hz, dtype=float)
-        if sur is None or not sur.covers(name, f):
+        hit = sur.try_evaluate(name, frequency_hz) if sur is not None else None
+        if hit is None:
             with self._lock:
                 self.answers_exact += 1
             return None
-        values, _ = sur.evaluate(name, f)
+        values, _ = hit
         with self._lock:
             self.answers_surrogate += 1
         return np.asarray(values, dtype=complex), quantities.get(name).unit

@@ -236,8 +236,9 @@ def evaluate_detailed(name: str, tyre: TyreParameters, frequency_hz: object, max
                 raise QuantityEvaluationError(f'{name}: the surrogate cannot be built for this tyre: '
                                               f'{_short(exc)}') from None
             sg.store(model)
-        if model is not None and model.tyre == tyre and model.covers(name, f):
-            values, bound = model.evaluate(name, f)
+        hit = model.try_evaluate(name, f) if model is not None and model.tyre == tyre else None
+        if hit is not None:
+            values, bound = hit
             return Evaluation(np.asarray(values, dtype=complex).reshape(f.shape), quantity.unit, 'surrogate', bound)
         if method == 'surrogate':
             idx = model.families[family[0]].panels(f)

@@ -43,7 +43,7 @@ import contextlib
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -267,6 +267,8 @@ class FamilySurrogate:
     samples: int
     build_time_s: float
     zeros: tuple[tuple[int, bool], ...] = ()
+    #: ``coefficients[:, :, columns]`` as contiguous arrays, per column tuple asked for (filled on first use).
+    _layouts: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def max_frequency_hz(self) -> float:
@@ -291,24 +293,32 @@ class FamilySurrogate:
         values, bounds = self.evaluate_columns(frequency_hz, (column,))
         return values[:, 0], float(bounds[0])
 
-    def evaluate_columns(self, frequency_hz: np.ndarray, columns) -> tuple[np.ndarray, np.ndarray]:
-        """Values ``(m, len(columns))`` of several quantities at once and the largest bound of each."""
+    def evaluate_columns(self, frequency_hz: np.ndarray, columns,
+                         panels: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Values ``(m, len(columns))`` of several quantities at once and the largest bound of each.
+
+        ``panels`` may pass ``self.panels(frequency_hz)`` when the caller has it already.
+        """
         f = np.asarray(frequency_hz, dtype=float)
-        idx = self.panels(f)
+        idx = self.panels(f) if panels is None else panels
         if np.any(idx < 0):
             i = int(np.argmax(idx < 0))
             raise SurrogateError(f'frequency {float(f[i]):g} Hz is not covered by the certified surrogate '
                                  f'(band 0-{self.max_frequency_hz:g} Hz, surrogate.max_frequency_hz)')
-        cols = list(columns)
+        cols = tuple(int(c) for c in columns)
         a, b = self.edges_hz[idx], self.edges_hz[idx + 1]
         x = np.clip((2.0 * f - a - b) / (b - a), -1.0, 1.0)
-        t = _chebyshev_rows(x, DEGREE)
-        # Columns first (a small copy of every panel), then the panels of the frequencies: gathering all
-        # columns per frequency first copied up to Q times more (0.27 of 0.58 ms for 1024 frequencies).
-        coef = self.coefficients[:, :, cols][idx]                                   # (m, K, q)
-        smooth = np.einsum('km,mkq->mq', t, coef)
+        t = _chebyshev_rows(x, DEGREE).T                                            # (m, K)
+        # The panel of each frequency: a gather of (K, q) complex per frequency from a contiguous copy of the
+        # columns, then one real batched product (m, 1, K) @ (m, K, 2q), the complex values as float pairs:
+        # 0.15 ms for 6 columns at 1024 frequencies, against 0.45 ms for einsum('km,mkq->mq').
+        layout = self._layouts.get(cols)
+        if layout is None:
+            layout = self._layouts.setdefault(cols, np.ascontiguousarray(self.coefficients[:, :, list(cols)]))
+        coef = np.take(layout, idx, axis=0).view(float)                            # (m, K, 2q)
+        smooth = np.matmul(t[:, None, :], coef)[:, 0, :].view(complex)              # (m, q)
         out = np.stack([_from_smooth(self.zeros, f, smooth[:, j], c) for j, c in enumerate(cols)], axis=-1)
-        return out, np.max(self.bound[:, cols][idx], axis=0)
+        return out, np.max(self.bound[:, list(cols)][idx], axis=0)
 
 
 #: Exact samples evaluated at once during a build; between two chunks the build may be cancelled or paused
@@ -431,13 +441,27 @@ class TyreSurrogate:
             raise SurrogateError(f'quantity {quantity!r} has no surrogate; use the exact method')
         return self.families[fam[0]].evaluate(fam[1], frequency_hz)
 
+    def try_evaluate(self, quantity: str, frequency_hz: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """Like :meth:`evaluate`, but None where :meth:`covers` is False (the panels are looked up once)."""
+        fam = family_of(quantity)
+        if fam is None or fam[0] not in self.families:
+            return None
+        surrogate = self.families[fam[0]]
+        f = np.asarray(frequency_hz, dtype=float)
+        idx = surrogate.panels(f)
+        if np.any(idx < 0):
+            return None
+        values, bounds = surrogate.evaluate_columns(f, (fam[1],), panels=idx)
+        return values[:, 0], float(bounds[0])
+
     def hub_force_transfer(self, frequency_hz) -> hubforce.HubForceTransfer | None:
         """Return the hub-force components from the surrogate, or None if a frequency is not covered."""
         f = np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1)
         fam = self.families.get('tyre')
-        if fam is None or np.any(fam.panels(f) < 0):
+        idx = fam.panels(f) if fam is not None else None
+        if idx is None or np.any(idx < 0):
             return None
-        values, _ = fam.evaluate_columns(f, range(len(_HUB_FIELDS)))
+        values, _ = fam.evaluate_columns(f, range(len(_HUB_FIELDS)), panels=idx)
         parts = {name: values[:, i] for i, name in enumerate(_HUB_FIELDS)}
         return hubforce.HubForceTransfer(frequency_hz=f, **parts,
                                          includes_circumferential=bool(self.tyre.coupling.include_circumferential_term))
