@@ -116,7 +116,9 @@ if ! current requirements requirements.txt; then
   # Byte-compile in the background on every CPU while the interfaces build (pip would do it one file at a
   # time; and with PYTHONDONTWRITEBYTECODE=1, as on these machines, nothing would ever be cached otherwise).
   site_packages=$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
-  "$py" -m compileall -q -j 0 "$site_packages" "$root/tyre_wave_ros" >/dev/null 2>&1 &
+  # The wheels' own test suites and pip (a quarter of the 5 900 modules, 7 of 27 CPU-s) are left out: nothing
+  # here imports them on a hot path.
+  "$py" -m compileall -q -j 0 -x '/(tests|pip)/' "$site_packages" "$root/tyre_wave_ros" >/dev/null 2>&1 &
   compile_pid=$!
   rm -f "$stamps/cmake-paths" "$stamps/interfaces"
   touch_stamp requirements
