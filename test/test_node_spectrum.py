@@ -186,3 +186,30 @@ def test_qos_is_reliable_with_the_documented_depth(ros, link, node):
     assert ros.get_parameters(NS, ['qos_depth']) == {'qos_depth': 1000}
     assert (f'{link.input_topic} (reliable, volatile, keep_last 1000) -> {link.output_topic} '
             '(reliable, volatile, keep_last 1000)') in node.output()
+
+
+def test_incompatible_qos_peers_are_named_in_a_warning(ros, link, node):
+    """A best-effort publisher on the (reliable) input, a transient-local subscriber of the (volatile) output.
+
+    The node keeps rclpy's incompatible-QoS warnings for its spectrum topics although it creates only the
+    event handlers it needs (rclpy's defaults put two on every endpoint, each costing the executor time on
+    every wake-up).
+    """
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from tyre_wave_interfaces.msg import DisplacementSpectrum, HubForceSpectrum
+
+    publisher = ros.node.create_publisher(DisplacementSpectrum, link.input_topic,
+                                          QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    subscription = ros.node.create_subscription(HubForceSpectrum, link.output_topic, lambda msg: None,
+                                                QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    try:
+        wanted = (f"New publisher discovered on topic '{link.input_topic}', offering incompatible QoS. No messages "
+                  'will be received from it. Last incompatible policy: RELIABILITY',
+                  f"New subscription discovered on topic '{link.output_topic}', requesting incompatible QoS. No "
+                  'messages will be sent to it. Last incompatible policy: DURABILITY')
+        ros.spin_until(lambda: all(text in node.output() for text in wanted), timeout_s=10.0,
+                       what='the incompatible-QoS warnings')
+    finally:
+        ros.node.destroy_publisher(publisher)
+        ros.node.destroy_subscription(subscription)

@@ -54,13 +54,20 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSPolicyKind,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_policy_name_from_kind,
+)
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSpectrum, HubForcePsd, HubForceSpectrum
@@ -277,7 +284,8 @@ class TyreWaveNode(Node):
         self._new_caches()
         self._check_qos_overrides()
         self._twins: dict[str, float] = {}   # instance -> monotonic time last seen on /diagnostics
-        self._twin_watch = self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 10)
+        self._twin_watch = self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 10,
+                                                    event_callbacks=_NO_EVENTS_IN)
         self._duplicates = self._wait_for_duplicates(started)
         self._surrogates = SurrogateService(self.get_logger())   # built on a worker thread; exact until ready
         self._surrogates.rebuild(self._tyre)
@@ -285,22 +293,29 @@ class TyreWaveNode(Node):
         depth = int(self.get_parameter('qos_depth').value)
         self._service = self.create_service(GetDynamicStiffness, SERVICE_NAME, self._on_get_dynamic_stiffness,
                                             callback_group=self._service_group)
+        # Event handlers: only the incompatible-QoS warnings of the four spectrum endpoints and the input's
+        # message-lost count. rclpy's defaults (incompatible QoS and type on every endpoint: 15 waitables) cost
+        # the single-threaded executor about 5 us each on every wake-up, i.e. every request and spectrum.
         self._publisher = self.create_publisher(HubForceSpectrum, OUTPUT_TOPIC, spectrum_qos(depth),
+                                                event_callbacks=self._publisher_events(OUTPUT_TOPIC),
                                                 qos_overriding_options=self._qos_options())
         self._subscription = self.create_subscription(
             DisplacementSpectrum, INPUT_TOPIC, self._on_spectrum, spectrum_qos(depth),
             callback_group=self._spectrum_group,
-            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost),
+            event_callbacks=self._subscription_events(INPUT_TOPIC, message_lost=self._on_message_lost),
             qos_overriding_options=self._qos_options())
         self._psd_publisher = self.create_publisher(HubForcePsd, PSD_OUTPUT_TOPIC, spectrum_qos(depth),
+                                                    event_callbacks=self._publisher_events(PSD_OUTPUT_TOPIC),
                                                     qos_overriding_options=self._qos_options())
         self._psd_subscription = self.create_subscription(DisplacementPsd, PSD_INPUT_TOPIC, self._on_psd,
                                                           spectrum_qos(depth), callback_group=self._spectrum_group,
+                                                          event_callbacks=self._subscription_events(PSD_INPUT_TOPIC),
                                                           qos_overriding_options=self._qos_options())
         self._check_unknown_overrides()
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10,
+                                                  event_callbacks=_NO_EVENTS_OUT)
         self._diagnostics_timer = self.create_timer(float(self.get_parameter('diagnostics_period_s').value),
                                                     self._publish_diagnostics)
         self.get_logger().info(
@@ -379,6 +394,25 @@ class TyreWaveNode(Node):
             if not ok:
                 raise ParameterError(f'{self._source(name)}: parameter {name!r}: value {value_text(value)} is not '
                                      f'allowed; expected {allowed}')
+
+    def _subscription_events(self, topic: str, message_lost: Any = None) -> SubscriptionEventCallbacks:
+        """Event callbacks of an input topic: rclpy's incompatible-QoS warning (and ``message_lost``) only."""
+        def incompatible(event: Any) -> None:
+            self.get_logger().warning(
+                f"New publisher discovered on topic '{self.resolve_topic_name(topic)}', offering incompatible QoS. No "
+                f'messages will be received from it. Last incompatible policy: '
+                f'{qos_policy_name_from_kind(event.last_policy_kind)}')
+        return SubscriptionEventCallbacks(incompatible_qos=incompatible, message_lost=message_lost,
+                                          use_default_callbacks=False)
+
+    def _publisher_events(self, topic: str) -> PublisherEventCallbacks:
+        """Event callbacks of an output topic: rclpy's incompatible-QoS warning only."""
+        def incompatible(event: Any) -> None:
+            self.get_logger().warning(
+                f"New subscription discovered on topic '{self.resolve_topic_name(topic)}', requesting incompatible "
+                f'QoS. No messages will be sent to it. Last incompatible policy: '
+                f'{qos_policy_name_from_kind(event.last_policy_kind)}')
+        return PublisherEventCallbacks(incompatible_qos=incompatible, use_default_callbacks=False)
 
     def _wait_for_duplicates(self, started: float) -> int:
         """Return how many nodes with this fully qualified name exist, after up to ``duplicate_check_s`` of discovery.
@@ -842,6 +876,11 @@ def _start(argv: list[str], tmp: str, initialised: threading.Event) -> TyreWaveN
     except (_rclpy.RCLError, rclpy.exceptions.NameValidationException) as exc:
         text = re.sub(r', at /\S+:\d+', '', str(exc)).replace('failed to initialize rcl: ', '').strip()
         raise ParameterError(f'ROS refused the command line: {command_line.user_path(text)}') from None
+
+
+#: No event handlers on /diagnostics (see TyreWaveNode.__init__).
+_NO_EVENTS_IN = SubscriptionEventCallbacks(use_default_callbacks=False)
+_NO_EVENTS_OUT = PublisherEventCallbacks(use_default_callbacks=False)
 
 
 class _SingleThreadedExecutor(SingleThreadedExecutor):
