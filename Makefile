@@ -9,6 +9,8 @@ CONFIG ?= config/default_tyre.yaml
 PYTEST_ARGS ?=
 # pytest-xdist workers for make test, each with its own ROS domain: two per CPU, since the tests spend much of
 # their time waiting for subprocesses, DDS discovery and timeouts (on 2 CPUs: 237 s with 2 workers, 206 s with 4).
+# --no-loadscope-reorder: modules go out in the conftest's order (longest first); xdist's default sorts them by
+# number of tests, which sent the one-test colcon build (30-40 s) last and made it the tail of the run.
 TEST_JOBS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 1) * 2 )))
 
 .PHONY: setup run test test-fast lint bench figures clean help
@@ -28,10 +30,10 @@ run: setup
 	$(VENV)/bin/tyre_wave_node --ros-args --params-file $(CONFIG)
 
 test: setup
-	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder $(PYTEST_ARGS)
 
 test-fast: setup
-	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile -m "not slow" $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder -m "not slow" $(PYTEST_ARGS)
 
 lint: setup
 	$(VENV)/bin/ruff check .

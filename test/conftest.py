@@ -184,10 +184,16 @@ def call(node: object, client: object, request: object, timeout_s: float = 20.0)
     return future.result()
 
 
-#: Modules with the longest tests (the colcon build; twenty signalled nodes), run first so that, with
-#: ``make test``'s pytest-xdist workers, they do not start last and leave the other workers idle at the end.
-#: Whole modules move, so module-scoped fixtures are still set up once per worker.
-LONGEST_FIRST = ('test_colcon.py', 'test_node_startup.py', 'test_node_signals.py', 'test_campaign.py')
+#: Modules that take longest (wall-clock seconds on one xdist worker, 15 December 2026: colcon 29-38,
+#: node_startup 49, campaign 32, node_signals 24, launch 23, bag_bad_input 23, bag_replay 19, psd_chain 16,
+#: multistart 15, node_cli 13, cli_hardening 12), run first so that with ``make test``'s pytest-xdist workers
+#: none of them starts last and leaves the other workers idle at the end (longest processing time first; the
+#: colcon build leads because it is one test that cannot be shared out). ``make test`` passes
+#: ``--no-loadscope-reorder`` so that xdist keeps this order. Whole modules move, so module-scoped fixtures
+#: are still set up once per worker.
+LONGEST_FIRST = ('test_colcon.py', 'test_node_startup.py', 'test_campaign.py', 'test_node_signals.py',
+                 'test_launch.py', 'test_bag_bad_input.py', 'test_bag_replay.py', 'test_psd_chain.py',
+                 'test_multistart.py', 'test_node_cli.py', 'test_cli_hardening.py')
 
 
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list) -> None:

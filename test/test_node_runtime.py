@@ -211,9 +211,13 @@ def test_long_request_blocks_neither_spectra_nor_parameters_and_keeps_its_tyre(r
     from tyre_wave_interfaces.srv import GetDynamicStiffness
 
     from tyre_wave_ros.model import default_tyre, quantities
+    from tyre_wave_ros.node import MAX_FREQUENCIES_LIMIT
 
-    quantity = 'belt_radial_line_input_mobility'        # about 55-70 us per frequency: 2-3 s here
-    f = np.linspace(3.0, 2500.0, 40000)
+    # The largest request the node takes (MAX_FREQUENCIES_LIMIT) of a slow quantity. 40 000 frequencies were
+    # enough at 55-70 us each; since the exact path got faster (19-26 us each, 15 December 2026) they took
+    # 0.75 s, under the 0.8 s this test needs to show anything: 65 536 take 1.3-1.7 s.
+    quantity = 'belt_radial_line_input_mobility'
+    f = np.linspace(3.0, 2500.0, MAX_FREQUENCIES_LIMIT)
     client = ros.client(GetDynamicStiffness, qualified(NS, 'get_dynamic_stiffness'), node)
     t0 = time.monotonic()
     future = client.call_async(GetDynamicStiffness.Request(frequencies_hz=f.tolist(), quantity=quantity))

@@ -84,14 +84,16 @@ class Chain:
         Matching is per publisher-subscriber pair: the estimator's publishers
         may meet the tyre node (and us) later than our own endpoints do, and
         what is published before that is lost (volatile), so wait for the
-        whole chain once.
+        whole chain once. A buffer unanswered after 3 s is taken as lost and the next one is sent (it was
+        10 s: 13 s of set-up whenever the first buffer went before the estimator matched); answers of an
+        earlier buffer arrive before those of a later one on every topic, so the final clear drops them.
         """
         deadline = time.monotonic() + 60.0
         k = 0
         while time.monotonic() < deadline:
             frame = f'warm_up_{k}'
             self.stream(np.zeros(18432), sizes=(4096,), start_ns=START_NS + k * 10**10, frame=frame)
-            end = time.monotonic() + 10.0
+            end = time.monotonic() + 3.0
             while time.monotonic() < end:
                 self.ros.executor.spin_once(timeout_sec=0.05)
                 if all(any(m.header.frame_id == frame for m in v) for v in self.got.values()):
