@@ -41,13 +41,11 @@ from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from tyre_wave_ros.launch_arguments import LaunchArgumentError, params_file
+
 WHEELS = ('front_left', 'front_right', 'rear_left', 'rear_right')
 LOG_LEVELS = ('debug', 'info', 'warn', 'error', 'fatal')
 BOOLEANS = {'true': True, 'false': False}
-
-
-class LaunchArgumentError(RuntimeError):
-    """A launch argument (params file, namespace, flag) that cannot be used; the message names it."""
 
 
 def _flag(context, name):
@@ -65,13 +63,8 @@ def _namespace(context):
 
 
 def _params_file(context, wheel):
-    path = LaunchConfiguration(f'{wheel}_params').perform(context)
-    if not os.path.isfile(path):
-        raise LaunchArgumentError(f'{wheel}_params:={path}: no such file; the {wheel} wheel would run the '
-                                  'default tyre, so nothing was started')
-    if not os.access(path, os.R_OK):
-        raise LaunchArgumentError(f'{wheel}_params:={path}: not readable; nothing was started')
-    return path
+    return params_file(f'{wheel}_params', LaunchConfiguration(f'{wheel}_params').perform(context),
+                       f'the {wheel} wheel would run the default tyre')
 
 
 def _on_wheel_exit(wheel):

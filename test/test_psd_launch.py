@@ -6,6 +6,7 @@ import importlib.util
 import re
 import shlex
 import sys
+import types
 
 import numpy as np
 import pytest
@@ -19,30 +20,62 @@ DOCS = REPO / 'docs' / 'signal.md'
 WHEELS = ('front_left', 'front_right', 'rear_left', 'rear_right')
 
 
-def test_launch_description_starts_an_estimator_and_a_tyre_node_per_wheel(monkeypatch):
+@pytest.fixture()
+def launch_module(monkeypatch):
+    """Return launch/psd_chain.launch.py as a module, imported against the stand-ins of test_launch.py."""
     for name, module in _fake_launch_modules().items():
         monkeypatch.setitem(sys.modules, name, module)
     spec = importlib.util.spec_from_file_location('psd_chain_launch', LAUNCH_FILE)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    actions = module.generate_launch_description().args[0]
-    arguments = {a.args[0]: a.kwargs for a in actions if a.kind == 'DeclareLaunchArgument'}
-    nodes = [a.kwargs for a in actions if a.kind == 'Node']
+    return module
+
+
+def _run(module, **overrides):
+    """Return (declared arguments, actions of the OpaqueFunction) for ``ros2 launch ... NAME:=VALUE``."""
+    entities = module.generate_launch_description().args[0]
+    arguments = {a.args[0]: a.kwargs for a in entities if a.kind == 'DeclareLaunchArgument'}
+    [opaque] = [a for a in entities if a.kind == 'OpaqueFunction']
+    # The defaults name the install's share folder; the checkout's config/ holds the same files.
+    values = {'estimator_params': str(REPO / 'config' / 'estimator' / 'spectrum_estimator.yaml'),
+              **{f'{w}_params': str(REPO / 'config' / f'{w}.yaml') for w in WHEELS}, **overrides}
+    context = types.SimpleNamespace(launch_configurations=values)
+    return arguments, opaque.kwargs['function'](context)
+
+
+def test_launch_description_starts_an_estimator_and_a_tyre_node_per_wheel(launch_module):
+    arguments, actions = _run(launch_module)
     default = arguments['estimator_params']['default_value']
     assert default.endswith('/share/tyre_wave_ros/config/estimator/spectrum_estimator.yaml')
+    assert sorted(arguments) == sorted(['estimator_params', *[f'{w}_params' for w in WHEELS]])
+    nodes = [a.kwargs for a in actions if a.kind == 'Node']
     assert [(n['namespace'], n['executable']) for n in nodes] == [
         (w, exe) for w in WHEELS for exe in ('spectrum_estimator_node', 'tyre_wave_node')]
     for node in nodes:
         assert node['package'] == 'tyre_wave_ros' and node['name'] == node['executable']
-        [params] = node['parameters']
         estimator = node['executable'] == 'spectrum_estimator_node'
-        wanted = 'estimator_params' if estimator else f'{node["namespace"]}_params'
-        assert params.args == (wanted,)
+        wanted = (REPO / 'config' / 'estimator' / 'spectrum_estimator.yaml' if estimator
+                  else REPO / 'config' / f'{node["namespace"]}.yaml')
+        assert node['parameters'] == [str(wanted)]
     assert {'spectrum_estimator_node', 'tyre_wave_node'} <= _console_scripts()
     assert (REPO / 'config' / 'estimator' / 'spectrum_estimator.yaml').exists()
     # installed where the launch file looks (not in config/ itself: every file there is a tyre)
     assert "('share/' + package_name + '/config/estimator', glob('config/estimator/*.yaml'))" in (
         REPO / 'setup.py').read_text()
+
+
+@pytest.mark.parametrize(('overrides', 'fragment'), [
+    ({'rear_right_params': '/no/such/rr.yaml'},
+     'rear_right_params:=/no/such/rr.yaml: no such file; the rear_right wheel would run the default tyre'),
+    ({'estimator_params': '/no/such/estimator.yaml'},
+     'estimator_params:=/no/such/estimator.yaml: no such file; every estimator would run on its defaults'),
+    ({'front_left_params': str(REPO / 'config')}, f'front_left_params:={REPO / "config"}: no such file'),
+], ids=['missing_wheel_file', 'missing_estimator_file', 'directory'])
+def test_a_missing_params_file_starts_nothing_and_names_it(launch_module, overrides, fragment):
+    """launch_ros alone would warn and start that node on its defaults (issue 9, point 6, for this file too)."""
+    with pytest.raises(launch_module.LaunchArgumentError) as info:
+        _run(launch_module, **overrides)
+    assert fragment in str(info.value) and 'nothing was started' in str(info.value)
 
 
 def documented_commands() -> list[str]:
