@@ -310,3 +310,47 @@ def test_bad_start_up_parameters_stop_the_estimator_with_one_line(ros_domain_id,
     lines = [line for line in out.splitlines() if line.strip()]
     assert rc == 2 and len(lines) == 1 and 'Traceback' not in out, out
     assert text in lines[0], lines[0]
+
+
+_LATE_SIGNAL = '''
+import signal, sys
+from rclpy.executors import ExternalShutdownException
+import tyre_wave_ros.spectrum_estimator_node as est
+
+def spin(node, executor=None):              # the context shut down by a signal
+    raise ExternalShutdownException()
+
+original = est.SpectrumEstimatorNode.destroy_node
+
+def destroy_node(self):                      # the signal passed on by rclpy's handler arrives only now
+    handler = signal.getsignal(signal.SIGINT)
+    if callable(handler):                    # as Python delivers it (nothing happens for SIG_IGN)
+        handler(signal.SIGINT, None)
+    return original(self)
+
+est.rclpy.spin = spin
+est.SpectrumEstimatorNode.destroy_node = destroy_node
+code = est.main(['spectrum_estimator_node', '--ros-args', '-r', '__ns:=/late_signal'])
+# From here on, what is left is the interpreter's exit: a further signal must not kill it (it resets Python
+# handlers to the default, so a Ctrl-C then died of SIGINT, exit code -2 under ros2 launch).
+print('ignored after main:', all(signal.getsignal(s) is signal.SIG_IGN for s in (signal.SIGINT, signal.SIGTERM)))
+sys.exit(code)
+'''
+
+
+def test_a_signal_handled_late_does_not_kill_the_estimator_in_its_shutdown(ros_domain_id):
+    """After rclpy.init the estimator's own SIGINT handler must not raise.
+
+    rclpy's handler shuts the context down and passes the signal on to the Python handler; with Python's
+    default one, a KeyboardInterrupt fired wherever the main thread was, under ``ros2 launch`` in
+    ``destroy_node``: a traceback and "process has died [... exit code -2]" for every estimator on Ctrl-C
+    (seen with the real launch). Here that late delivery is made deterministic. And once main returns,
+    SIGINT and SIGTERM stay ignored: a second Ctrl-C (the terminal's, then launch's own) during the
+    interpreter's exit killed two of four estimators with exit code -2 (real launch, three runs clean after).
+    """
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, '-c', _LATE_SIGNAL], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0 and 'Traceback' not in run.stderr, run.stdout + run.stderr
+    assert 'ignored after main: True' in run.stdout, run.stdout + run.stderr
