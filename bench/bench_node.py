@@ -95,6 +95,27 @@ class Client:
         self.rclpy.try_shutdown(context=self.context)
 
 
+def wait_for_surrogate(client: Client, timeout_s: float) -> float | None:
+    """Wait until the node's /diagnostics say ``surrogate_state: ready``; return the seconds waited (None: never)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    ready = []
+
+    def on_diagnostics(msg) -> None:
+        for status in msg.status:
+            if any(kv.key == 'surrogate_state' and kv.value == 'ready' for kv in status.values):
+                ready.append(True)
+
+    sub = client.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+    t0 = time.perf_counter()
+    try:
+        while not ready and time.perf_counter() - t0 < timeout_s:
+            client.executor.spin_once(timeout_sec=0.1)
+    finally:
+        client.node.destroy_subscription(sub)
+    return time.perf_counter() - t0 if ready else None
+
+
 def bench_service(client: Client, quantity: str, warm_calls: int, cold_calls: dict[int, int]) -> list[dict]:
     from tyre_wave_interfaces.srv import GetDynamicStiffness
 
@@ -121,8 +142,15 @@ def bench_service(client: Client, quantity: str, warm_calls: int, cold_calls: di
     for n in SIZES:
         grid = np.geomspace(5.0, 2000.0, n)
         round_trip(grid)                                   # fill the cache for the warm runs
-        warm = [round_trip(grid) for _ in range(warm_calls)]
-        cold = [round_trip(grid * (1.0 + 1e-6 * (1 + rng.random()))) for _ in range(cold_calls[n])]
+        # Warm and cold calls interleaved (cold ones spread evenly), so that a change of the machine's speed
+        # during the series hits both and their ratio is of one run.
+        warm, cold = [], []
+        every = max(1, warm_calls // max(1, cold_calls[n]))
+        for i in range(max(warm_calls, cold_calls[n])):
+            if i < warm_calls:
+                warm.append(round_trip(grid))
+            if len(cold) < cold_calls[n] and i % every == 0:
+                cold.append(round_trip(grid * (1.0 + 1e-6 * (1 + rng.random()))))
         for mode, samples in (('warm', warm), ('cold', cold)):
             ms = np.asarray(samples) * 1e3
             rows.append({'frequencies': n, 'mode': mode, 'calls': len(ms), 'p50_ms': float(np.percentile(ms, 50)),
@@ -257,7 +285,8 @@ def main() -> int:
         client = Client()
         try:
             warm = 50 if args.quick else 300
-            cold = {16: 10, 1024: 10, 8192: 3} if args.quick else {16: 40, 1024: 30, 8192: 10}
+            cold = {16: 10, 1024: 10, 8192: 3} if args.quick else {16: 300, 1024: 300, 8192: 30}
+            surrogate_s = wait_for_surrogate(client, 60.0)
             service = bench_service(client, quantity, warm, cold)
             rates = [250.0, 500.0, 750.0, 1000.0, 1250.0, 1500.0, 2000.0, 3000.0]
             seconds = args.seconds or (2.0 if args.quick else 4.0)
@@ -276,7 +305,10 @@ def main() -> int:
           f'ROS_DOMAIN_ID {domain} (LOCALHOST), quantity {quantity}')
     print(f'1-minute load average before / after: {load_before:.2f} / {os.getloadavg()[0]:.2f} '
           '(other processes on the machine skew the numbers)')
-    print('\nservice get_dynamic_stiffness round trip (warm: same grid again, from the cache; cold: new grid)')
+    print('surrogate ready after ' + (f'{surrogate_s:.1f} s (the service series start then)' if surrogate_s is not None
+                                      else 'no answer within 60 s (series measured without it)'))
+    print('\nservice get_dynamic_stiffness round trip (warm: same grid again, from the cache; cold: new grid; '
+          'interleaved)')
     print(f'{"frequencies":>11} {"mode":>5} {"calls":>6} {"p50 ms":>9} {"p99 ms":>9} {"max ms":>9}')
     for r in service:
         print(f'{r["frequencies"]:>11} {r["mode"]:>5} {r["calls"]:>6} {r["p50_ms"]:>9.2f} {r["p99_ms"]:>9.2f} '
@@ -299,6 +331,11 @@ def main() -> int:
         ok = r['p50_ms'] <= 5.0 and r['p99_ms'] <= 20.0
         print(f'1024 frequencies, {mode}: p50 {r["p50_ms"]:.2f} ms, p99 {r["p99_ms"]:.2f} ms '
               f'(target p50 <= 5, p99 <= 20: {"met" if ok else "NOT met"})')
+    cold, warm = svc[1024, 'cold'], svc[1024, 'warm']
+    ratio = cold['p50_ms'] / warm['p50_ms']
+    ok = cold['p50_ms'] <= 1.0 and cold['p99_ms'] <= 5.0 and ratio <= 2.0
+    print(f'1024 frequencies, new grid (issue 11): p50 {cold["p50_ms"]:.2f} ms, p99 {cold["p99_ms"]:.2f} ms, '
+          f'{ratio:.2f} x the repeated grid (target p50 <= 1, p99 <= 5, <= 2 x: {"met" if ok else "NOT met"})')
     if args.json:
         Path(args.json).write_text(json.dumps({'quantity': quantity, 'service': service, 'throughput': throughput,
                                                'sustained_per_s': best}, indent=2))
