@@ -39,7 +39,6 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-import signal
 import socket
 import sys
 import tempfile
@@ -82,6 +81,7 @@ from .model.parameters import NODE_NAME, PARAMETER_SPECS, ParameterError, Parame
 from .params_file import (MAX_STRING_CHARS, CommandLine, ParamsFile, check_reaches_node, non_ros_arguments,
                           parameter_source, prepare_command_line, usage, value_text)
 from .psd_conversions import displacement_psd_from_msg, fill_hub_force_psd
+from .shutdown_signals import ShutdownSignals
 from .signal.errors import SignalError
 from .signal.force_psd import hub_force_psd
 from .node_runtime import ECHO_LIMIT, TEXT_LIMIT, Refused, SequenceGaps, clip, first_non_finite, quoted
@@ -861,17 +861,17 @@ def _stderr_kept_on_success() -> Iterator[None]:
                 sys.stderr.write(held.read().decode(errors='replace'))
 
 
-def _start(argv: list[str], tmp: str, initialised: threading.Event) -> TyreWaveNode:
+def _start(argv: list[str], tmp: str, signals: ShutdownSignals) -> TyreWaveNode:
     """Check the command line, initialise rclpy and construct the node; every refusal is a ParameterError.
 
-    ``initialised`` is set once rclpy's signal handlers are installed (from then on a signal shuts the
+    ``signals`` is told once rclpy's signal handlers are installed (from then on a signal shuts the
     context down instead of raising KeyboardInterrupt).
     """
     command_line = prepare_command_line(argv, tmp)
     try:
         with _stderr_kept_on_success():      # rcl logs its own "Failed to parse global arguments" line
             rclpy.init(args=command_line.argv)
-        initialised.set()
+        signals.initialised()
         return TyreWaveNode(command_line)
     except (_rclpy.RCLError, rclpy.exceptions.NameValidationException) as exc:
         text = re.sub(r', at /\S+:\d+', '', str(exc)).replace('failed to initialize rcl: ', '').strip()
@@ -899,25 +899,14 @@ def main(args: Sequence[str] | None = None) -> int:
     if {'-h', '--help'} & set(non_ros_arguments(argv)):
         print(usage(), end='')
         return 0
-    signalled = threading.Event()
-    initialised = threading.Event()
-
-    def on_signal(number: int, frame: Any) -> None:
-        signalled.set()
-        if not initialised.is_set():
-            raise KeyboardInterrupt
-        # After rclpy.init its own handler has already shut the context down, so spin returns. Raising here
-        # too would interrupt whatever bytecode runs next, e.g. a Future.__del__ during garbage collection,
-        # which Python reports as "Exception ignored ... Traceback" (seen under load in the signal test).
-
-    # Before rclpy.init: rclpy's own handlers (installed by init) pass the signal on to these.
-    for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, on_signal)
+    # After rclpy.init a signal only shuts rclpy down: a KeyboardInterrupt raised then interrupted whatever
+    # bytecode ran next, e.g. a Future.__del__, printed as "Exception ignored ... Traceback" (shutdown_signals).
+    signals = ShutdownSignals().install()
     node = executor = None
     try:
         with tempfile.TemporaryDirectory(prefix='tyre_wave_node_params_') as tmp:
             try:
-                node = _start(argv, tmp, initialised)
+                node = _start(argv, tmp, signals)
                 threads = int(node.get_parameter('executor_threads').value)
                 executor = (_MultiThreadedExecutor(num_threads=threads) if threads > 1
                             else _SingleThreadedExecutor())
@@ -928,13 +917,12 @@ def main(args: Sequence[str] | None = None) -> int:
             except (KeyboardInterrupt, ExternalShutdownException):
                 pass
             except Exception:
-                if rclpy.ok() and not signalled.is_set():
+                if rclpy.ok() and not signals.signalled.is_set():
                     raise
                 # Cut short by the signal (a publish or take on a finished context, a conversion interrupted by
                 # KeyboardInterrupt inside rclpy's C++): a shutdown, not an error.
             finally:
-                for number in (signal.SIGINT, signal.SIGTERM):
-                    signal.signal(number, signal.SIG_IGN)     # a second Ctrl-C must not interrupt the clean-up
+                signals.ignore()                              # a second Ctrl-C must not interrupt the clean-up
                 if executor is not None:
                     executor.shutdown(timeout_sec=5.0)        # let running callbacks finish before the node goes
                 if node is not None:

@@ -39,7 +39,6 @@ rejected with a reason and nothing changed.  The signal processing is
 
 from __future__ import annotations
 
-import signal
 import sys
 import threading
 from collections.abc import Sequence
@@ -63,6 +62,7 @@ from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSamples, Displ
 from .conversions import fill_displacement
 from .model.parameters import ParameterError
 from .psd_conversions import fill_displacement_psd, samples_from_msg
+from .shutdown_signals import ShutdownSignals
 from .signal.errors import SignalError
 from .signal.spectral import DETRENDS, MAX_BUFFER_SAMPLES, WINDOWS, WelchSettings
 from .signal.streaming import ChunkError, Estimate, StreamingEstimator
@@ -405,24 +405,11 @@ class SpectrumEstimatorNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the estimator until SIGINT or SIGTERM; exit 0 on a clean shutdown, 2 on a bad parameter."""
-    initialised = threading.Event()
-    signalled = threading.Event()
-
-    def on_signal(number: int, frame: Any) -> None:
-        signalled.set()
-        # Before rclpy.init: stop. After it, rclpy's own handler has shut the context down (spin returns) and
-        # passes the signal on to this one: raising here as Python's default handler does fired a second
-        # KeyboardInterrupt in destroy_node under `ros2 launch` (a traceback and "process has died, exit code
-        # -2" for every estimator on Ctrl-C), as in tyre_wave_node.main.
-        if not initialised.is_set():
-            raise KeyboardInterrupt
-
-    for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, on_signal)
+    signals = ShutdownSignals().install()      # as tyre_wave_node's (see shutdown_signals)
     node = None
     try:
         rclpy.init(args=sys.argv if args is None else args)
-        initialised.set()
+        signals.initialised()
         node = SpectrumEstimatorNode()
         rclpy.spin(node)
     except ParameterError as exc:
@@ -431,15 +418,11 @@ def main(args: Sequence[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        if not signalled.is_set():
+        if not signals.signalled.is_set():
             raise
         # Cut short by the signal (the node created on a context the signal has shut down): a shutdown.
     finally:
-        # A second Ctrl-C (a terminal signals the whole process group, then ros2 launch signals each node)
-        # must interrupt neither the clean-up nor the interpreter's exit, which resets a Python handler to
-        # the default and died of the signal (exit code -2 under launch). As in tyre_wave_node.main.
-        for number in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(number, signal.SIG_IGN)
+        signals.ignore()        # a second Ctrl-C must interrupt neither the clean-up nor the interpreter's exit
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
