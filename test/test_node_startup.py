@@ -236,8 +236,11 @@ def test_every_rejected_update_is_counted_and_hardware_id_is_the_node_name(ros, 
         results = ros.set_parameters(ns, change, atomically=atomically)
         assert not any(r.successful for r in results), (change, results)
     assert ros.set_parameters(ns, {'pressure_pa': 2.1e5})[0].successful
+    # Both counts in the predicate: a status published between the last refusal and the accepted update (the
+    # diagnostics timer runs between two service calls) has the refusals but not the update yet (seen under load).
     status, values = ros.wait_diagnostics(
-        ns, lambda v: int(v['parameter_updates_rejected']) >= int(before['parameter_updates_rejected']) + 7)
+        ns, lambda v: (int(v['parameter_updates_rejected']) >= int(before['parameter_updates_rejected']) + 7
+                       and int(v['parameter_updates']) >= int(before['parameter_updates']) + 1))
     assert int(values['parameter_updates_rejected']) == int(before['parameter_updates_rejected']) + 7
     assert int(values['parameter_updates']) == int(before['parameter_updates']) + 1
     assert len(values['last_error']) < 400, values['last_error']
