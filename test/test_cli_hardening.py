@@ -326,7 +326,7 @@ def test_a_yaml_syntax_error_names_line_and_column(tmp_path):
 def test_a_too_large_parameter_file_is_refused_before_parsing(tmp_path):
     path = tmp_path / 'big.yaml'
     path.write_text('tyre_wave_node:\n  ros__parameters:\n' + ''.join(f'    k{i}: {i}\n' for i in range(80_000)))
-    with pytest.raises(ParameterError, match='larger than 1048576 bytes'):
+    with pytest.raises(ParameterError, match='larger than 262144 bytes'):   # the node's bound too (256 kB)
         load_tyre_yaml(path)
 
 

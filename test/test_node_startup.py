@@ -13,7 +13,7 @@ import time
 
 import pytest
 import yaml
-from conftest import REPO
+from conftest import DEFAULT_CONFIG, REPO
 from node_helpers import RosClient, qualified
 
 pytestmark = pytest.mark.ros
@@ -349,4 +349,37 @@ def test_tyre_wave_param_set_dump_and_atomic_load(ros, start_node, tmp_path):
     dump = tmp_path / 'dump.yaml'
     dump.write_text(dumped.stdout)
     assert tyre_wave('load', str(dump)).returncode == 0
+    assert proc.stop() == 0, proc.output()
+
+
+def test_the_node_and_the_cli_bound_params_files_alike(start_node, tmp_path, capsys):
+    """One file serves the node and every CLI command (docs/parameters.md), so both refuse the same sizes.
+
+    The CLI read up to 1 MiB while the node stopped at 256 kB: a 300 kB file (a long comment block, say)
+    ran ``tyre-wave stiffness`` but not the node.
+    """
+    from tyre_wave_ros.cli import main
+    from tyre_wave_ros.model.parameters import MAX_PARAMETER_FILE_BYTES
+    from tyre_wave_ros.params_file import MAX_FILE_BYTES
+
+    assert MAX_FILE_BYTES == MAX_PARAMETER_FILE_BYTES
+    base = DEFAULT_CONFIG.read_text()
+    big = tmp_path / 'commented.yaml'
+    big.write_text(base + '# ' + 'x' * (MAX_FILE_BYTES - len(base.encode()) + 10) + '\n')
+    assert MAX_FILE_BYTES < big.stat().st_size < MAX_FILE_BYTES + 100
+    refused(start_node('--params-file', str(big)), str(big), f'at most {MAX_FILE_BYTES // 1024} kB')
+    assert main(['stiffness', '--config', str(big), '--quantity', 'sidewall_vertical_input',
+                 '--frequencies-hz', '10']) == 2
+    err = capsys.readouterr().err
+    assert str(big) in err and f'larger than {MAX_FILE_BYTES} bytes' in err, err
+    small = tmp_path / 'commented_small.yaml'       # 100 bytes under the bound: both read it
+    small.write_text(base + '# ' + 'x' * (MAX_FILE_BYTES - len(base.encode()) - 100) + '\n')
+    assert main(['stiffness', '--config', str(small), '--quantity', 'sidewall_vertical_input',
+                 '--frequencies-hz', '10']) == 0
+    capsys.readouterr()
+    proc = start_node('--params-file', str(small))
+    deadline = time.monotonic() + 60
+    while 'loaded tyre' not in proc.output() and proc.proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert 'loaded tyre' in proc.output(), proc.output()
     assert proc.stop() == 0, proc.output()

@@ -33,14 +33,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from .model.parameters import NODE_NAME, ParameterError
+from .model.parameters import MAX_PARAMETER_FILE_BYTES, NODE_NAME, ParameterError
 
 __all__ = ['MAX_FILE_BYTES', 'MAX_PARAMETERS', 'MAX_STRING_CHARS', 'CommandLine', 'ParamsFile', 'blocks_for_node',
            'check_reaches_node', 'non_ros_arguments', 'parameter_source', 'params_files', 'prepare_command_line',
            'read_params_file', 'usage', 'value_text']
 
-#: Largest params file read, bytes (a full tyre with comments is about 3 kB; ``ros2 param dump`` about 2 kB).
-MAX_FILE_BYTES = 256 * 1024
+#: Largest params file read, bytes (a full tyre with comments is about 3 kB; ``ros2 param dump`` about 2 kB):
+#: the library's bound, so that every CLI command and the node accept the same files.
+MAX_FILE_BYTES = MAX_PARAMETER_FILE_BYTES
 #: Most parameters in one params file (a full tyre with every node and QoS setting has under 100).
 MAX_PARAMETERS = 2000
 #: Longest string value accepted in a params file or a runtime update, characters.

@@ -606,8 +606,9 @@ NODE_ONLY_PARAMETERS = frozenset({
 #: Prefixes of node-only parameter families (rclpy's QoS overrides, ``qos_overrides./topic.publisher.depth``).
 NODE_ONLY_PARAMETER_PREFIXES = ('qos_overrides.',)
 
-#: Largest tyre parameter file read, bytes (a whole tyre is about 3 kB).
-MAX_PARAMETER_FILE_BYTES = 1024 * 1024
+#: Largest tyre parameter file read, bytes (a whole tyre is about 3 kB). The node reads its params files with
+#: the same bound (``params_file.MAX_FILE_BYTES``), so one file serves both or neither (it was 1 MiB here).
+MAX_PARAMETER_FILE_BYTES = 256 * 1024
 
 
 def is_node_only_parameter(name: str) -> bool:
