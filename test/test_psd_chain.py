@@ -354,3 +354,20 @@ def test_a_signal_handled_late_does_not_kill_the_estimator_in_its_shutdown(ros_d
     run = subprocess.run([sys.executable, '-c', _LATE_SIGNAL], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0 and 'Traceback' not in run.stderr, run.stdout + run.stderr
     assert 'ignored after main: True' in run.stdout, run.stdout + run.stderr
+
+
+def test_a_bare_estimator_block_in_a_namespace_is_refused_not_ignored(ros_domain_id, tmp_path):
+    """A block keyed ``spectrum_estimator_node:`` reaches only the root namespace: in a wheel's, defaults ran."""
+    path = tmp_path / 'estimator.yaml'
+    path.write_text('spectrum_estimator_node:\n  ros__parameters:\n    segment_length: 2048\n')
+    proc = EstimatorProcess(['--params-file', str(path)], '/front_left')
+    try:
+        rc = proc.proc.wait(30)
+        out = proc.output()
+    finally:
+        proc.stop()
+        proc.stdout_path.unlink(missing_ok=True)
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert rc == 2 and len(lines) == 1 and 'Traceback' not in out, out
+    assert str(path) in lines[0] and "'spectrum_estimator_node'" in lines[0], lines[0]
+    assert '"/**/spectrum_estimator_node:"' in lines[0] and '"/front_left/spectrum_estimator_node:"' in lines[0]

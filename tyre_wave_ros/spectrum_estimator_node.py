@@ -61,6 +61,7 @@ from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSamples, Displ
 
 from .conversions import fill_displacement
 from .model.parameters import ParameterError
+from .params_file import params_files, read_params_file
 from .psd_conversions import fill_displacement_psd, samples_from_msg
 from .shutdown_signals import ShutdownSignals
 from .signal.errors import SignalError
@@ -179,16 +180,20 @@ def _to_time(stamp_ns: int) -> Time:
 class SpectrumEstimatorNode(Node):
     """Ring buffer + Welch per stream behind a sample topic, publishing PSDs and amplitude spectra."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, params_paths: Sequence[str] = (), **kwargs: Any) -> None:
         """Declare and check the parameters; create the topics and diagnostics.
+
+        ``params_paths``: the ``--params-file`` paths of the command line, checked by :func:`check_bare_blocks`.
 
         Raises
         ------
         ParameterError
             An unknown parameter, a value out of range or of the wrong type, or
-            an inconsistent set (e.g. a buffer above the limit); the message names it.
+            an inconsistent set (e.g. a buffer above the limit), or a params file
+            whose block cannot reach this node; the message names it.
         """
         super().__init__(ESTIMATOR_NODE_NAME, **kwargs)
+        check_bare_blocks(params_paths, self.get_namespace(), self.get_fully_qualified_name())
         self._lock = threading.Lock()
         self._counters = _Counters()
         unknown = sorted(set(self._parameter_overrides) - set(ESTIMATOR_SETTINGS) - {'use_sim_time'})
@@ -403,14 +408,37 @@ class SpectrumEstimatorNode(Node):
             self.get_logger().error(f'diagnostics failed: {exc!r}', throttle_duration_sec=WARNING_THROTTLE_S)
 
 
+def check_bare_blocks(paths: Sequence[str], namespace: str, fully_qualified_name: str) -> None:
+    """Refuse a params file whose block is keyed with the bare node name while the node runs in a namespace.
+
+    rcl applies ``spectrum_estimator_node:`` only to ``/spectrum_estimator_node``: in a wheel's namespace the
+    file was silently ignored and the estimator ran on its defaults.
+
+    Raises
+    ------
+    ParameterError
+        Naming the file, the key and the keys that would reach this node.
+    """
+    if namespace in ('', '/'):
+        return
+    for path in paths:
+        for key in read_params_file(path).blocks:
+            if key in (ESTIMATOR_NODE_NAME, f'/{ESTIMATOR_NODE_NAME}'):
+                raise ParameterError(
+                    f'{path}: the block {key!r} applies only to /{ESTIMATOR_NODE_NAME}, not to this node '
+                    f'{fully_qualified_name}, so none of its parameters would be used; key it '
+                    f'"/**/{ESTIMATOR_NODE_NAME}:" (any namespace) or "{fully_qualified_name}:"')
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Run the estimator until SIGINT or SIGTERM; exit 0 on a clean shutdown, 2 on a bad parameter."""
     signals = ShutdownSignals().install()      # as tyre_wave_node's (see shutdown_signals)
     node = None
     try:
-        rclpy.init(args=sys.argv if args is None else args)
+        argv = list(sys.argv if args is None else args)
+        rclpy.init(args=argv)
         signals.initialised()
-        node = SpectrumEstimatorNode()
+        node = SpectrumEstimatorNode(params_paths=params_files(argv))
         rclpy.spin(node)
     except ParameterError as exc:
         print(f'{ESTIMATOR_NODE_NAME}: error: {exc}', file=sys.stderr)
