@@ -371,7 +371,7 @@ def test_the_node_and_the_cli_bound_params_files_alike(start_node, tmp_path, cap
     assert main(['stiffness', '--config', str(big), '--quantity', 'sidewall_vertical_input',
                  '--frequencies-hz', '10']) == 2
     err = capsys.readouterr().err
-    assert str(big) in err and f'larger than {MAX_FILE_BYTES} bytes' in err, err
+    assert str(big) in err and f'larger than {MAX_FILE_BYTES} bytes (at most {MAX_FILE_BYTES // 1024} kB)' in err, err
     small = tmp_path / 'commented_small.yaml'       # 100 bytes under the bound: both read it
     small.write_text(base + '# ' + 'x' * (MAX_FILE_BYTES - len(base.encode()) - 100) + '\n')
     assert main(['stiffness', '--config', str(small), '--quantity', 'sidewall_vertical_input',

@@ -64,7 +64,8 @@ def read_text_file(path: str | Path, what: str = 'file', max_bytes: int = MAX_FI
     except OSError as exc:
         raise InputFileError(f'{path}: cannot read {what} ({exc.strerror or exc})') from None
     if len(data) > max_bytes:
-        raise InputFileError(f'{path}: {what} is larger than {max_bytes} bytes; refused')
+        size = f'{max_bytes // 1024} kB' if max_bytes < 1 << 20 else f'{max_bytes / (1 << 20):g} MiB'
+        raise InputFileError(f'{path}: {what} is larger than {max_bytes} bytes (at most {size}); refused')
     try:
         return data.decode('utf-8-sig')
     except UnicodeDecodeError as exc:
