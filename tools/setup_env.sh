@@ -72,7 +72,7 @@ fi
 # The installer: uv (pinned here; kept in .venv/.setup, not in the venv's site-packages) installs the
 # pinned wheels in parallel: 21 s with pip -> 2-3 s on a 2-core machine, from nothing. It is fetched
 # with the base interpreter's pip. Where that is not possible, or with SETUP_INSTALLER=pip, pip does
-# the same work (bootstrapped from the venv's own ensurepip, offline).
+# the same work (bootstrapped from the venv's own ensurepip, offline); so it does when uv fails to install.
 UV_REQUIREMENT=uv==0.13.15
 uv_dir="$venv/.setup/uv"
 uv=""
@@ -102,7 +102,14 @@ if ! current requirements requirements.txt; then
   # below proves the set is complete and consistent), and byte-compiling is done in the background below.
   if [ -n "$uv" ]; then
     say "installing pinned requirements with $UV_REQUIREMENT (a few seconds)"
-    uv_pip install --no-deps -r requirements.txt || die "uv pip install -r requirements.txt failed"
+    # uv reads no pip.conf (index mirrors, certificates, proxies): where it cannot get the wheels, pip can.
+    if ! uv_pip install --no-deps -r requirements.txt 2>"$venv/.setup-uv.log"; then
+      say "uv could not install the pins ($(tail -n 1 "$venv/.setup-uv.log" | cut -c1-160)); using pip instead"
+      uv=""
+      [ -x "$venv/bin/pip" ] || "$py" -m ensurepip --default-pip >/dev/null 2>&1 || die "$py -m ensurepip failed"
+    fi
+  fi
+  if [ -n "$uv" ]; then
     "$uv" pip check --quiet --python "$py" >/dev/null 2>&1 \
       || die "requirements.txt is not a complete, consistent set of pins: $("$uv" pip check --python "$py" 2>&1 | tail -n 3 | tr '\n' ' ')"
   else
