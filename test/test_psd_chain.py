@@ -293,14 +293,8 @@ def test_estimator_parameters_are_validated_as_a_whole(ros, chain):
         assert r.successful, r.reason
 
 
-@pytest.mark.parametrize(('args', 'text'), [
-    (['-p', 'segment_length:=2'], "parameter 'segment_length': value 2 is not allowed"),
-    (['-p', 'window:=kaiser'], "parameter 'window': value 'kaiser' is not allowed"),
-    (['-p', 'no_such_thing:=1'], "unknown parameter(s) 'no_such_thing'"),
-    (['-p', 'segment_length:=2097152'], 'needs a buffer of'),
-])
-def test_bad_start_up_parameters_stop_the_estimator_with_one_line(ros_domain_id, args, text):
-    proc = EstimatorProcess(args)
+def _refused_line(proc: EstimatorProcess) -> str:
+    """Wait for the estimator to stop; assert exit code 2 with one line and no traceback; return the line."""
     try:
         rc = proc.proc.wait(30)
         out = proc.output()
@@ -309,7 +303,18 @@ def test_bad_start_up_parameters_stop_the_estimator_with_one_line(ros_domain_id,
         proc.stdout_path.unlink(missing_ok=True)
     lines = [line for line in out.splitlines() if line.strip()]
     assert rc == 2 and len(lines) == 1 and 'Traceback' not in out, out
-    assert text in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.mark.parametrize(('args', 'text'), [
+    (['-p', 'segment_length:=2'], "parameter 'segment_length': value 2 is not allowed"),
+    (['-p', 'window:=kaiser'], "parameter 'window': value 'kaiser' is not allowed"),
+    (['-p', 'no_such_thing:=1'], "unknown parameter(s) 'no_such_thing'"),
+    (['-p', 'segment_length:=2097152'], 'needs a buffer of'),
+])
+def test_bad_start_up_parameters_stop_the_estimator_with_one_line(ros_domain_id, args, text):
+    line = _refused_line(EstimatorProcess(args))
+    assert text in line, line
 
 
 _LATE_SIGNAL = '''
@@ -360,14 +365,6 @@ def test_a_bare_estimator_block_in_a_namespace_is_refused_not_ignored(ros_domain
     """A block keyed ``spectrum_estimator_node:`` reaches only the root namespace: in a wheel's, defaults ran."""
     path = tmp_path / 'estimator.yaml'
     path.write_text('spectrum_estimator_node:\n  ros__parameters:\n    segment_length: 2048\n')
-    proc = EstimatorProcess(['--params-file', str(path)], '/front_left')
-    try:
-        rc = proc.proc.wait(30)
-        out = proc.output()
-    finally:
-        proc.stop()
-        proc.stdout_path.unlink(missing_ok=True)
-    lines = [line for line in out.splitlines() if line.strip()]
-    assert rc == 2 and len(lines) == 1 and 'Traceback' not in out, out
-    assert str(path) in lines[0] and "'spectrum_estimator_node'" in lines[0], lines[0]
-    assert '"/**/spectrum_estimator_node:"' in lines[0] and '"/front_left/spectrum_estimator_node:"' in lines[0]
+    line = _refused_line(EstimatorProcess(['--params-file', str(path)], '/front_left'))
+    assert str(path) in line and "'spectrum_estimator_node'" in line, line
+    assert '"/**/spectrum_estimator_node:"' in line and '"/front_left/spectrum_estimator_node:"' in line, line

@@ -802,6 +802,11 @@ class TyreWaveNode(Node):
             self.get_logger().error(f'diagnostics failed: {exc!r}', throttle_duration_sec=WARNING_THROTTLE_S)
 
 
+def _foreground(surrogates: SurrogateService | None) -> contextlib.AbstractContextManager:
+    """Mark exact work of the node: a running surrogate build pauses meanwhile (:meth:`SurrogateService.foreground`)."""
+    return surrogates.foreground() if surrogates is not None else contextlib.nullcontext()
+
+
 def _evaluate_checked(name: str, tyre: TyreParameters, f: np.ndarray,
                       surrogates: SurrogateService | None = None) -> tuple[np.ndarray, str] | Refused:
     """Evaluate quantity ``name`` in chunks of :data:`EVALUATION_CHUNK`; a non-finite value is a refusal.
@@ -812,7 +817,7 @@ def _evaluate_checked(name: str, tyre: TyreParameters, f: np.ndarray,
     if hit is not None:
         return hit
     parts, unit = [], ''
-    with surrogates.foreground() if surrogates is not None else contextlib.nullcontext():   # a build pauses
+    with _foreground(surrogates):
         for i in range(0, f.size, EVALUATION_CHUNK):
             values, unit = quantities.evaluate(name, tyre, f[i:i + EVALUATION_CHUNK])
             parts.append(np.asarray(values, dtype=complex))
@@ -832,7 +837,7 @@ def _transfer_checked(cache: HubForceCache, tyre: TyreParameters, f: np.ndarray,
     """
     transfer = surrogates.hub_transfer(tyre, f) if surrogates is not None else None
     if transfer is None:
-        with surrogates.foreground() if surrogates is not None else contextlib.nullcontext():  # a build pauses
+        with _foreground(surrogates):
             transfer = cache.compute(tyre, f)
     bad = first_non_finite(getattr(transfer, a) for a in ('total', 'contact_patch', 'free_belt', 'free_acoustic',
                                                           'forced_acoustic', 'circumferential'))

@@ -206,17 +206,6 @@ def _coefficient_matrix(n: int) -> np.ndarray:
     return m
 
 
-def _chebyshev_matrix(x: np.ndarray, n: int) -> np.ndarray:
-    """``T_k(x)`` for k = 0..n, shape ``x.shape + (n + 1,)``."""
-    t = np.empty(np.shape(x) + (n + 1,))
-    t[..., 0] = 1.0
-    if n:
-        t[..., 1] = x
-    for k in range(2, n + 1):
-        t[..., k] = 2.0 * x * t[..., k - 1] - t[..., k - 2]
-    return t
-
-
 def _chebyshev_rows(x: np.ndarray, n: int) -> np.ndarray:
     """``T_k(x)`` for k = 0..n of a 1-D ``x``, shape ``(n + 1, x.size)`` (rows: contiguous writes)."""
     t = np.empty((n + 1, x.size))
@@ -232,9 +221,9 @@ def _chebyshev_rows(x: np.ndarray, n: int) -> np.ndarray:
 _NODES = _lobatto(DEGREE)
 _COEF = _coefficient_matrix(DEGREE)
 _CHECK_X = np.cos(np.pi * (np.asarray(CHECK_POINTS) + 0.5) / DEGREE)
-_CHECK_T = _chebyshev_matrix(_CHECK_X, DEGREE)
+_CHECK_T = _chebyshev_rows(_CHECK_X, DEGREE).T
 #: A dense set of points per panel where the interpolant's smallest modulus is looked for (anti-resonances).
-_DENSE_T = _chebyshev_matrix(np.cos(np.linspace(0.0, np.pi, 8 * DEGREE + 1)), DEGREE)
+_DENSE_T = _chebyshev_rows(np.cos(np.linspace(0.0, np.pi, 8 * DEGREE + 1)), DEGREE).T
 
 
 @dataclass(frozen=True)
@@ -427,13 +416,6 @@ class TyreSurrogate:
         """Panels served by the exact model (they failed at the minimum width)."""
         return sum(int(np.sum(~s.certified)) for s in self.families.values())
 
-    def covers(self, quantity: str, frequency_hz: np.ndarray) -> bool:
-        """Return True if every frequency of ``frequency_hz`` is on a certified panel of ``quantity``'s family."""
-        fam = family_of(quantity)
-        if fam is None or fam[0] not in self.families:
-            return False
-        return bool(np.all(self.families[fam[0]].panels(frequency_hz) >= 0))
-
     def evaluate(self, quantity: str, frequency_hz: np.ndarray) -> tuple[np.ndarray, float]:
         """Values of ``quantity`` at ``frequency_hz`` and their error bound; :class:`SurrogateError` if not covered."""
         fam = family_of(quantity)
@@ -442,7 +424,7 @@ class TyreSurrogate:
         return self.families[fam[0]].evaluate(fam[1], frequency_hz)
 
     def try_evaluate(self, quantity: str, frequency_hz: np.ndarray) -> tuple[np.ndarray, float] | None:
-        """Like :meth:`evaluate`, but None where :meth:`covers` is False (the panels are looked up once)."""
+        """Like :meth:`evaluate`, but None if a frequency is not on a certified panel (panels looked up once)."""
         fam = family_of(quantity)
         if fam is None or fam[0] not in self.families:
             return None
