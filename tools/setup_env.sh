@@ -90,9 +90,12 @@ if [ "${SETUP_INSTALLER:-uv}" != pip ]; then
     say "could not install $UV_REQUIREMENT with $base_python -m pip (log: $venv/.setup-uv.log); using pip"
   fi
 fi
-if [ -z "$uv" ] && [ ! -x "$venv/bin/pip" ]; then
-  "$py" -m ensurepip --default-pip >/dev/null 2>&1 || die "$py -m ensurepip failed"
-fi
+# pip instead of uv from here on, bootstrapped from the venv's own ensurepip (offline) if it has none yet.
+use_pip() {
+  uv=""
+  [ -x "$venv/bin/pip" ] || "$py" -m ensurepip --default-pip >/dev/null 2>&1 || die "$py -m ensurepip failed"
+}
+[ -n "$uv" ] || use_pip
 # Copies, not hard links into uv's cache: tools/fix_cmake_paths.py edits files of the venv in place.
 uv_pip() { "$uv" pip "$1" --quiet --python "$py" --link-mode=copy "${@:2}"; }
 
@@ -105,8 +108,7 @@ if ! current requirements requirements.txt; then
     # uv reads no pip.conf (index mirrors, certificates, proxies): where it cannot get the wheels, pip can.
     if ! uv_pip install --no-deps -r requirements.txt 2>"$venv/.setup-uv.log"; then
       say "uv could not install the pins ($(tail -n 1 "$venv/.setup-uv.log" | cut -c1-160)); using pip instead"
-      uv=""
-      [ -x "$venv/bin/pip" ] || "$py" -m ensurepip --default-pip >/dev/null 2>&1 || die "$py -m ensurepip failed"
+      use_pip
     fi
   fi
   if [ -n "$uv" ]; then
