@@ -27,6 +27,7 @@ from __future__ import annotations
 import re
 import struct
 import sys
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -121,8 +122,13 @@ class Topic:
     qos: str = QOS_YAML
 
 
-def write_jazzy_bag(folder: Path, topics: list[Topic], chunk_size: int = 768 * 1024) -> Path:
-    """Write ``folder/<name>_0.mcap`` and ``folder/metadata.yaml`` as Jazzy's rosbag2 does; return ``folder``."""
+def write_jazzy_bag(folder: Path, topics: list[Topic], chunk_size: int = 768 * 1024, compression: str = 'zstd',
+                    chunk_crc: bool = False) -> Path:
+    """Write ``folder/<name>_0.mcap`` and ``folder/metadata.yaml`` as Jazzy's rosbag2 does; return ``folder``.
+
+    ``compression``: ``'zstd'`` or ``''`` (rosbag2's default preset stores chunks uncompressed);
+    ``chunk_crc``: store each chunk's CRC-32 of its uncompressed records (libmcap's default), else 0.
+    """
     folder.mkdir(parents=True)
     path = folder / f'{folder.name}_0.mcap'
     out = bytearray(MAGIC)
@@ -159,9 +165,10 @@ def write_jazzy_bag(folder: Path, topics: list[Topic], chunk_size: int = 768 * 1
             counts[cid] = counts.get(cid, 0) + 1
             i += 1
         t0, t1 = messages[start][0], messages[i - 1][0]
-        compressed = zstd.compress(bytes(body))
+        compressed = zstd.compress(bytes(body)) if compression else bytes(body)
+        crc = zlib.crc32(body) if chunk_crc else 0
         chunk_start = len(out)
-        out += _record(0x06, struct.pack('<QQQI', t0, t1, len(body), 0) + _s('zstd')
+        out += _record(0x06, struct.pack('<QQQI', t0, t1, len(body), crc) + _s(compression)
                        + struct.pack('<Q', len(compressed)) + compressed)
         chunk_length = len(out) - chunk_start
         offsets = {}
@@ -173,7 +180,7 @@ def write_jazzy_bag(folder: Path, topics: list[Topic], chunk_size: int = 768 * 1
         offsets_body = b''.join(struct.pack('<HQ', c, o) for c, o in offsets.items())
         chunk_indexes.append(_record(0x08, struct.pack('<QQQQ', t0, t1, chunk_start, chunk_length)
                                      + struct.pack('<I', len(offsets_body)) + offsets_body
-                                     + struct.pack('<Q', len(out) - index_start) + _s('zstd')
+                                     + struct.pack('<Q', len(out) - index_start) + _s(compression)
                                      + struct.pack('<QQ', len(compressed), len(body))))
 
     t_first = messages[0][0] if messages else 0

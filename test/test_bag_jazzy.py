@@ -42,7 +42,7 @@ def _raw(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
     return out
 
 
-def _jazzy_bag(folder: Path, example: Path | None, ours: bool = True) -> Path:
+def _jazzy_bag(folder: Path, example: Path | None, ours: bool = True, **storage: object) -> Path:
     """Write a Jazzy-shaped MCAP recording: our topics (from ``example``), /rosout and service events."""
     store = typestore()
     topics = []
@@ -63,7 +63,7 @@ def _jazzy_bag(folder: Path, example: Path | None, ours: bool = True) -> Path:
     topics.append(Topic('/tyre_wave_node/get_type_description/_service_event',
                         'type_description_interfaces/srv/GetTypeDescription_Event', 'unknown', '', '',
                         [(t0 + 2, b'\x00\x01\x00\x00')]))
-    return write_jazzy_bag(folder, topics)
+    return write_jazzy_bag(folder, topics, **storage)
 
 
 @pytest.fixture(scope='module')
@@ -81,6 +81,24 @@ def test_jazzy_mcap_with_service_events_validates_like_the_plain_bag(tmp_path, e
     assert got['counts'] == ref['counts'] and got['counts']['compared'] == 12
     assert got['overall'] == ref['overall']
     assert (tmp_path / 'o' / 'messages.csv').read_text() == (tmp_path / 'ref' / 'messages.csv').read_text()
+
+
+def test_uncompressed_chunks_with_checksums_are_checked_and_read(tmp_path, example):
+    """rosbag2's default: chunks stored uncompressed (read as views of a memory map) with libmcap's CRC-32."""
+    bag = _jazzy_bag(tmp_path / 'jazzy', example, compression='', chunk_crc=True, chunk_size=64 * 1024)
+    result = run_cli('validate', str(bag), '--out', str(tmp_path / 'o'), '--no-plots')
+    assert result.returncode == 0, result.stderr
+    assert run_cli('validate', str(example), '--out', str(tmp_path / 'ref'), '--no-plots').returncode == 0
+    assert (tmp_path / 'o' / 'messages.csv').read_text() == (tmp_path / 'ref' / 'messages.csv').read_text()
+    # One bit flipped inside a message's values: the records still parse, only the checksum sees it.
+    mcap = next(bag.glob('*.mcap'))
+    data = bytearray(mcap.read_bytes())
+    at = data.index(_raw(example)[INPUT][5][1][-64:])
+    data[at + 3] ^= 0x10
+    mcap.write_bytes(bytes(data))
+    result = run_cli('validate', str(bag), '--out', str(tmp_path / 'bad'), '--no-plots')
+    assert result.returncode == 2
+    assert 'Chunk checksum mismatch' in one_line_error(result.stderr)
 
 
 def test_jazzy_mcap_with_service_events_loads_for_replay(tmp_path, example):

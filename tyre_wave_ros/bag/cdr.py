@@ -86,6 +86,7 @@ class SpectrumLayout:
         #: Dotted path -> position in :attr:`arrays`.
         self.position = {p: i for i, p in enumerate(self.arrays)}
         self._templates: dict[tuple[int, int], tuple[bytes, tuple[int, ...]]] = {}
+        self._count_structs: dict[int, struct.Struct] = {}
 
     def decode(self, raw: bytes | memoryview) -> tuple[int, int, str, list[np.ndarray]] | None:
         """Return ``(sec, nanosec, frame_id, arrays)``, the arrays read-only views of ``raw``; None if not handled."""
@@ -144,9 +145,19 @@ class SpectrumLayout:
         end = start + (k - 1) * step + 8 * n
         if end > size or size - end > 3:
             return None
-        if k > 1 and not (np.ndarray((k - 1,), '<u4', raw, start + 8 * n, (step,)) == n).all():
+        if k > 1 and self._counts(n).unpack_from(raw, start + 8 * n) != (n,) * (k - 1):
             return None
         return np.ndarray((k, n), '<f8', raw, start, (step, 8))
+
+    def _counts(self, n: int) -> struct.Struct:
+        """Return the Struct that reads the counts of arrays 2..k, all ``n`` long, from the end of the first one."""
+        hit = self._count_structs.get(n)
+        if hit is None:
+            k = len(self.arrays)
+            hit = struct.Struct('<' + f'I{8 * n + 4}x' * (k - 2) + 'I')
+            if len(self._count_structs) < 64:
+                self._count_structs[n] = hit
+        return hit
 
     def _template(self, frame_bytes: int, n: int) -> tuple[bytes, tuple[int, ...]]:
         """Return the serialized message with zero values and the byte offset of each array's values."""

@@ -32,14 +32,16 @@ is empty.
 
 from __future__ import annotations
 
+import binascii
 import contextlib
 import heapq
+import mmap
 import os
 import shutil
 import struct
 import tempfile
 from collections import defaultdict
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from io import BytesIO
 from dataclasses import dataclass
 from pathlib import Path
@@ -172,8 +174,28 @@ class _McapReader(McapStorageReader):
     """rosbags' MCAP storage reader, yielding each message as a ``memoryview`` of its chunk (no copies).
 
     The same records, order and checks as rosbags' ``msgsrc`` (each message
-    record must lie inside its chunk); rosbags copies each message twice.
+    record must lie inside its chunk, a chunk's CRC is checked when it has
+    one); rosbags copies each message twice.  Uncompressed chunks are read
+    from a read-only memory map of the file, so their messages are views of
+    the page cache, not copies (:meth:`_file_view`); compressed ones are read
+    and decompressed as by rosbags.
     """
+
+    _mapped: Any = None
+
+    def close(self) -> None:
+        """Close the file; the memory map goes with the last view of it (messages may outlive the reader)."""
+        self._mapped = None
+        super().close()
+
+    def _file_view(self) -> memoryview | None:
+        """Return a memoryview of the whole file (mapped once, read-only), or None where it cannot be mapped."""
+        if self._mapped is None:
+            try:
+                self._mapped = memoryview(mmap.mmap(self.bio.fileno(), 0, access=mmap.ACCESS_READ))
+            except (OSError, ValueError, AttributeError):
+                self._mapped = False
+        return self._mapped or None
 
     def messages(self, connections: Any, start: int | None = None, stop: int | None = None) -> Iterator[Any]:
         """Yield ``(connection, record time ns, data)`` in record-time order, as rosbags' reader."""
@@ -181,9 +203,10 @@ class _McapReader(McapStorageReader):
             yield from super().messages(connections, start, stop)
             return
         channel_map = {conn.id: conn for conn in connections}
+        mapped = self._file_view()
         sources = [
             _chunk_messages(x, channel_map, x.message_start_time if start is None else start,
-                            x.message_end_time + 1 if stop is None else stop, self.bio)
+                            x.message_end_time + 1 if stop is None else stop, self.bio, mapped)
             for x in self.chunks
             if (start is None or start < x.message_end_time + 1)
             and (stop is None or x.message_start_time < stop)
@@ -194,30 +217,47 @@ class _McapReader(McapStorageReader):
                 yield connection, timestamp, data
 
 
+def _chunk_data(chunk: Any, bio: Any, mapped: memoryview | None) -> bytes | memoryview:
+    """Return the uncompressed records of ``chunk``: a view of ``mapped`` if it is stored uncompressed."""
+    head = chunk.chunk_start_offset + 9
+    name = len(chunk.compression)
+    start = head + 40 + name
+    if mapped is not None and not chunk.compression and start + chunk.compressed_size <= len(mapped):
+        (crc,) = struct.unpack_from('<I', mapped, head + 24)
+        raw = mapped[start:start + chunk.compressed_size]
+        if chunk.uncompressed_size != len(raw):       # rosbags' words for the same check
+            raise McapReaderError(f'Chunk size mismatch: expected {chunk.uncompressed_size} bytes, got {len(raw)}.')
+        if crc and binascii.crc32(raw) != crc:
+            raise McapReaderError('Chunk checksum mismatch.')
+        return raw
+    bio.seek(head + 24)
+    (crc,) = struct.unpack('<I', mcap_read_exact(bio, 4))
+    bio.seek(start)
+    return mcap_decompress(mcap_read_exact(bio, chunk.compressed_size), chunk.compression, chunk.uncompressed_size,
+                           crc)
+
+
 def _chunk_messages(chunk: Any, channel_map: dict[int, Connection], start: int, stop: int,
-                    bio: Any) -> Iterator[Any]:
+                    bio: Any, mapped: memoryview | None = None) -> Iterator[Any]:
     """Yield a sentinel, then the chunk's messages sorted by record time (``Msg`` tuples; data as memoryviews)."""
     yield McapMsg(chunk.message_start_time, 0, None, None)
-    bio.seek(chunk.chunk_start_offset + 9 + 24)
-    (crc,) = struct.unpack('<I', mcap_read_exact(bio, 4))
-    bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
-    raw = mcap_decompress(mcap_read_exact(bio, chunk.compressed_size), chunk.compression, chunk.uncompressed_size,
-                          crc)
-    view = memoryview(raw)
+    raw = _chunk_data(chunk, bio, mapped)
+    view = raw if isinstance(raw, memoryview) else memoryview(raw)
     size = len(raw)
     pos = 0
     messages = []
+    unpack = struct.unpack_from
     while pos < size:
         if pos + 9 > size:
             raise McapReaderError('A record header exceeds its chunk.')
-        op, length = struct.unpack_from('<BQ', raw, pos)
+        op, length = unpack('<BQ', view, pos)
         body, end = pos + 9, pos + 9 + length
         if end > size:
             raise McapReaderError('A record exceeds its chunk.')
         if op == 0x05:
             if length < 22:
                 raise McapReaderError(f'Invalid message record length {length}.')
-            cid, _, log_time, _ = struct.unpack_from('<HIQQ', raw, body)
+            cid, _, log_time, _ = unpack('<HIQQ', view, body)
             if start <= log_time < stop and cid in channel_map:
                 messages.append(McapMsg(log_time, chunk.chunk_start_offset, channel_map[cid], view[body + 22:end]))
         pos = end
@@ -699,6 +739,18 @@ def hub_force_message(stamp: int, frame_id: str, spectrum: Any, store: Typestore
         **parts)
 
 
+def _write_all(fd: int, pieces: list[bytes | bytearray | memoryview]) -> None:
+    """Write ``pieces`` to ``fd`` in order with ``os.writev`` (at most 512 at a time), resuming short writes."""
+    views = [memoryview(p).cast('B') for p in pieces]
+    while views:
+        done = os.writev(fd, views[:512])
+        while views and done >= len(views[0]):
+            done -= len(views[0])
+            views.pop(0)
+        if done:
+            views[0] = views[0][done:]
+
+
 class _McapWriter(McapStorageWriter):
     """rosbags' MCAP storage writer with one copy of each message instead of five.
 
@@ -723,14 +775,28 @@ class _McapWriter(McapStorageWriter):
             self.close_chunk()
 
     def write_batch(self, connection: Connection, timestamps: Sequence[int],
-                    data: Sequence[bytes | bytearray]) -> None:
+                    data: Sequence[bytes | bytearray | memoryview]) -> None:
         """Write messages of one connection as chunks of about 1 MB, each message copied once (into the file)."""
+        self.plan_batch(connection, timestamps, data)()
+
+    def plan_batch(self, connection: Connection, timestamps: Sequence[int],
+                   data: Sequence[bytes | bytearray | memoryview]) -> Callable[[], None]:
+        """Lay out the chunks of :meth:`write_batch` and return the function that writes them.
+
+        Everything but the writing is done here (the records, the chunk and
+        message indexes, the statistics); the returned function writes the
+        prepared buffers with one ``writev`` per chunk.  ``data`` must not
+        change until it returned, and nothing else may write to this file
+        meanwhile.
+        """
         if self.chunk.msgs:
             self.close_chunk()           # a pending chunk with messages goes first
         # Schema and channel records waiting in the pending chunk open the first chunk written here.
         prefix = bytes(self.chunk.bio.getbuffer())
         self.chunk = type(self.chunk)(2**63 - 1, 0, BytesIO(), defaultdict(list))
         cid = connection.id
+        position = self.bio.tell()
+        chunks: list[list[bytes | bytearray | memoryview]] = []
         i = 0
         while i < len(data):
             j, size = i, len(prefix)
@@ -743,26 +809,40 @@ class _McapWriter(McapStorageWriter):
             self.message_end_time = max(t1, self.message_end_time)
             self.channel_stats[cid] += j - i
             head = struct.pack('<QQQI', t0, t1, size, 0) + struct.pack('<I', 0) + struct.pack('<Q', size)
-            chunk_start = self.bio.tell()
-            self.bio.write(struct.pack('<BQ', 0x06, len(head) + size) + head + prefix)
+            chunk_start = position
+            pieces: list[bytes | bytearray | memoryview] = [struct.pack('<BQ', 0x06, len(head) + size) + head + prefix]
             entries = []
             offset = len(prefix)
             prefix = b''
             for t, d in zip(times, data[i:j], strict=True):
                 entries.append(struct.pack('<QQ', t, offset))
-                self.bio.write(struct.pack('<BQHIQQ', 0x05, 22 + len(d), cid, 0, t, t))
-                self.bio.write(d)
+                pieces.append(struct.pack('<BQHIQQ', 0x05, 22 + len(d), cid, 0, t, t))
+                pieces.append(d)
                 offset += 31 + len(d)
-            chunk_end = self.bio.tell()
+            chunk_end = chunk_start + 9 + len(head) + size
             index = b''.join(entries)
-            self.bio.write(struct.pack('<BQHI', 0x07, 6 + len(index), cid, len(index)) + index)
+            pieces.append(struct.pack('<BQHI', 0x07, 6 + len(index), cid, len(index)) + index)
+            position = chunk_end + 15 + len(index)
             record = BytesIO()
             record.write(struct.pack('<QQQQ', t0, t1, chunk_start, chunk_end - chunk_start))
             record.write(struct.pack('<I', 10) + struct.pack('<HQ', cid, chunk_end))
-            record.write(struct.pack('<Q', self.bio.tell() - chunk_end) + struct.pack('<I', 0))
+            record.write(struct.pack('<Q', position - chunk_end) + struct.pack('<I', 0))
             record.write(struct.pack('<QQ', size, size))
             self.chunks.append(record)
+            chunks.append(pieces)
             i = j
+        bio = self.bio
+
+        def write() -> None:
+            bio.flush()
+            fd = bio.fileno()
+            for pieces in chunks:
+                _write_all(fd, pieces)
+            bio.seek(0, os.SEEK_END)
+            if bio.tell() != position:      # pragma: no cover - a short write raises before
+                raise OSError(f'MCAP file is {bio.tell()} bytes long; {position} were laid out')
+
+        return write
 
     def close_chunk(self) -> None:
         """Write the pending chunk, its message indexes and keep its chunk index (as rosbags, fewer copies)."""

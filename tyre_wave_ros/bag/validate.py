@@ -52,6 +52,7 @@ from ..model.hubforce import HubForceCache, hub_force_spectrum
 from ..model.parameters import TyreParameters
 from ..signal.bands import ThirdOctaveBands, third_octave_bands
 from .errors import BagError
+from .batch import BATCH_MESSAGES, BatchPredictor
 from .cdr import SpectrumLayout
 from .io import (
     BAG_VERSION,
@@ -379,7 +380,7 @@ class _Pending:
 
 
 def _same_grid(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.shape == b.shape and (np.array_equal(a, b) or bool(np.allclose(a, b, rtol=1e-9, atol=1e-9)))
+    return a is b or a.shape == b.shape and (np.array_equal(a, b) or bool(np.allclose(a, b, rtol=1e-9, atol=1e-9)))
 
 
 def _within(inner: Path, outer: Path) -> bool:
@@ -518,14 +519,21 @@ class PredictionEncoder:
 
 
 class _Predictions:
-    """Writes the predictions bag: messages from :class:`PredictionEncoder`, stored in batches of :data:`BATCH`."""
+    """Writes the predictions bag: messages from :class:`PredictionEncoder` or :class:`.batch.BatchPredictor`.
+
+    The messages are held and stored together by :meth:`flush` (one
+    ``executemany`` for sqlite3, a ``writev`` per MCAP chunk).  A writer
+    thread, to write one batch while the next is computed, was measured and
+    dropped: on this 2-core machine it made validate 30 % slower (the main
+    thread never waited for it, yet ran slower beside it).
+    """
 
     def __init__(self, writer: BagWriter, store: Any) -> None:
         self.writer = writer
         self.encoder = PredictionEncoder(store)
         self.conn = writer.add_connection(PREDICTED_TOPIC, HUB_FORCE_SPECTRUM, typestore=store)
         self.times: list[int] = []
-        self.data: list[bytes | bytearray] = []
+        self.data: list[bytes | bytearray | memoryview] = []
 
     def add(self, timestamp: int, spectrum: Spectrum, grid: _Grid, forces: Sequence[np.ndarray]) -> None:
         """Serialize and queue the prediction ``forces`` of ``spectrum`` recorded at ``timestamp`` (ns)."""
@@ -534,8 +542,13 @@ class _Predictions:
         if len(self.times) >= BATCH:
             self.flush()
 
+    def add_serialized(self, timestamp: int, data: bytes | bytearray | memoryview) -> None:
+        """Queue a prediction serialized already (by :class:`.batch.BatchPredictor`); :meth:`flush` stores it."""
+        self.times.append(timestamp)
+        self.data.append(data)
+
     def flush(self) -> None:
-        """Store the serialized messages held."""
+        """Store the messages held."""
         self.writer.write_many(self.conn, self.times, self.data)
         self.times, self.data = [], []
 
@@ -621,45 +634,61 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
             writer.set_custom_data('tyre_wave_ros.description',
                                    f'hub-force predictions of "tyre-wave validate" for {disp_topic.name}')
             out = _Predictions(writer, store)
-            for t, index, timestamp, raw in bag.messages(topics):
-                if t is disp_topic:
-                    done += 1
-                    bar.update(done)
-                    try:
-                        s = decode_displacement(bag, t.msgtype, raw, timestamp, index)
-                        grid = validator.grid(s.frequency_hz)
-                        forces = validator.predict_components(s, grid)
-                    except (SpectrumError, ValueError) as exc:
-                        skip('message', f'topic {t.name} message {index}', str(exc))
-                        result.rows.append(MessageRow(index, timestamp, 0, '', 'skipped', str(exc)))
-                        continue
-                    out.add(timestamp, s, grid, forces)
-                    total = forces[0]
-                    row = MessageRow(index, timestamp, s.stamp_ns, s.frame_id, 'predicted_only')
-                    result.rows.append(row)
-                    if meas_topic is None:
-                        validator.predicted_level(row, grid, total, True)
-                        continue
-                    match = pending_meas.pop(s.key)
-                    if match is not None:
-                        _pair(validator, row, grid, total, match[1], skip)
+            batcher = BatchPredictor(validator, out.encoder, bag.layout(disp_topic.msgtype))
+            meas_layout = bag.layout(meas_topic.msgtype) if meas_topic else None
+            for batch in _batches(bag.messages(topics), disp_topic):
+                fast = batcher.predict([(p, index, timestamp, raw)
+                                        for p, (t, index, timestamp, raw) in enumerate(batch) if t is disp_topic])
+                measured = batcher.measured([(p, index, timestamp, raw)
+                                             for p, (t, index, timestamp, raw) in enumerate(batch)
+                                             if t is meas_topic], meas_layout) if meas_topic else {}
+                for p, (t, index, timestamp, raw) in enumerate(batch):
+                    if t is disp_topic:
+                        done += 1
+                        bar.update(done)
+                        hit = fast.get(p)
+                        if hit is not None:
+                            s, grid, total = hit.spectrum, hit.grid, hit.total
+                            out.add_serialized(timestamp, hit.data)
+                        else:
+                            try:
+                                s = decode_displacement(bag, t.msgtype, raw, timestamp, index)
+                                grid = validator.grid(s.frequency_hz)
+                                forces = validator.predict_components(s, grid)
+                            except (SpectrumError, ValueError) as exc:
+                                skip('message', f'topic {t.name} message {index}', str(exc))
+                                result.rows.append(MessageRow(index, timestamp, 0, '', 'skipped', str(exc)))
+                                continue
+                            out.add(timestamp, s, grid, forces)
+                            total = forces[0]
+                        row = MessageRow(index, timestamp, s.stamp_ns, s.frame_id, 'predicted_only')
+                        result.rows.append(row)
+                        if meas_topic is None:
+                            validator.predicted_level(row, grid, total, True)
+                            continue
+                        match = pending_meas.pop(s.key)
+                        if match is not None:
+                            _pair(validator, row, grid, total, match[1], skip)
+                        else:
+                            pending_pred.add(s.key, (timestamp, row, grid, total))
+                        pending_pred.expire(timestamp - PAIR_WINDOW_NS, unpaired_prediction)
+                        pending_meas.expire(timestamp - PAIR_WINDOW_NS, unpaired_measurement)
                     else:
-                        pending_pred.add(s.key, (timestamp, row, grid, total))
-                    pending_pred.expire(timestamp - PAIR_WINDOW_NS, unpaired_prediction)
-                    pending_meas.expire(timestamp - PAIR_WINDOW_NS, unpaired_measurement)
-                else:
-                    try:
-                        m = decode_measured_total(bag, t.msgtype, raw, timestamp, index)
-                    except SpectrumError as exc:
-                        skip('measured message', f'topic {t.name} message {index}', str(exc))
-                        result.skipped_measured += 1
-                        continue
-                    match = pending_pred.pop(m.key)
-                    if match is not None:
-                        _, row, grid, total = match
-                        _pair(validator, row, grid, total, m, skip)
-                    else:
-                        pending_meas.add(m.key, (timestamp, m))
+                        m = measured.get(p)
+                        if m is None:
+                            try:
+                                m = decode_measured_total(bag, t.msgtype, raw, timestamp, index)
+                            except SpectrumError as exc:
+                                skip('measured message', f'topic {t.name} message {index}', str(exc))
+                                result.skipped_measured += 1
+                                continue
+                        match = pending_pred.pop(m.key)
+                        if match is not None:
+                            _, row, grid, total = match
+                            _pair(validator, row, grid, total, m, skip)
+                        else:
+                            pending_meas.add(m.key, (timestamp, m))
+                out.flush()          # the batch's predictions are views of the batcher's buffers: store them now
             pending_pred.expire(None, unpaired_prediction)
             pending_meas.expire(None, unpaired_measurement)
             if not any(r.status != 'skipped' for r in result.rows):
@@ -686,6 +715,21 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                     writer.abort()
             staging.cleanup()
     return result
+
+
+def _batches(messages: Any, disp_topic: Any) -> Any:
+    """Yield lists of ``messages`` items with :data:`.batch.BATCH_MESSAGES` of ``disp_topic`` (fewer at the end)."""
+    batch: list = []
+    count = 0
+    for item in messages:
+        batch.append(item)
+        if item[0] is disp_topic:
+            count += 1
+        if count >= BATCH_MESSAGES or len(batch) >= 4 * BATCH_MESSAGES:
+            yield batch
+            batch, count = [], 0
+    if batch:
+        yield batch
 
 
 def _short_error(exc: BaseException) -> str:

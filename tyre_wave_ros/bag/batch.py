@@ -1,0 +1,276 @@
+"""The hot path of ``tyre-wave validate``: a batch of displacement spectra decoded, predicted and serialized at once.
+
+:meth:`BatchPredictor.predict` takes up to :data:`BATCH_MESSAGES`
+serialized ``DisplacementSpectrum`` messages and, for every one that is
+well formed and on the batch's frequency grid, returns its decoded spectrum,
+its predicted ``total_n`` and its serialized predicted ``HubForceSpectrum``;
+about thirty numpy calls per batch instead of as many per message.  It
+computes exactly what the per-message path computes (the library's
+:func:`~tyre_wave_ros.model.hubforce.hub_force_spectrum`, element by element
+with the same operations in the same order, so the same bits; the tests
+compare them), and it leaves every message it is not sure of to that path:
+
+* a message the fast CDR layout (:mod:`.cdr`) does not read, whose arrays
+  differ in length, or whose length or frame id length differs from the
+  batch's first message;
+* a frequency outside the model's range (a 0 Hz bin too: the per-message
+  path handles it), or a value that is not finite;
+* a fifth frequency grid in one batch (four are grouped, the last grid used first);
+* a displacement within 1e-9 (relative) of the bound of :meth:`.Validator.predict`
+  or beyond it (there the per-message path decides, with its exact test).
+
+The serialized predictions are views of one buffer per frame-id length and
+bin count (the template of :class:`~tyre_wave_ros.bag.cdr.SpectrumLayout`,
+filled once): they stay valid until the next call of :meth:`predict`, so the
+caller stores them before it asks for the next batch.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..conversions import HUB_FORCE_FIELDS
+from ..model.quantities import MAX_FREQUENCY_HZ, MIN_FREQUENCY_HZ
+from .cdr import CDR_LE, SpectrumLayout
+from .io import Spectrum
+
+__all__ = ['BATCH_MESSAGES', 'BatchPredictor', 'Predicted']
+
+#: Displacement messages predicted together (about 7 MB of serialized 1024-bin predictions).
+BATCH_MESSAGES = 64
+#: Components of ``total_n`` in the order :func:`~tyre_wave_ros.model.hubforce.hub_force_spectrum` adds them.
+_PARTS = ('contact_patch', 'free_belt', 'free_acoustic', 'forced_acoustic', 'circumferential')
+_HEAD = struct.Struct('<iII')
+#: Distinct frequency grids handled in one batch (the messages on further ones go the per-message way).
+_GRIDS_PER_BATCH = 4
+
+
+@dataclass(frozen=True)
+class Predicted:
+    """One message of a batch: its spectrum, grid, predicted ``total_n`` (N) and serialized prediction."""
+
+    spectrum: Spectrum
+    grid: Any
+    total: np.ndarray
+    data: memoryview
+
+
+class _Arena:
+    """``capacity`` serialized predictions of one frame-id length and bin count, back to back (8-aligned values)."""
+
+    def __init__(self, layout: SpectrumLayout, frame_bytes: int, n: int, capacity: int) -> None:
+        template, offsets = layout._template(frame_bytes, n)
+        self.size = len(template)
+        self.stride = -(-self.size // 8) * 8
+        # CDR aligns the values to 8 bytes counted from byte 4 of a message: start each message at 4 mod 8.
+        self.buffer = bytearray(4 + capacity * self.stride)
+        for j in range(capacity):
+            base = 4 + j * self.stride
+            self.buffer[base:base + self.size] = template
+        step = offsets[1] - offsets[0] if len(offsets) > 1 else 8 * n
+        self.values = np.ndarray((capacity, len(offsets), n), '<f8', self.buffer, 4 + offsets[0],
+                                 (self.stride, step, 8))
+        self.view = memoryview(self.buffer)
+        self.frame_bytes = frame_bytes
+
+    def message(self, j: int) -> memoryview:
+        base = 4 + j * self.stride
+        return self.view[base:base + self.size]
+
+    def header(self, j: int, sec: int, nanosec: int, name: bytes) -> None:
+        base = 4 + j * self.stride
+        struct.pack_into(f'<iII{len(name)}s', self.buffer, base + 4, sec, nanosec, len(name) + 1, name)
+
+
+class BatchPredictor:
+    """Decode, check, predict and serialize batches of ``DisplacementSpectrum`` (see the module docstring).
+
+    Parameters
+    ----------
+    validator : Validator
+        Gives the grid (and its cached transfer function) of a frequency grid.
+    encoder : PredictionEncoder
+        Its ``HubForceSpectrum`` layout serializes the predictions.
+    layout : SpectrumLayout or None
+        The bag's ``DisplacementSpectrum`` layout; None (another definition)
+        leaves every message to the per-message path.
+    """
+
+    def __init__(self, validator: Any, encoder: Any, layout: SpectrumLayout | None) -> None:
+        self.validator = validator
+        self.encoder = encoder
+        self.layout = layout
+        at = layout.position if layout is not None and layout.supported else {}
+        wanted = ('frequencies_hz', 'displacement_m.real', 'displacement_m.imag')
+        self.enabled = (encoder.fast and len(at) == 3 and all(k in at for k in wanted))
+        self.rows = tuple(at.get(k) for k in wanted)
+        out = encoder.layout.position if encoder.fast else {}
+        self.out_rows = (out.get('frequencies_hz'), [out.get(f'{f}.real') for f, _ in HUB_FORCE_FIELDS],
+                         [out.get(f'{f}.imag') for f, _ in HUB_FORCE_FIELDS])
+        self._arenas: dict[tuple[int, int], _Arena] = {}
+
+    def _arena(self, frame_bytes: int, n: int) -> _Arena:
+        key = (frame_bytes, n)
+        arena = self._arenas.get(key)
+        if arena is None:
+            if len(self._arenas) >= 4:
+                self._arenas.clear()
+            arena = self._arenas[key] = _Arena(self.encoder.layout, frame_bytes, n, BATCH_MESSAGES)
+        return arena
+
+    def predict(self, items: list[tuple[int, int, int, Any]]) -> dict[int, Predicted]:
+        """Return ``{position: Predicted}`` for the messages of ``items`` done here (the others: per message).
+
+        ``items`` holds ``(position, index on the topic, record time ns, serialized message)``,
+        at most :data:`BATCH_MESSAGES` of them; the returned ``data`` is valid
+        until the next call.
+        """
+        if not self.enabled or not items:
+            return {}
+        layout = self.layout
+        heads, blocks = [], []
+        n = frame_bytes = None
+        for position, index, timestamp, raw in items:
+            if len(raw) < 16 or raw[:2] != CDR_LE:
+                continue
+            sec, nanosec, length = _HEAD.unpack_from(raw, 4)
+            pos = 16 + length
+            if length == 0 or pos > len(raw):
+                continue
+            name = bytes(raw[16:pos - 1])
+            block = layout._equal_lengths(raw, pos)
+            if block is None or len(block) != 3:
+                continue
+            if n is None:
+                n, frame_bytes = block.shape[1], len(name)
+            if block.shape[1] != n or len(name) != frame_bytes:
+                continue
+            try:
+                frame_id = name.decode('utf-8')
+            except UnicodeDecodeError:
+                continue
+            heads.append((position, index, timestamp, sec, nanosec, frame_id, name))
+            blocks.append(block)
+        if not blocks:
+            return {}
+        stacked = np.stack(blocks)                                        # (m, 3, n), a copy
+        f_row, re_row, im_row = self.rows
+        freq, re, im = stacked[:, f_row], stacked[:, re_row], stacked[:, im_row]
+        with np.errstate(invalid='ignore', over='ignore'):
+            valid = ((freq.min(axis=1) >= MIN_FREQUENCY_HZ) & (freq.max(axis=1) <= MAX_FREQUENCY_HZ)
+                     & np.isfinite(re).all(axis=1) & np.isfinite(im).all(axis=1))
+            energy_m2 = (re * re + im * im).sum(axis=1)
+        arena = self._arena(frame_bytes, n)
+        out: dict[int, Predicted] = {}
+        used = 0
+        # One group per grid: the last grid first (usually the bag's only one), then in order of appearance.
+        last = self.validator._last_grid
+        for _ in range(_GRIDS_PER_BATCH):
+            if not valid.any():
+                break
+            if last is not None and last.frequency_hz.shape == (n,):
+                on_last = valid & (freq == last.frequency_hz).all(axis=1)
+                grid = last if on_last.any() else None
+            else:
+                grid = None
+            if grid is None:
+                grid = self.validator.grid(freq[int(np.argmax(valid))])
+                on_last = valid & (freq == grid.frequency_hz).all(axis=1)
+            last = None
+            valid &= ~on_last
+            with np.errstate(invalid='ignore'):
+                keep = np.flatnonzero(on_last & (energy_m2 < grid.max_energy_m2 * (1.0 - 1e-9)))
+            if keep.size:
+                self._group(grid, keep, freq, re, im, heads, arena, used, out)
+                used += keep.size
+        return out
+
+    def _group(self, grid: Any, keep: np.ndarray, freq: np.ndarray, re: np.ndarray, im: np.ndarray,
+               heads: list, arena: _Arena, first: int, out: dict[int, Predicted]) -> None:
+        """Predict and serialize the messages ``keep`` of a batch, all on ``grid``, into arena slots from ``first``."""
+        m, n = keep.size, freq.shape[1]
+        x = np.empty((m, n), complex)
+        x.real = re[keep]
+        x.imag = im[keep]
+        transfer = grid.transfer
+        parts = np.empty((len(_PARTS), m, n), complex)
+        for i, name in enumerate(_PARTS[:4]):
+            np.multiply(getattr(transfer, name), x, out=parts[i])
+        if transfer.includes_circumferential:
+            np.multiply(transfer.circumferential, x, out=parts[4])
+        else:
+            parts[4] = 0.0
+        total = parts[0] + parts[1]                  # the library's order: contact + belt + free_ac + forced + circ
+        total += parts[2]
+        total += parts[3]
+        total += parts[4]
+        values = arena.values[first:first + m]
+        out_f, out_re, out_im = self.out_rows
+        values[:, out_f] = grid.frequency_hz
+        components = (total,) + tuple(parts)         # HUB_FORCE_FIELDS order: total, then the five parts
+        for array, r_row, i_row in zip(components, out_re, out_im, strict=True):
+            values[:, r_row] = array.real
+            values[:, i_row] = array.imag
+        for j, k in enumerate(keep.tolist()):
+            position, index, timestamp, sec, nanosec, frame_id, name = heads[k]
+            arena.header(first + j, sec, nanosec, name)
+            spectrum = Spectrum(index, timestamp, sec * 1_000_000_000 + nanosec, frame_id, grid.frequency_hz, x[j])
+            out[position] = Predicted(spectrum, grid, total[j], arena.message(first + j))
+
+    def measured(self, items: list[tuple[int, int, int, Any]], layout: SpectrumLayout | None) -> dict[int, Spectrum]:
+        """Return ``{position: Spectrum}`` of the measured ``HubForceSpectrum`` messages of ``items`` done here.
+
+        As :func:`~tyre_wave_ros.bag.io.decode_measured_total` (``values`` is
+        ``total_n``, complex, N) for every message whose arrays all have the
+        batch's first length and whose total is finite and below 1e150 N; the
+        others are left to it.  The frequencies are the grid's own array when
+        they equal the last grid's (one comparison per message less).
+        """
+        at = layout.position if layout is not None and layout.supported else {}
+        rows = (at.get('frequencies_hz'), at.get('total_n.real'), at.get('total_n.imag'))
+        if not items or None in rows or len(at) != 1 + 2 * len(HUB_FORCE_FIELDS):
+            return {}
+        heads, blocks = [], []
+        n = None
+        for position, index, timestamp, raw in items:
+            if len(raw) < 16 or raw[:2] != CDR_LE:
+                continue
+            sec, nanosec, length = _HEAD.unpack_from(raw, 4)
+            pos = 16 + length
+            if length == 0 or pos > len(raw):
+                continue
+            block = layout._equal_lengths(raw, pos)
+            if block is None:
+                continue
+            if n is None:
+                n = block.shape[1]
+            if block.shape[1] != n:
+                continue
+            try:
+                frame_id = bytes(raw[16:pos - 1]).decode('utf-8')
+            except UnicodeDecodeError:
+                continue
+            heads.append((position, index, timestamp, sec * 1_000_000_000 + nanosec, frame_id))
+            blocks.append(block[list(rows)])
+        if not blocks:
+            return {}
+        stacked = np.stack(blocks)                          # (m, 3, n): frequencies, total real, total imag
+        total = np.empty((len(blocks), n), complex)
+        total.real = stacked[:, 1]
+        total.imag = stacked[:, 2]
+        with np.errstate(invalid='ignore'):
+            ok = np.abs(stacked[:, 1:]).max(axis=(1, 2)) < 1e150          # also rejects NaN
+        grid = self.validator._last_grid
+        same = (stacked[:, 0] == grid.frequency_hz).all(axis=1) if grid is not None \
+            and grid.frequency_hz.shape == (n,) else np.zeros(len(blocks), bool)
+        out: dict[int, Spectrum] = {}
+        for j in np.flatnonzero(ok).tolist():
+            position, index, timestamp, stamp, frame_id = heads[j]
+            f = grid.frequency_hz if same[j] else stacked[j, 0]
+            out[position] = Spectrum(index, timestamp, stamp, frame_id, f, total[j])
+        return out
+
