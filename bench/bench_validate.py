@@ -12,9 +12,15 @@ computation is reported separately.  Stages, each including the ones above it:
 2. + decode: the DisplacementSpectrum and HubForceSpectrum CDR, as validate
    decodes them (numpy views of the buffers, bag/cdr.py);
 3. + encode: serializing the predicted HubForceSpectrum (precomputed layout);
-4. end to end: ``validate_bag`` on a synthetic bag (sqlite3 and mcap), reading,
-   writing the predictions bag and the report (CSV, JSON, Markdown), without
-   and with the PNG plots.
+   stages 1-3 one message at a time, as validate does for a message its batch
+   path leaves alone;
+3b. the same work as validate does it: ``bag/batch.py``, 64 displacement and
+   64 measured spectra decoded, checked, predicted and serialized per batch,
+   the error measures as in stage 1;
+4. end to end: ``validate_bag`` on a synthetic bag (sqlite3 and mcap, in
+   ``--dir``, default the system's temporary folder), reading, writing the
+   predictions bag and the report (CSV, JSON, Markdown), without and with the
+   PNG plots.
 
 Stages 1-3 and 4 are run ``--runs`` times alternately (best and median of the
 runs are printed), and the ratio of the end-to-end rate (no plots) to the
@@ -35,6 +41,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from tyre_wave_ros.bag.batch import BATCH_MESSAGES, BatchPredictor
 from tyre_wave_ros.bag.example import ExampleSettings, write_example_bag
 from tyre_wave_ros.bag.io import Bag, decode_displacement, decode_measured_total
 from tyre_wave_ros.bag.typestore import DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, typestore
@@ -53,6 +60,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--messages', type=int, default=2000, help='spectra per bag (default: 2000)')
     parser.add_argument('--runs', type=int, default=3, help='alternating runs of every stage (default: 3)')
+    parser.add_argument('--dir', default=None,
+                        help='folder for the bags (default: the system temporary folder; /dev/shm: no disk)')
     args = parser.parse_args()
     n = args.messages
     tyre = default_tyre()
@@ -66,7 +75,7 @@ def main() -> None:
         rates.setdefault(label, []).append(_rate(count, seconds))
         cpu_rates.setdefault(label, []).append(_rate(count, time.process_time() - clock['cpu']))
 
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory(dir=args.dir) as tmp:
         bags = {s: write_example_bag(Path(tmp) / f'bench_{s}', tyre, s, ExampleSettings(messages=n, bins=1024))
                 for s in ('sqlite3', 'mcap')}
         with Bag(bags['sqlite3']) as bag:
@@ -100,10 +109,29 @@ def main() -> None:
                 validator.flush()
                 return time.perf_counter() - t0
 
+            batcher = BatchPredictor(validator, encoder, bag.layout(d_topic.msgtype))
+            m_layout = bag.layout(m_topic.msgtype)
+
+            def batched() -> float:
+                clock['cpu'] = time.process_time()
+                t0 = time.perf_counter()
+                for start in range(0, n, BATCH_MESSAGES):
+                    chunk = pairs_raw[start:start + BATCH_MESSAGES]
+                    fast = batcher.predict([(j, start + j, ts, rd) for j, ((ts, rd), _) in enumerate(chunk)])
+                    measured = batcher.measured([(j, start + j, ts, rm) for j, (_, (ts, rm)) in enumerate(chunk)],
+                                                m_layout)
+                    for j in range(len(chunk)):
+                        hit = fast[j]
+                        validator.compare(MessageRow(start + j, 0, 0, '', 'compared'), hit.grid, hit.total,
+                                          measured[j].values)
+                validator.flush()
+                return time.perf_counter() - t0
+
             for run in range(args.runs):
                 record('1 predict + compare (predict-only)', n, stage(False, False))
                 record('2 + decode (CDR -> numpy views)', n, stage(True, False))
                 record('3 + encode (precomputed layout)', n, stage(True, True))
+                record('3b batched, as validate (bag/batch.py)', n, batched())
                 for name, path in bags.items():
                     for plots in (False, True):
                         out = Path(tmp) / f'out_{name}_{plots}_{run}'
@@ -113,6 +141,7 @@ def main() -> None:
                         label = f'4 end to end, {name}, {"with" if plots else "no"} plots'
                         record(label, n, time.perf_counter() - t0)
     load = os.getloadavg()
+    print(f'bags in {args.dir or tempfile.gettempdir()}')
     print(f'1024 bins, {n} distinct spectra, {args.runs} runs; transfer function computed once in '
           f'{first * 1e3:.0f} ms (then cached; end to end includes it); load average {load[0]:.1f} '
           f'{load[1]:.1f} {load[2]:.1f} on {os.cpu_count()} CPUs')
