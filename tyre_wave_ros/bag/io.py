@@ -178,7 +178,10 @@ class _McapReader(McapStorageReader):
     one); rosbags copies each message twice.  Uncompressed chunks are read
     from a read-only memory map of the file, so their messages are views of
     the page cache, not copies (:meth:`_file_view`); compressed ones are read
-    and decompressed as by rosbags.
+    and decompressed as by rosbags.  A file that grows meanwhile (a recording
+    still being written: rosbag2 only appends) is fine, chunks beyond the
+    mapped length are read; a file truncated while it is read ends the
+    process with SIGBUS instead of an error message.
     """
 
     _mapped: Any = None
