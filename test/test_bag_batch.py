@@ -180,3 +180,17 @@ def test_writev_resumes_short_writes(tmp_path, monkeypatch):
         _write_all(fh.fileno(), pieces)
     assert path.read_bytes() == b''.join(bytes(p) for p in pieces)
     assert len(calls) == 4
+
+
+def test_an_mcap_file_truncated_while_read_is_an_error_not_a_crash(tmp_path):
+    """The memory-mapped reader checks the file's size before each chunk (a shorter file would raise SIGBUS)."""
+    from tyre_wave_ros.bag import BagError
+    from tyre_wave_ros.bag.io import Bag
+
+    bag = _write(tmp_path / 'bag', 'mcap')
+    mcap = next(bag.glob('*.mcap'))
+    with Bag(bag) as b, pytest.raises(BagError, match='became shorter'):
+        topic = b.topic(INPUT, (DISPLACEMENT_SPECTRUM,))
+        for i, _ in enumerate(b.messages([topic])):
+            if i == 3:
+                os.truncate(mcap, mcap.stat().st_size // 2)

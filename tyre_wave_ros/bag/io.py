@@ -180,7 +180,8 @@ class _McapReader(McapStorageReader):
     the page cache, not copies (:meth:`_file_view`); compressed ones are read
     and decompressed as by rosbags.  A file that grows meanwhile (a recording
     still being written: rosbag2 only appends) is fine, chunks beyond the
-    mapped length are read; a file truncated while it is read ends the
+    mapped length are read; a file found shorter than mapped before a chunk
+    is an error, but one truncated while a chunk is being read ends the
     process with SIGBUS instead of an error message.
     """
 
@@ -226,6 +227,8 @@ def _chunk_data(chunk: Any, bio: Any, mapped: memoryview | None) -> bytes | memo
     name = len(chunk.compression)
     start = head + 40 + name
     if mapped is not None and not chunk.compression and start + chunk.compressed_size <= len(mapped):
+        if os.fstat(bio.fileno()).st_size < len(mapped):     # shrunk since mapped: its pages would raise SIGBUS
+            raise McapReaderError('The file became shorter while it was read.')
         (crc,) = struct.unpack_from('<I', mapped, head + 24)
         raw = mapped[start:start + chunk.compressed_size]
         if chunk.uncompressed_size != len(raw):       # rosbags' words for the same check
