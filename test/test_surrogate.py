@@ -232,3 +232,42 @@ def test_a_build_pauses_while_the_node_computes_an_exact_answer(monkeypatch):
         assert len(calls) > before
     finally:
         service.close()
+
+
+def test_a_build_waits_for_the_exact_work_that_follows_the_change(monkeypatch):
+    """A request right after a parameter change is answered alone; steady exact work delays a build only so long.
+
+    Measured with bench/bench_surrogate_node.py (new 1024-frequency grid 5 times a second, spectra at 50/s):
+    the first request after the change took 98-145 ms beside the build's first chunk, 54-92 ms with the
+    build waiting for BUILD_QUIET_S of no exact work.
+    """
+    import time
+
+    import tyre_wave_ros.surrogate_service as service_module
+    from tyre_wave_ros.model import surrogate as sg
+
+    starts = []
+    exact = sg._exact_smooth
+    monkeypatch.setattr(sg, '_exact_smooth', lambda *a: starts.append(time.perf_counter()) or exact(*a))
+    service = service_module.SurrogateService(families=('sidewall_wavenumber',))
+    try:
+        # Exact work for 0.3 s right after the change: the build starts BUILD_QUIET_S after it ended.
+        service.rebuild(default_tyre())
+        with service.foreground():
+            time.sleep(0.3)
+        ended = time.perf_counter()
+        assert service.wait_ready(60)
+        assert starts and starts[0] >= ended + service_module.BUILD_QUIET_S - 1e-3
+        # Exact work without a break: the build starts BUILD_START_MAX_S after the change all the same (its
+        # chunks then pause at most MAX_PAUSE_S each), long before the exact work ends.
+        starts.clear()
+        asked = time.perf_counter()
+        service.rebuild(default_tyre().replace(pressure_pa=1.7e5))
+        with service.foreground():
+            time.sleep(2.0)
+            first = starts[0] if starts else None
+        assert first is not None, 'no sample in 2 s of steady exact work'
+        assert asked + service_module.BUILD_START_MAX_S - 1e-3 <= first < asked + 1.6
+        assert service.wait_ready(60)
+    finally:
+        service.close()

@@ -39,6 +39,12 @@ WORKER_NICE = 10
 #: keep the surrogate from ever being ready.
 MAX_PAUSE_S = 0.2
 
+#: A build starts once the node has done no exact work for this long since the tyre was asked for (a request
+#: that follows a parameter change at once is answered alone, not beside the build's first chunk) ...
+BUILD_QUIET_S = 0.1
+#: ... or this long after it was asked for, whichever comes first.
+BUILD_START_MAX_S = 0.5
+
 
 def _background_priority() -> None:
     """Lower the calling thread's scheduling priority (Linux: per thread); ignore where not possible."""
@@ -79,6 +85,7 @@ class SurrogateService:
         self.answers_exact = 0
         self._closed = False
         self._foreground = 0
+        self._foreground_ended = 0.0
         self._idle = threading.Event()
         self._idle.set()
         sg.blas_controller()      # scan the BLAS libraries here, never on the worker (deadlock, see there)
@@ -116,7 +123,25 @@ class SurrogateService:
                 if self._closed:
                     return
                 tyre, generation = self._wanted, self._generation
-            self._build(tyre, generation)
+            if self._wait_for_quiet(generation):
+                self._build(tyre, generation)
+
+    def _wait_for_quiet(self, generation: int) -> bool:
+        """Wait until no exact work for :data:`BUILD_QUIET_S` (at most :data:`BUILD_START_MAX_S`); False if superseded.
+
+        Both run in one process: an exact answer computed beside a chunk of the build shares the GIL with it
+        and took 90-190 ms instead of 20-30 (first request after a parameter change, quiet machine).
+        """
+        while True:
+            with self._lock:
+                if generation != self._generation or self._closed:
+                    return False
+                now = time.perf_counter()
+                start_by = self._requested_at + BUILD_START_MAX_S
+                quiet_since = max(self._requested_at, self._foreground_ended) if not self._foreground else None
+            if now >= start_by or (quiet_since is not None and now - quiet_since >= BUILD_QUIET_S):
+                return True
+            time.sleep(min(0.01, max(start_by - now, 0.0)))
 
     def _current(self, generation: int) -> bool:
         with self._lock:
@@ -142,6 +167,7 @@ class SurrogateService:
         finally:
             with self._lock:
                 self._foreground -= 1
+                self._foreground_ended = time.perf_counter()
                 if not self._foreground:
                     self._idle.set()
 
