@@ -59,6 +59,30 @@ class Predicted:
     data: memoryview
 
 
+def _readable(layout: SpectrumLayout, items: list[tuple[int, int, int, Any]]) -> Any:
+    """Yield ``(position, index, timestamp, sec, nanosec, frame id bytes, frame id, (k, n) view)`` of ``items``.
+
+    Only the messages :class:`~tyre_wave_ros.bag.cdr.SpectrumLayout` reads in one strided view (little-endian
+    CDR, a UTF-8 frame id, all arrays of one length ``n > 0``); the others are left to the per-message path.
+    """
+    for position, index, timestamp, raw in items:
+        if len(raw) < 16 or raw[:2] != CDR_LE:
+            continue
+        sec, nanosec, length = _HEAD.unpack_from(raw, 4)
+        pos = 16 + length
+        if length == 0 or pos > len(raw):
+            continue
+        block = layout._equal_lengths(raw, pos)
+        if block is None:
+            continue
+        name = bytes(raw[16:pos - 1])
+        try:
+            frame_id = name.decode('utf-8')
+        except UnicodeDecodeError:
+            continue
+        yield position, index, timestamp, sec, nanosec, name, frame_id, block
+
+
 class _Arena:
     """``capacity`` serialized predictions of one frame-id length and bin count, back to back (8-aligned values)."""
 
@@ -131,27 +155,12 @@ class BatchPredictor:
         """
         if not self.enabled or not items:
             return {}
-        layout = self.layout
         heads, blocks = [], []
         n = frame_bytes = None
-        for position, index, timestamp, raw in items:
-            if len(raw) < 16 or raw[:2] != CDR_LE:
-                continue
-            sec, nanosec, length = _HEAD.unpack_from(raw, 4)
-            pos = 16 + length
-            if length == 0 or pos > len(raw):
-                continue
-            name = bytes(raw[16:pos - 1])
-            block = layout._equal_lengths(raw, pos)
-            if block is None or len(block) != 3:
-                continue
+        for position, index, timestamp, sec, nanosec, name, frame_id, block in _readable(self.layout, items):
             if n is None:
                 n, frame_bytes = block.shape[1], len(name)
-            if block.shape[1] != n or len(name) != frame_bytes:
-                continue
-            try:
-                frame_id = name.decode('utf-8')
-            except UnicodeDecodeError:
+            if block.shape[1] != n or len(name) != frame_bytes or len(block) != 3:
                 continue
             heads.append((position, index, timestamp, sec, nanosec, frame_id, name))
             blocks.append(block)
@@ -236,23 +245,10 @@ class BatchPredictor:
             return {}
         heads, blocks = [], []
         n = None
-        for position, index, timestamp, raw in items:
-            if len(raw) < 16 or raw[:2] != CDR_LE:
-                continue
-            sec, nanosec, length = _HEAD.unpack_from(raw, 4)
-            pos = 16 + length
-            if length == 0 or pos > len(raw):
-                continue
-            block = layout._equal_lengths(raw, pos)
-            if block is None:
-                continue
+        for position, index, timestamp, sec, nanosec, _, frame_id, block in _readable(layout, items):
             if n is None:
                 n = block.shape[1]
             if block.shape[1] != n:
-                continue
-            try:
-                frame_id = bytes(raw[16:pos - 1]).decode('utf-8')
-            except UnicodeDecodeError:
                 continue
             heads.append((position, index, timestamp, sec * 1_000_000_000 + nanosec, frame_id))
             blocks.append(block[list(rows)])
