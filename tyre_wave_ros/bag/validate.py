@@ -523,9 +523,12 @@ class _Predictions:
 
     The messages are held and stored together by :meth:`flush` (one
     ``executemany`` for sqlite3, a ``writev`` per MCAP chunk).  A writer
-    thread, to write one batch while the next is computed, was measured and
-    dropped: on this 2-core machine it made validate 30 % slower (the main
-    thread never waited for it, yet ran slower beside it).
+    thread, to write one batch while the next is computed, was measured twice
+    on this 2-core machine and dropped: 3000 spectra (MCAP, ``/dev/shm``)
+    took 0.81-1.2 s against 0.78 s without it when the thread wrote the
+    records, 0.67-0.80 s against 0.64-0.69 s when it only ran the ``writev``
+    calls; the main thread never waited for it, yet ran slower beside it (both
+    move memory, see docs/bags.md).
     """
 
     def __init__(self, writer: BagWriter, store: Any) -> None:
