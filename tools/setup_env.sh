@@ -145,16 +145,19 @@ if ! current cmake-paths "$stamps/requirements"; then
 fi
 
 # --- 5. the interface package, built with CMake into the venv ----------------------
+# Only the C type supports and the Python bindings (TYRE_WAVE_INTERFACES_C_ONLY): rclpy uses nothing else,
+# and the C++ ones were half of the build (34 -> 18 CPU-s, 25 -> 15 s here). colcon builds them all.
 iface_inputs=(tyre_wave_interfaces/CMakeLists.txt tyre_wave_interfaces/package.xml
               tyre_wave_interfaces/msg/*.msg tyre_wave_interfaces/srv/*.srv)
 if ! current interfaces "${iface_inputs[@]}" "$stamps/cmake-paths"; then
-  say "building tyre_wave_interfaces into the venv (about 15 s)"
+  say "building tyre_wave_interfaces (C and Python type support) into the venv (about 15 s)"
   build="$venv/build/tyre_wave_interfaces"
   log="$venv/build/tyre_wave_interfaces.log"
   mkdir -p "$build"
   if ! { cmake -S tyre_wave_interfaces -B "$build" \
            -DCMAKE_PREFIX_PATH="$venv" -DCMAKE_INSTALL_PREFIX="$venv" \
            -DPython3_EXECUTABLE="$py" -DPython3_FIND_VIRTUALENV=ONLY -DBUILD_TESTING=OFF \
+           -DTYRE_WAVE_INTERFACES_C_ONLY=ON \
          && cmake --build "$build" -j "$(nproc 2>/dev/null || echo 2)" \
          && cmake --install "$build"; } >"$log" 2>&1; then
     tail -n 30 "$log" >&2

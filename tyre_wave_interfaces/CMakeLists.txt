@@ -5,6 +5,14 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 
+# The pip venv of tools/setup_env.sh (Python only) needs the C type supports and the Python bindings, not
+# the C++ ones; OFF (every generator, as on any Jazzy install) unless set.
+option(TYRE_WAVE_INTERFACES_C_ONLY "Generate only the C and Python code (rclpy), no C++ type supports" OFF)
+if(TYRE_WAVE_INTERFACES_C_ONLY)
+  list(FILTER AMENT_EXTENSIONS_rosidl_generate_idl_interfaces EXCLUDE REGEX "^rosidl_(generator|typesupport)(_introspection|_fastrtps)?_cpp:")
+  message(STATUS "TYRE_WAVE_INTERFACES_C_ONLY: generators ${AMENT_EXTENSIONS_rosidl_generate_idl_interfaces}")
+endif()
+
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ComplexSpectrum.msg"
   "msg/DisplacementSpectrum.msg"
