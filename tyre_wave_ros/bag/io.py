@@ -41,7 +41,7 @@ import shutil
 import struct
 import tempfile
 from collections import defaultdict
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from io import BytesIO
 from dataclasses import dataclass
 from pathlib import Path
@@ -782,18 +782,9 @@ class _McapWriter(McapStorageWriter):
 
     def write_batch(self, connection: Connection, timestamps: Sequence[int],
                     data: Sequence[bytes | bytearray | memoryview]) -> None:
-        """Write messages of one connection as chunks of about 1 MB, each message copied once (into the file)."""
-        self.plan_batch(connection, timestamps, data)()
+        """Write messages of one connection as chunks of about 1 MB, each message copied once (into the file).
 
-    def plan_batch(self, connection: Connection, timestamps: Sequence[int],
-                   data: Sequence[bytes | bytearray | memoryview]) -> Callable[[], None]:
-        """Lay out the chunks of :meth:`write_batch` and return the function that writes them.
-
-        Everything but the writing is done here (the records, the chunk and
-        message indexes, the statistics); the returned function writes the
-        prepared buffers with one ``writev`` per chunk.  ``data`` must not
-        change until it returned, and nothing else may write to this file
-        meanwhile.
+        The records of a chunk are laid out first and written with one ``writev``.
         """
         if self.chunk.msgs:
             self.close_chunk()           # a pending chunk with messages goes first
@@ -802,7 +793,6 @@ class _McapWriter(McapStorageWriter):
         self.chunk = type(self.chunk)(2**63 - 1, 0, BytesIO(), defaultdict(list))
         cid = connection.id
         position = self.bio.tell()
-        chunks: list[list[bytes | bytearray | memoryview]] = []
         i = 0
         while i < len(data):
             j, size = i, len(prefix)
@@ -835,20 +825,12 @@ class _McapWriter(McapStorageWriter):
             record.write(struct.pack('<Q', position - chunk_end) + struct.pack('<I', 0))
             record.write(struct.pack('<QQ', size, size))
             self.chunks.append(record)
-            chunks.append(pieces)
+            self.bio.flush()
+            _write_all(self.bio.fileno(), pieces)
             i = j
-        bio = self.bio
-
-        def write() -> None:
-            bio.flush()
-            fd = bio.fileno()
-            for pieces in chunks:
-                _write_all(fd, pieces)
-            bio.seek(0, os.SEEK_END)
-            if bio.tell() != position:      # pragma: no cover - a short write raises before
-                raise OSError(f'MCAP file is {bio.tell()} bytes long; {position} were laid out')
-
-        return write
+        self.bio.seek(0, os.SEEK_END)          # the buffered writer's position after the writes past it
+        if self.bio.tell() != position:        # pragma: no cover - a short write raises before
+            raise OSError(f'MCAP file is {self.bio.tell()} bytes long; {position} were laid out')
 
     def close_chunk(self) -> None:
         """Write the pending chunk, its message indexes and keep its chunk index (as rosbags, fewer copies)."""
