@@ -35,7 +35,7 @@ import numpy as np
 
 from ..conversions import HUB_FORCE_FIELDS
 from ..model.quantities import MAX_FREQUENCY_HZ, MIN_FREQUENCY_HZ
-from .cdr import CDR_LE, SpectrumLayout
+from .cdr import SpectrumLayout
 from .io import Spectrum
 
 __all__ = ['BATCH_MESSAGES', 'BatchPredictor', 'Predicted']
@@ -44,7 +44,6 @@ __all__ = ['BATCH_MESSAGES', 'BatchPredictor', 'Predicted']
 BATCH_MESSAGES = 64
 #: Components of ``total_n`` in the order :func:`~tyre_wave_ros.model.hubforce.hub_force_spectrum` adds them.
 _PARTS = ('contact_patch', 'free_belt', 'free_acoustic', 'forced_acoustic', 'circumferential')
-_HEAD = struct.Struct('<iII')
 #: Distinct frequency grids handled in one batch (the messages on further ones go the per-message way).
 _GRIDS_PER_BATCH = 4
 
@@ -62,25 +61,13 @@ class Predicted:
 def _readable(layout: SpectrumLayout, items: list[tuple[int, int, int, Any]]) -> Any:
     """Yield ``(position, index, timestamp, sec, nanosec, frame id bytes, frame id, (k, n) view)`` of ``items``.
 
-    Only the messages :class:`~tyre_wave_ros.bag.cdr.SpectrumLayout` reads in one strided view (little-endian
-    CDR, a UTF-8 frame id, all arrays of one length ``n > 0``); the others are left to the per-message path.
+    Only the messages :meth:`~tyre_wave_ros.bag.cdr.SpectrumLayout.decode_block` reads in one strided view;
+    the others are left to the per-message path.
     """
     for position, index, timestamp, raw in items:
-        if len(raw) < 16 or raw[:2] != CDR_LE:
-            continue
-        sec, nanosec, length = _HEAD.unpack_from(raw, 4)
-        pos = 16 + length
-        if length == 0 or pos > len(raw):
-            continue
-        block = layout._equal_lengths(raw, pos)
-        if block is None:
-            continue
-        name = bytes(raw[16:pos - 1])
-        try:
-            frame_id = name.decode('utf-8')
-        except UnicodeDecodeError:
-            continue
-        yield position, index, timestamp, sec, nanosec, name, frame_id, block
+        hit = layout.decode_block(raw)
+        if hit is not None:
+            yield (position, index, timestamp) + hit
 
 
 class _Arena:

@@ -30,6 +30,7 @@ __all__ = ['SpectrumLayout', 'flat_fields']
 #: CDR little endian, plain (XCDR1): what rclpy and rosbags write on little-endian hosts.
 CDR_LE = b'\x00\x01'
 _HEAD = (('header.stamp.sec', 'int32'), ('header.stamp.nanosec', 'uint32'), ('header.frame_id', 'string'))
+_STAMP = struct.Struct('<iII')          # header.stamp.sec, header.stamp.nanosec, frame_id length
 _EMPTY = np.zeros(0)
 _EMPTY.setflags(write=False)
 
@@ -88,19 +89,39 @@ class SpectrumLayout:
         self._templates: dict[tuple[int, int], tuple[bytes, tuple[int, ...]]] = {}
         self._count_structs: dict[int, struct.Struct] = {}
 
-    def decode(self, raw: bytes | memoryview) -> tuple[int, int, str, list[np.ndarray]] | None:
-        """Return ``(sec, nanosec, frame_id, arrays)``, the arrays read-only views of ``raw``; None if not handled."""
-        size = len(raw)
-        if size < 16 or bytes(raw[:2]) != CDR_LE or not self.supported:
+    def _header(self, raw: bytes | memoryview) -> tuple[int, int, bytes, str, int] | None:
+        """Return ``(sec, nanosec, frame id bytes, frame id, offset after it)``; None if not handled."""
+        if len(raw) < 16 or raw[:2] != CDR_LE or not self.supported:
             return None
-        sec, nanosec, length = struct.unpack_from('<iII', raw, 4)
+        sec, nanosec, length = _STAMP.unpack_from(raw, 4)
         pos = 16 + length
-        if length == 0 or pos > size:
+        if length == 0 or pos > len(raw):
             return None
+        name = bytes(raw[16:pos - 1])
         try:
-            frame_id = bytes(raw[16:pos - 1]).decode('utf-8')
+            return sec, nanosec, name, name.decode('utf-8'), pos
         except UnicodeDecodeError:
             return None
+
+    def decode_block(self, raw: bytes | memoryview) -> tuple[int, int, bytes, str, np.ndarray] | None:
+        """Return ``(sec, nanosec, frame id bytes, frame id, (k, n) view)`` if all arrays have one length n > 0.
+
+        The usual case, read with two numpy calls; None otherwise (then :meth:`decode` handles or refuses it).
+        """
+        head = self._header(raw)
+        if head is None:
+            return None
+        sec, nanosec, name, frame_id, pos = head
+        block = self._equal_lengths(raw, pos)
+        return None if block is None else (sec, nanosec, name, frame_id, block)
+
+    def decode(self, raw: bytes | memoryview) -> tuple[int, int, str, list[np.ndarray]] | None:
+        """Return ``(sec, nanosec, frame_id, arrays)``, the arrays read-only views of ``raw``; None if not handled."""
+        head = self._header(raw)
+        if head is None:
+            return None
+        sec, nanosec, _, frame_id, pos = head
+        size = len(raw)
         block = self._equal_lengths(raw, pos)
         if block is not None:
             return sec, nanosec, frame_id, list(block)
