@@ -379,6 +379,54 @@ class _Pending:
             del self._items[key]
 
 
+class _Pairing:
+    """Pairs each prediction with the measurement of its ``(stamp, frame id)`` (both validate commands).
+
+    Either may come first; one waits for the other at most :data:`PAIR_WINDOW_NS` of record time, then a
+    prediction gets its level alone (``row.reason`` says why) and a measurement counts as unpaired.
+    ``what`` names the measured kind in that reason (``spectrum``, ``PSD``).
+    """
+
+    def __init__(self, validator: Validator, result: ValidationResult, skip: Callable[[str, str, str], None],
+                 what: str) -> None:
+        self.validator, self.result, self.skip, self.what = validator, result, skip, what
+        self.predictions = _Pending()
+        self.measurements = _Pending()
+
+    def _unpaired_prediction(self, item: tuple[int, MessageRow, _Grid, np.ndarray]) -> None:
+        _, row, grid, total = item
+        self.validator.predicted_level(row, grid, total, False)
+        row.reason = f'no measured {self.what} with this stamp and frame id'
+
+    def _unpaired_measurement(self, item: tuple[int, Spectrum]) -> None:
+        self.result.unpaired_measured += 1
+
+    def prediction(self, timestamp: int, key: tuple[int, str], row: MessageRow, grid: _Grid,
+                   total: np.ndarray) -> None:
+        """Take a prediction recorded at ``timestamp`` (ns): compare it now, or keep it for its measurement."""
+        match = self.measurements.pop(key)
+        if match is not None:
+            _pair(self.validator, row, grid, total, match[1], self.skip)
+        else:
+            self.predictions.add(key, (timestamp, row, grid, total))
+        self.predictions.expire(timestamp - PAIR_WINDOW_NS, self._unpaired_prediction)
+        self.measurements.expire(timestamp - PAIR_WINDOW_NS, self._unpaired_measurement)
+
+    def measurement(self, timestamp: int, measured: Spectrum) -> None:
+        """Take a measurement recorded at ``timestamp`` (ns): compare it now, or keep it for its prediction."""
+        match = self.predictions.pop(measured.key)
+        if match is not None:
+            _, row, grid, total = match
+            _pair(self.validator, row, grid, total, measured, self.skip)
+        else:
+            self.measurements.add(measured.key, (timestamp, measured))
+
+    def finish(self) -> None:
+        """At the end of the bag: everything still waiting is unpaired."""
+        self.predictions.expire(None, self._unpaired_prediction)
+        self.measurements.expire(None, self._unpaired_measurement)
+
+
 def _same_grid(a: np.ndarray, b: np.ndarray) -> bool:
     return a is b or a.shape == b.shape and (np.array_equal(a, b) or bool(np.allclose(a, b, rtol=1e-9, atol=1e-9)))
 
@@ -611,18 +659,8 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
             raise BagError(f'bag {predictions}: exists already; use --overwrite or another --out folder')
         topics = [disp_topic] + ([meas_topic] if meas_topic else [])
         bar = Progress('validate', disp_topic.count, progress)
-        pending_pred = _Pending()      # predictions waiting for their measurement, and vice versa
-        pending_meas = _Pending()
+        pairing = _Pairing(validator, result, skip, 'spectrum')
         done = 0
-
-        def unpaired_prediction(item: tuple[int, MessageRow, _Grid, np.ndarray]) -> None:
-            _, row, grid, total = item
-            validator.predicted_level(row, grid, total, False)
-            row.reason = 'no measured spectrum with this stamp and frame id'
-
-        def unpaired_measurement(item: tuple[int, Spectrum]) -> None:
-            result.unpaired_measured += 1
-
         staging = _Staging(out_dir)
         committed = False
         writer = BagWriter(staging.path / PREDICTIONS_BAG, version=BAG_VERSION, storage_plugin=STORAGES[storage])
@@ -669,13 +707,7 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                         if meas_topic is None:
                             validator.predicted_level(row, grid, total, True)
                             continue
-                        match = pending_meas.pop(s.key)
-                        if match is not None:
-                            _pair(validator, row, grid, total, match[1], skip)
-                        else:
-                            pending_pred.add(s.key, (timestamp, row, grid, total))
-                        pending_pred.expire(timestamp - PAIR_WINDOW_NS, unpaired_prediction)
-                        pending_meas.expire(timestamp - PAIR_WINDOW_NS, unpaired_measurement)
+                        pairing.prediction(timestamp, s.key, row, grid, total)
                     else:
                         m = measured.get(p)
                         if m is None:
@@ -685,15 +717,9 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                                 skip('measured message', f'topic {t.name} message {index}', str(exc))
                                 result.skipped_measured += 1
                                 continue
-                        match = pending_pred.pop(m.key)
-                        if match is not None:
-                            _, row, grid, total = match
-                            _pair(validator, row, grid, total, m, skip)
-                        else:
-                            pending_meas.add(m.key, (timestamp, m))
+                        pairing.measurement(timestamp, m)
                 out.flush()          # the batch's predictions are views of the batcher's buffers: store them now
-            pending_pred.expire(None, unpaired_prediction)
-            pending_meas.expire(None, unpaired_measurement)
+            pairing.finish()
             if not any(r.status != 'skipped' for r in result.rows):
                 raise BagError(f'bag {bag_path}: topic {disp_topic.name}: no usable message '
                                f'({len(result.rows)} read, all skipped)')

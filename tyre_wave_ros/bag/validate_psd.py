@@ -35,14 +35,12 @@ from .io import Bag, Spectrum, _header, atomic_bag_writer, stamp_ns
 from .progress import Progress
 from .typestore import DISPLACEMENT_PSD, HUB_FORCE_PSD, typestore
 from .validate import (
-    PAIR_WINDOW_NS,
     PREDICTIONS_BAG,
     MessageRow,
     ValidationResult,
     Validator,
     _bag_storage,
-    _pair,
-    _Pending,
+    _Pairing,
     check_outputs,
     skipper,
     write_report,
@@ -100,16 +98,8 @@ def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | 
         if predictions.exists() and not overwrite:
             raise BagError(f'bag {predictions}: exists already; use --overwrite or another --out folder')
         bar = Progress('validate', psd_topic.count, progress)
-        pending_pred, pending_meas = _Pending(), _Pending()
+        pairing = _Pairing(validator, result, skip, 'PSD')
         done = 0
-
-        def unpaired_prediction(item: tuple) -> None:
-            _, row, grid, total = item
-            validator.predicted_level(row, grid, total, False)
-            row.reason = 'no measured PSD with this stamp and frame id'
-
-        def unpaired_measurement(item: tuple) -> None:
-            result.unpaired_measured += 1
 
         with atomic_bag_writer(predictions, storage, overwrite=overwrite) as writer:
             writer.set_custom_data('tyre_wave_ros.source_bag', str(bag_path))
@@ -144,13 +134,7 @@ def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | 
                     if meas_topic is None:
                         validator.predicted_level(row, grid, total, True)
                         continue
-                    match = pending_meas.pop((stamp, frame))
-                    if match is not None:
-                        _pair(validator, row, grid, total, match[1], skip)
-                    else:
-                        pending_pred.add((stamp, frame), (timestamp, row, grid, total))
-                    pending_pred.expire(timestamp - PAIR_WINDOW_NS, unpaired_prediction)
-                    pending_meas.expire(timestamp - PAIR_WINDOW_NS, unpaired_measurement)
+                    pairing.prediction(timestamp, (stamp, frame), row, grid, total)
                 else:
                     try:
                         msg = bag.deserialize(raw, t.msgtype)
@@ -164,14 +148,8 @@ def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | 
                         continue
                     m = Spectrum(index, timestamp, stamp_ns(msg.header.stamp), str(msg.header.frame_id), f,
                                  _amplitude(f, meas))
-                    match = pending_pred.pop(m.key)
-                    if match is not None:
-                        _, row, grid, total = match
-                        _pair(validator, row, grid, total, m, skip)
-                    else:
-                        pending_meas.add(m.key, (timestamp, m))
-            pending_pred.expire(None, unpaired_prediction)
-            pending_meas.expire(None, unpaired_measurement)
+                    pairing.measurement(timestamp, m)
+            pairing.finish()
             if not any(r.status != 'skipped' for r in result.rows):
                 raise BagError(f'bag {bag_path}: topic {psd_topic.name}: no usable message '
                                f'({len(result.rows)} read, all skipped)')
