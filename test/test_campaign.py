@@ -21,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from bag_helpers import cli, make_bag, one_line_error, run_cli, write_bag
 from conftest import DEFAULT_CONFIG, REPO
@@ -46,6 +47,27 @@ def _example(path: Path, seed: int, messages: int = 8) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     assert cli('make-example-bag', path, '--messages', str(messages), '--bins', '256', '--seed', str(seed)) == 0
     return path
+
+
+def _slow_bag(path: Path, offset_hz: float, grids: int = 8, bins: int = 1024) -> Path:
+    """Write a bag that takes about half a second to validate and is only 1 MB: ``grids`` spectra, each on its own grid.
+
+    The grids lie above the surrogate's band (3.2-6.4 kHz), so each is a new exact evaluation (0.06 s
+    here) and no other bag of the campaign shares it (``offset_hz`` differs per bag).
+    """
+    store = typestore()
+    t = store.types
+    msgs = []
+    for i in range(grids):
+        header = t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=100 + i, nanosec=0),
+                                          frame_id='rig')
+        msg = t['tyre_wave_interfaces/msg/DisplacementSpectrum'](
+            header=header, frequencies_hz=np.linspace(3200.0, 6400.0, bins) + offset_hz + i,
+            displacement_m=t['tyre_wave_interfaces/msg/ComplexSpectrum'](real=np.full(bins, 1e-6),
+                                                                          imag=np.zeros(bins)))
+        msgs.append(((100 + i) * 1_000_000_000, msg))
+    return write_bag(path, '/contact_patch/displacement_spectrum', 'tyre_wave_interfaces/msg/DisplacementSpectrum',
+                     msgs, store=store)
 
 
 @pytest.fixture(scope='module')
@@ -228,16 +250,21 @@ def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
 
     The interrupt must land while bags remain. With only small bags the campaign could finish before the
     signal arrived (that once made this test fail), and Dask does not run one worker's tasks in submission
-    order (tried: a bag submitted later finished first). So one large bag (about half a second) is among them:
-    whichever result comes first, the signal 10 ms later finds the large bag or the small ones after it undone.
+    order (tried: a bag submitted later finished first). One large bag of 300 spectra took about half a
+    second when written, 0.1-0.2 s once validate got faster. So two slow bags (about half a second each, one
+    thread runs one bag at a time) are among them: whichever result comes first, at least one slow bag is
+    still to do when the signal comes.
     """
     bags = campaign_dir / 'bags'
     out = tmp_path / 'out'
     single = next(_example(tmp_path / 'single' / 'x', 5).glob('*.db3'))      # a single .db3 file as a bag
-    large = tmp_path / 'large'
-    assert cli('make-example-bag', large, '--messages', '300', '--bins', '1024', '--seed', '11') == 0
-    inputs = [str(single), str(large), str(bags)]
-    code = 'import sys; from tyre_wave_ros.cli import main; sys.exit(main(sys.argv[1:]))'
+    slow = [_slow_bag(tmp_path / name, offset) for name, offset in (('slow_a', 0.0), ('slow_b', 0.5))]
+    inputs = [str(single), *map(str, slow), str(bags)]
+    # SIGINT as in a terminal: a shell without job control starts a background job with SIGINT ignored, and
+    # Python keeps an inherited SIG_IGN. Without this line `nohup make test ... &` failed here (the campaign
+    # ran to its end), ten times out of ten on 15 Dec; with it, it passes.
+    code = ('import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); '
+            'from tyre_wave_ros.cli import main; sys.exit(main(sys.argv[1:]))')
     first = subprocess.Popen([sys.executable, '-c', code, 'campaign', *inputs, '--workers', '1', '--out', str(out),
                               '--no-plots'], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 180
@@ -248,22 +275,22 @@ def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
     _, stderr = first.communicate(timeout=120)
     assert first.returncode == 130, stderr
     done = {p.parent.name: p.stat().st_mtime_ns for p in out.glob(f'*/{ROW_FILE}')}
-    assert 1 <= len(done) < len(GOOD) + 2, done     # some, not all, of the six good bags
+    assert 1 <= len(done) < len(GOOD) + 3, done     # some, not all, of the seven good bags
     assert _rows(out)    # the table of what was done is there (written after every bag)
 
     second = run_cli('campaign', *inputs, '--out', str(out), '--no-plots', timeout=300)   # default: a worker per CPU
     assert second.returncode == 1, second.stderr    # the corrupt and the foreign bag, tried again
-    assert f'{len(done)} of {len(GOOD) + 4} bags done before' in second.stderr
+    assert f'{len(done)} of {len(GOOD) + 5} bags done before' in second.stderr
     assert 'dashboard: http://' in second.stderr
     assert f'{len(done)} reused' in second.stdout
     # Finished bags were not recomputed; the others were, with the same numbers as validate alone.
     assert {p.parent.name: p.stat().st_mtime_ns for p in out.glob(f'*/{ROW_FILE}') if p.parent.name in done} == done
     rows = _rows(out)
-    assert [r['output'] for r in rows] == ['x', 'large', *NAMES, 'zz_corrupt', 'zz_foreign']
-    for row, name in zip(rows[2:2 + len(NAMES)], NAMES, strict=True):
+    assert [r['output'] for r in rows] == ['x', 'slow_a', 'slow_b', *NAMES, 'zz_corrupt', 'zz_foreign']
+    for row, name in zip(rows[3:3 + len(NAMES)], NAMES, strict=True):
         _check_against_validate(row, campaign_dir / 'reference' / name)
-    assert rows[0]['error'] == rows[1]['error'] == '' and rows[-2]['error'] and rows[-1]['error']
-    assert int(rows[1]['messages']) == 300
+    assert rows[0]['error'] == rows[1]['error'] == rows[2]['error'] == '' and rows[-2]['error'] and rows[-1]['error']
+    assert int(rows[1]['messages']) == int(rows[2]['messages']) == 8
     assert (out / 'campaign.md').is_file() and not list(out.glob('.*.tmp'))   # atomic: no temporary file left
 
 
