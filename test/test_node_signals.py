@@ -51,6 +51,44 @@ def test_an_executor_cut_short_by_a_signal_prints_nothing(ros_domain_id):
     assert 'Exception ignored' not in run.stderr and 'Traceback' not in run.stderr, run.stderr
 
 
+_SIGNAL_WHILE_BUILDING = '''
+import os, signal, sys, time
+import rclpy.node
+from tyre_wave_ros import node as tyre_wave_node
+
+original = rclpy.node.Node.create_publisher
+
+def create_publisher(self, *args, **kwargs):   # the first publisher of the node: signal, as Ctrl-C would
+    if not getattr(create_publisher, 'sent', False):
+        create_publisher.sent = True
+        os.kill(os.getpid(), signal.SIGINT)
+        deadline = time.monotonic() + 5.0
+        while rclpy.ok() and time.monotonic() < deadline:   # rclpy's handler shuts the context down
+            time.sleep(0.01)
+    return original(self, *args, **kwargs)
+
+rclpy.node.Node.create_publisher = create_publisher
+sys.exit(tyre_wave_node.main(['tyre_wave_node', '--ros-args', '-r', '__ns:=/built_while_signalled',
+                              '-p', 'surrogate.enabled:=false']))
+'''
+
+
+def test_a_signal_while_the_node_is_built_is_a_shutdown_not_a_refused_command_line(ros_domain_id):
+    """SIGINT after rclpy.init, while the node creates its endpoints: exit 0, no error line.
+
+    The publishers after it then fail on the shut-down context ("rcl node's context is invalid"), which was
+    reported as "error: ROS refused the command line" with exit code 2 (seen once in the test below).
+    Deterministic here: the signal is sent from the node's first create_publisher.
+    """
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, '-c', _SIGNAL_WHILE_BUILDING], capture_output=True, text=True, cwd=REPO,
+                         timeout=60)
+    assert run.returncode == 0, run
+    assert 'error' not in run.stderr and 'Traceback' not in run.stderr, run.stderr
+
+
 @pytest.mark.slow
 def test_sigint_and_sigterm_while_spectra_stream_exit_0_without_traceback(ros, start_node):
     from tyre_wave_interfaces.msg import DisplacementSpectrum

@@ -879,6 +879,10 @@ def _start(argv: list[str], tmp: str, signals: ShutdownSignals) -> TyreWaveNode:
         signals.initialised()
         return TyreWaveNode(command_line)
     except (_rclpy.RCLError, rclpy.exceptions.NameValidationException) as exc:
+        if signals.signalled.is_set():
+            # A signal shut the context down while the node was built: its next endpoint failed with "rcl
+            # node's context is invalid". A shutdown, not a refused command line.
+            raise ExternalShutdownException() from None
         text = re.sub(r', at /\S+:\d+', '', str(exc)).replace('failed to initialize rcl: ', '').strip()
         raise ParameterError(f'ROS refused the command line: {command_line.user_path(text)}') from None
 
