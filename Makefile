@@ -29,10 +29,12 @@ setup:
 run: setup
 	$(VENV)/bin/tyre_wave_node --ros-args --params-file $(CONFIG)
 
-test: setup
+test:
+	@SETUP_TEST_BYTECODE=1 bash tools/setup_env.sh
 	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder $(PYTEST_ARGS)
 
-test-fast: setup
+test-fast:
+	@SETUP_TEST_BYTECODE=1 bash tools/setup_env.sh
 	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder -m "not slow" $(PYTEST_ARGS)
 
 lint: setup

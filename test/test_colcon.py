@@ -3,6 +3,13 @@
 This stands in for a Jazzy workspace: the pip-installed ROS 2 in the venv is
 the underlay (``AMENT_PREFIX_PATH``), the checkout is copied to
 ``<ws>/src/tyre_wave_ros``, and the command is taken verbatim from the README.
+
+Under ``make test`` the interface package is built with its C and Python
+generators only (``TYRE_WAVE_INTERFACES_C_ONLY=ON`` in the environment, read by
+its CMakeLists.txt; 18 instead of 34 CPU-s, the longest test of the suite).
+``.ci/run`` runs this test again with ``TYRE_WAVE_INTERFACES_C_ONLY=OFF``: every
+generator, as a Jazzy install builds it. The C++ headers are checked to be there
+exactly when they were asked for.
 """
 
 from __future__ import annotations
@@ -41,6 +48,7 @@ def test_readme_colcon_command_builds_and_imports(tmp_path):
     env.update(VIRTUAL_ENV=str(venv), PATH=f'{venv / "bin"}{os.pathsep}{env.get("PATH", "")}',
                AMENT_PREFIX_PATH=str(venv))
     env.pop('PYTHONPATH', None)
+    c_only = env.setdefault('TYRE_WAVE_INTERFACES_C_ONLY', 'ON').upper() in ('ON', '1', 'TRUE', 'YES')
     command = readme_colcon_command()
     build = subprocess.run(['bash', '-c', command], cwd=ws, env=env, capture_output=True, text=True, timeout=600)
     assert build.returncode == 0, f'{command}\n{build.stdout[-4000:]}\n{build.stderr[-4000:]}'
@@ -57,6 +65,12 @@ def test_readme_colcon_command_builds_and_imports(tmp_path):
     assert list((install / 'tyre_wave_ros' / 'share' / 'tyre_wave_ros' / 'launch').glob('*.launch.py'))
     assert (install / 'tyre_wave_interfaces' / 'share' / 'ament_index' / 'resource_index' / 'packages'
             / 'tyre_wave_interfaces').exists()
+    cpp_header = (install / 'tyre_wave_interfaces' / 'include' / 'tyre_wave_interfaces' / 'tyre_wave_interfaces'
+                  / 'msg' / 'hub_force_spectrum.hpp')
+    c_header = cpp_header.with_suffix('.h')
+    assert c_header.exists(), c_header
+    assert cpp_header.exists() is not c_only, (f'TYRE_WAVE_INTERFACES_C_ONLY={env["TYRE_WAVE_INTERFACES_C_ONLY"]}, '
+                                               f'{cpp_header} exists: {cpp_header.exists()}')
 
     probe = (
         'import tyre_wave_interfaces.msg as m, tyre_wave_interfaces.srv as s, tyre_wave_ros\n'

@@ -144,6 +144,16 @@ if ! current cmake-paths "$stamps/requirements"; then
   touch_stamp cmake-paths
 fi
 
+# --- 4b. make test only: the test modules as pytest rewrites them, in the background ----
+# With PYTHONDONTWRITEBYTECODE=1, as on these machines, each of make test's xdist workers would rewrite
+# the asserts of every test module again when it collects (3-5 CPU-s a worker, four workers). pytest
+# writes a rewritten module's cached .pyc before it runs the module, so this can go on while the
+# interfaces build, even where a test module cannot be imported yet.
+if [ "${SETUP_TEST_BYTECODE:-}" = 1 ] && [ -d test ] && ! current test-bytecode test/*.py "$stamps/requirements"; then
+  PYTHONDONTWRITEBYTECODE= "$py" -m pytest --collect-only -q -p no:xdist -p no:cacheprovider >/dev/null 2>&1 &
+  test_bytecode_pid=$!
+fi
+
 # --- 5. the interface package, built with CMake into the venv ----------------------
 # Only the C type supports and the Python bindings (TYRE_WAVE_INTERFACES_C_ONLY): rclpy uses nothing else,
 # and the C++ ones were half of the build (34 -> 18 CPU-s, 25 -> 15 s here). colcon builds them all.
@@ -176,6 +186,10 @@ if ! current package setup.py setup.cfg pyproject.toml package.xml; then
       | grep -v "is ignored: it is neither a file nor a directory" || true
     [ "${PIPESTATUS[0]}" -eq 0 ] || die "pip install -e . failed"
   fi
+  # The editable install's import hook, which every Python process of the venv imports (.pth), is
+  # written after the background byte-compile started.
+  "$py" -m compileall -q "$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"/__editable__*.py \
+    >/dev/null 2>&1 || true
   touch_stamp package
 fi
 
@@ -187,5 +201,9 @@ if ! current verified "$stamps/requirements" "$stamps/interfaces" "$stamps/packa
 fi
 if [ -n "${compile_pid:-}" ]; then
   wait "$compile_pid" || true     # a module that does not compile (pip ignores those too) is compiled on import
+fi
+if [ -n "${test_bytecode_pid:-}" ]; then
+  wait "$test_bytecode_pid" || true   # collection errors are the test run's to report
+  touch_stamp test-bytecode
 fi
 say "ready: $venv (activate with '. .venv/bin/activate')"

@@ -6,8 +6,15 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 
 # The pip venv of tools/setup_env.sh (Python only) needs the C type supports and the Python bindings, not
-# the C++ ones; OFF (every generator, as on any Jazzy install) unless set.
-option(TYRE_WAVE_INTERFACES_C_ONLY "Generate only the C and Python code (rclpy), no C++ type supports" OFF)
+# the C++ ones; OFF (every generator, as on any Jazzy install) unless set, with -D or, where the command
+# line is not ours (the README's colcon line in test/test_colcon.py), the environment variable of that name.
+if(DEFINED ENV{TYRE_WAVE_INTERFACES_C_ONLY})
+  set(_tyre_wave_c_only_default "$ENV{TYRE_WAVE_INTERFACES_C_ONLY}")
+else()
+  set(_tyre_wave_c_only_default OFF)
+endif()
+option(TYRE_WAVE_INTERFACES_C_ONLY "Generate only the C and Python code (rclpy), no C++ type supports"
+       ${_tyre_wave_c_only_default})
 if(TYRE_WAVE_INTERFACES_C_ONLY)
   list(FILTER AMENT_EXTENSIONS_rosidl_generate_idl_interfaces EXCLUDE REGEX "^rosidl_(generator|typesupport)(_introspection|_fastrtps)?_cpp:")
   message(STATUS "TYRE_WAVE_INTERFACES_C_ONLY: generators ${AMENT_EXTENSIONS_rosidl_generate_idl_interfaces}")
