@@ -8,7 +8,8 @@ PY     := $(VENV)/bin/python
 CONFIG ?= config/default_tyre.yaml
 PYTEST_ARGS ?=
 # pytest-xdist workers for make test, each with its own ROS domain: two per CPU, since the tests spend much of
-# their time waiting for subprocesses, DDS discovery and timeouts (on 2 CPUs: 237 s with 2 workers, 206 s with 4).
+# their time waiting for subprocesses, DDS discovery and timeouts (on 2 CPUs: 237 s with 2 workers, 206 s with 4;
+# on 15 Dec, with the suite CPU-bound, 146 s with 3 and 144 s with 4).
 # --no-loadscope-reorder: modules go out in the conftest's order (longest first); xdist's default sorts them by
 # number of tests, which sent the one-test colcon build (30-40 s) last and made it the tail of the run.
 TEST_JOBS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 1) * 2 )))
@@ -29,6 +30,7 @@ setup:
 run: setup
 	$(VENV)/bin/tyre_wave_node --ros-args --params-file $(CONFIG)
 
+# SETUP_TEST_BYTECODE=1: the set-up also caches the test modules as pytest rewrites them (tools/setup_env.sh, 4b).
 test:
 	@SETUP_TEST_BYTECODE=1 bash tools/setup_env.sh
 	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder $(PYTEST_ARGS)
