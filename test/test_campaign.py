@@ -278,6 +278,23 @@ def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
     assert 1 <= len(done) < len(GOOD) + 3, done     # some, not all, of the seven good bags
     assert _rows(out)    # the table of what was done is there (written after every bag)
 
+    # SIGTERM (a batch system's or kill's) as soon as the cluster is up, with a slow bag still to do: the same
+    # clean stop, exit 143 (it died of the signal before, without a report and leaking semaphores).
+    (out / 'campaign.csv').unlink()
+    term = subprocess.Popen([sys.executable, '-c', code, 'campaign', *inputs, '--workers', '1', '--out', str(out),
+                             '--no-plots'], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = []
+    while not any('Dask worker' in line for line in lines):
+        lines.append(term.stderr.readline())
+        assert lines[-1], (lines, term.communicate())
+    term.send_signal(signal.SIGTERM)
+    _, stderr = term.communicate(timeout=120)
+    assert term.returncode == 143 and 'tyre-wave campaign: terminated' in stderr, (lines, stderr)
+    assert 'Traceback' not in stderr and 'leaked' not in stderr, stderr
+    assert {r['output'] for r in _rows(out)} >= set(done)      # the report again, with at least those bags
+    done = {p.parent.name: p.stat().st_mtime_ns for p in out.glob(f'*/{ROW_FILE}')}
+    assert len(done) < len(GOOD) + 3, done
+
     second = run_cli('campaign', *inputs, '--out', str(out), '--no-plots', timeout=300)   # default: a worker per CPU
     assert second.returncode == 1, second.stderr    # the corrupt and the foreign bag, tried again
     assert f'{len(done)} of {len(GOOD) + 5} bags done before' in second.stderr

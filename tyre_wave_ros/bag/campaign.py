@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from ..model.parameters import TyreParameters
-from .errors import BagError
+from .errors import BagError, Terminated
 from .progress import Progress
 from .validate import DEFAULT_INPUT_TOPIC, third_octave_bands
 
@@ -318,7 +318,7 @@ def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | 
                 echo(f'campaign: {len(todo)} bags on {n_workers} Dask worker(s) at {client.scheduler.address}; '
                      + dashboard_line(client))
                 _run_tasks(client, todo, rows, out, table, progress, echo)
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, Terminated):
             # Report what is complete, including bags finished on a worker but not yet seen here; then stop.
             for job in todo:
                 if job.output not in rows:

@@ -2,7 +2,8 @@
 
 Exit codes: 0 every bag validated, 1 some bag failed (its row in campaign.csv
 says why; the others are reported as usual), 2 bad arguments or an unusable
-cluster, 130 interrupted (a re-run with the same --out resumes).
+cluster, 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM (both write the
+report of what is done and stop the cluster; a re-run with the same --out resumes).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from ..cli_model import load_config
     from ..engine import EngineError, check_scheduler_address
     from .campaign import BagJob, find_bags, run_campaign
-    from .errors import BagError
+    from .errors import BagError, Terminated, sigterm_raises
 
     tyre = load_config(args.config)
     out = Path(args.out).resolve()
@@ -34,8 +35,12 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         jobs = [BagJob(str(bag), name, str(out), tyre, topic=args.topic, measured_topic=args.measured_topic,
                        plots=not args.no_plots) for bag, name in bags]
         progress = args.progress if args.progress is not None else sys.stderr.isatty()
-        result = run_campaign(jobs, out, workers=args.workers, scheduler=args.scheduler, overwrite=args.overwrite,
-                              progress=progress, report_plots=not args.no_plots)
+        with sigterm_raises():     # SIGTERM (a batch system, kill) stops the campaign as Ctrl-C does
+            result = run_campaign(jobs, out, workers=args.workers, scheduler=args.scheduler,
+                                  overwrite=args.overwrite, progress=progress, report_plots=not args.no_plots)
+    except Terminated:
+        print('tyre-wave campaign: terminated', file=sys.stderr)
+        return 143
     except (BagError, EngineError) as exc:
         raise CliError(str(exc)) from None
     except OSError as exc:
