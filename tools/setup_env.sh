@@ -146,7 +146,7 @@ fi
 
 # --- 4b. make test only: the test modules as pytest rewrites them, in the background ----
 # With PYTHONDONTWRITEBYTECODE=1, as on these machines, each of make test's xdist workers would rewrite
-# the asserts of every test module again when it collects (3-5 CPU-s a worker, four workers). pytest
+# the asserts of every test module again when it collects (4-6 CPU-s a worker, four workers). pytest
 # writes a rewritten module's cached .pyc before it runs the module, so this can go on while the
 # interfaces build, even where a test module cannot be imported yet.
 if [ "${SETUP_TEST_BYTECODE:-}" = 1 ] && [ -d test ] && ! current test-bytecode test/*.py "$stamps/requirements"; then
