@@ -122,8 +122,9 @@ def main() -> None:
                                                 m_layout)
                     for j in range(len(chunk)):
                         hit = fast[j]
+                        meas = measured[j]
                         validator.compare(MessageRow(start + j, 0, 0, '', 'compared'), hit.grid, hit.total,
-                                          measured[j].values)
+                                          meas.spectrum.values, pred_energy=hit.energy, meas_energy=meas.energy)
                 validator.flush()
                 return time.perf_counter() - t0
 

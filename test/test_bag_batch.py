@@ -152,6 +152,7 @@ def test_predictions_equal_the_library_exactly(tmp_path):
             want = hub_force_spectrum(grid.transfer, s.values)
             hit = got[position]
             assert np.array_equal(hit.total, want.total)
+            assert np.array_equal(hit.energy, want.total.real ** 2 + want.total.imag ** 2)   # what compare() squares
             msg = store.deserialize_cdr(bytes(hit.data), HUB_FORCE_SPECTRUM)
             for field, attr in (('total_n', 'total'), ('contact_patch_n', 'contact_patch'),
                                 ('free_belt_n', 'free_belt'), ('free_acoustic_n', 'free_acoustic'),

@@ -28,8 +28,7 @@ caller stores them before it asks for the next batch.
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -38,7 +37,7 @@ from ..model.quantities import MAX_FREQUENCY_HZ, MIN_FREQUENCY_HZ
 from .cdr import SpectrumLayout
 from .io import Spectrum
 
-__all__ = ['BATCH_MESSAGES', 'BatchPredictor', 'Predicted']
+__all__ = ['BATCH_MESSAGES', 'BatchPredictor', 'Measured', 'Predicted']
 
 #: Displacement messages predicted together (about 7 MB of serialized 1024-bin predictions).
 BATCH_MESSAGES = 64
@@ -46,16 +45,25 @@ BATCH_MESSAGES = 64
 _PARTS = ('contact_patch', 'free_belt', 'free_acoustic', 'forced_acoustic', 'circumferential')
 #: Distinct frequency grids handled in one batch (the messages on further ones go the per-message way).
 _GRIDS_PER_BATCH = 4
+#: Messages multiplied and serialized together inside a batch (their 256 kB arrays of 1024 bins stay in the L2 cache).
+_SUB = 16
 
 
-@dataclass(frozen=True)
-class Predicted:
-    """One message of a batch: its spectrum, grid, predicted ``total_n`` (N) and serialized prediction."""
+class Predicted(NamedTuple):
+    """One message of a batch: its spectrum, grid, predicted ``total_n`` (N), ``|total_n|**2`` and serialized data."""
 
     spectrum: Spectrum
     grid: Any
     total: np.ndarray
+    energy: np.ndarray
     data: memoryview
+
+
+class Measured(NamedTuple):
+    """One measured ``HubForceSpectrum`` of a batch: ``values`` is ``total_n`` (N); ``energy`` its ``|.|**2``."""
+
+    spectrum: Spectrum
+    energy: np.ndarray
 
 
 def _readable(layout: SpectrumLayout, items: list[tuple[int, int, int, Any]]) -> Any:
@@ -153,27 +161,37 @@ class BatchPredictor:
             blocks.append(block)
         if not blocks:
             return {}
-        stacked = np.stack(blocks)                                        # (m, 3, n), a copy
         f_row, re_row, im_row = self.rows
-        freq, re, im = stacked[:, f_row], stacked[:, re_row], stacked[:, im_row]
-        with np.errstate(invalid='ignore', over='ignore'):
-            valid = ((freq.min(axis=1) >= MIN_FREQUENCY_HZ) & (freq.max(axis=1) <= MAX_FREQUENCY_HZ)
-                     & np.isfinite(re).all(axis=1) & np.isfinite(im).all(axis=1))
-            energy_m2 = (re * re + im * im).sum(axis=1)
+        freq = np.stack([b[f_row] for b in blocks])                       # (m, n) copies
+        x = np.empty(freq.shape, complex)
+        np.stack([b[re_row] for b in blocks], out=x.real)
+        np.stack([b[im_row] for b in blocks], out=x.imag)
+        re, im = x.real, x.imag
+        # sum |x|^2, not finite when any value is not (or when it overflows: then the per-message path decides).
+        energy_m2 = np.einsum('ij,ij->i', re, re)
+        energy_m2 += np.einsum('ij,ij->i', im, im)
+        valid = np.isfinite(energy_m2)
         arena = self._arena(frame_bytes, n)
         out: dict[int, Predicted] = {}
         used = 0
         # One group per grid: the last grid first (usually the bag's only one), then in order of appearance.
         last = self.validator._last_grid
+        in_range = None
         for _ in range(_GRIDS_PER_BATCH):
             if not valid.any():
                 break
+            on_last = None
             if last is not None and last.frequency_hz.shape == (n,):
                 on_last = valid & (freq == last.frequency_hz).all(axis=1)
-                grid = last if on_last.any() else None
-            else:
-                grid = None
-            if grid is None:
+                grid = last
+                if not on_last.any():
+                    on_last = None
+            if on_last is None:
+                if in_range is None:      # the grids seen before were checked; a new one is checked here
+                    in_range = (freq.min(axis=1) >= MIN_FREQUENCY_HZ) & (freq.max(axis=1) <= MAX_FREQUENCY_HZ)
+                    valid &= in_range
+                    if not valid.any():
+                        break
                 grid = self.validator.grid(freq[int(np.argmax(valid))])
                 on_last = valid & (freq == grid.frequency_hz).all(axis=1)
             last = None
@@ -181,44 +199,51 @@ class BatchPredictor:
             with np.errstate(invalid='ignore'):
                 keep = np.flatnonzero(on_last & (energy_m2 < grid.max_energy_m2 * (1.0 - 1e-9)))
             if keep.size:
-                self._group(grid, keep, freq, re, im, heads, arena, used, out)
+                self._group(grid, keep, x, heads, arena, used, out)
                 used += keep.size
         return out
 
-    def _group(self, grid: Any, keep: np.ndarray, freq: np.ndarray, re: np.ndarray, im: np.ndarray,
-               heads: list, arena: _Arena, first: int, out: dict[int, Predicted]) -> None:
+    def _group(self, grid: Any, keep: np.ndarray, x: np.ndarray, heads: list, arena: _Arena, first: int,
+               out: dict[int, Predicted]) -> None:
         """Predict and serialize the messages ``keep`` of a batch, all on ``grid``, into arena slots from ``first``."""
-        m, n = keep.size, freq.shape[1]
-        x = np.empty((m, n), complex)
-        x.real = re[keep]
-        x.imag = im[keep]
+        m, n = keep.size, x.shape[1]
+        if m != len(x):
+            x = x[keep]
         transfer = grid.transfer
-        parts = np.empty((len(_PARTS), m, n), complex)
-        for i, name in enumerate(_PARTS[:4]):
-            np.multiply(getattr(transfer, name), x, out=parts[i])
-        if transfer.includes_circumferential:
-            np.multiply(transfer.circumferential, x, out=parts[4])
-        else:
-            parts[4] = 0.0
-        total = parts[0] + parts[1]                  # the library's order: contact + belt + free_ac + forced + circ
-        total += parts[2]
-        total += parts[3]
-        total += parts[4]
         values = arena.values[first:first + m]
         out_f, out_re, out_im = self.out_rows
         values[:, out_f] = grid.frequency_hz
-        components = (total,) + tuple(parts)         # HUB_FORCE_FIELDS order: total, then the five parts
-        for array, r_row, i_row in zip(components, out_re, out_im, strict=True):
-            values[:, r_row] = array.real
-            values[:, i_row] = array.imag
+        total_all = np.empty((m, n), complex)
+        energy_all = np.empty((m, n))
+        part_all = np.empty((min(m, _SUB), n), complex)
+        for lo in range(0, m, _SUB):
+            hi = min(lo + _SUB, m)
+            xs, total, part, vs = x[lo:hi], total_all[lo:hi], part_all[:hi - lo], values[lo:hi]
+            for i, name in enumerate(_PARTS):
+                if name == 'circumferential' and not transfer.includes_circumferential:
+                    part[...] = 0.0
+                else:
+                    np.multiply(getattr(transfer, name), xs, out=total if i == 0 else part)
+                if i:
+                    total += part
+                source = total if i == 0 else part
+                vs[:, out_re[i + 1]] = source.real
+                vs[:, out_im[i + 1]] = source.imag
+            vs[:, out_re[0]] = total.real
+            vs[:, out_im[0]] = total.imag
+            energy = energy_all[lo:hi]
+            np.multiply(total.real, total.real, out=energy)      # as validate._energy: re**2 + im**2
+            energy += total.imag * total.imag
+        total = total_all
+        header = arena.header
         for j, k in enumerate(keep.tolist()):
             position, index, timestamp, sec, nanosec, frame_id, name = heads[k]
-            arena.header(first + j, sec, nanosec, name)
+            header(first + j, sec, nanosec, name)
             spectrum = Spectrum(index, timestamp, sec * 1_000_000_000 + nanosec, frame_id, grid.frequency_hz, x[j])
-            out[position] = Predicted(spectrum, grid, total[j], arena.message(first + j))
+            out[position] = Predicted(spectrum, grid, total[j], energy_all[j], arena.message(first + j))
 
-    def measured(self, items: list[tuple[int, int, int, Any]], layout: SpectrumLayout | None) -> dict[int, Spectrum]:
-        """Return ``{position: Spectrum}`` of the measured ``HubForceSpectrum`` messages of ``items`` done here.
+    def measured(self, items: list[tuple[int, int, int, Any]], layout: SpectrumLayout | None) -> dict[int, Measured]:
+        """Return ``{position: Measured}`` of the measured ``HubForceSpectrum`` messages of ``items`` done here.
 
         As :func:`~tyre_wave_ros.bag.io.decode_measured_total` (``values`` is
         ``total_n``, complex, N) for every message whose arrays all have the
@@ -238,22 +263,27 @@ class BatchPredictor:
             if block.shape[1] != n:
                 continue
             heads.append((position, index, timestamp, sec * 1_000_000_000 + nanosec, frame_id))
-            blocks.append(block[list(rows)])
+            blocks.append(block)
         if not blocks:
             return {}
-        stacked = np.stack(blocks)                          # (m, 3, n): frequencies, total real, total imag
+        f_row, re_row, im_row = rows
         total = np.empty((len(blocks), n), complex)
-        total.real = stacked[:, 1]
-        total.imag = stacked[:, 2]
+        np.stack([b[re_row] for b in blocks], out=total.real)
+        np.stack([b[im_row] for b in blocks], out=total.imag)
+        energy = total.real * total.real
+        energy += total.imag * total.imag
         with np.errstate(invalid='ignore'):
-            ok = np.abs(stacked[:, 1:]).max(axis=(1, 2)) < 1e150          # also rejects NaN
+            # re^2 + im^2 < 0.99e300 keeps both below 1e150 N, as decode_measured_total asks; NaN fails too.
+            ok = energy.max(axis=1) < 0.99e300
         grid = self.validator._last_grid
-        same = (stacked[:, 0] == grid.frequency_hz).all(axis=1) if grid is not None \
-            and grid.frequency_hz.shape == (n,) else np.zeros(len(blocks), bool)
-        out: dict[int, Spectrum] = {}
+        if grid is not None and grid.frequency_hz.shape == (n,):
+            same = (np.stack([b[f_row] for b in blocks]) == grid.frequency_hz).all(axis=1)
+        else:
+            same = np.zeros(len(blocks), bool)
+        out: dict[int, Measured] = {}
         for j in np.flatnonzero(ok).tolist():
             position, index, timestamp, stamp, frame_id = heads[j]
-            f = grid.frequency_hz if same[j] else stacked[j, 0]
-            out[position] = Spectrum(index, timestamp, stamp, frame_id, f, total[j])
+            f = grid.frequency_hz if same[j] else np.array(blocks[j][f_row])
+            out[position] = Measured(Spectrum(index, timestamp, stamp, frame_id, f, total[j]), energy[j])
         return out
 

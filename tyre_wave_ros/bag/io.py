@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import binascii
 import contextlib
+import functools
 import heapq
 import mmap
 import os
@@ -442,7 +443,7 @@ class Bag:
         msgdef = connection.msgdef
         try:
             if msgdef.format == MessageDefinitionFormat.MSG and msgdef.data.strip():
-                types = get_types_from_msg(msgdef.data, msgtype)
+                types = dict(_types_from_msg(msgdef.data, msgtype))
             elif msgdef.format == MessageDefinitionFormat.IDL and msgdef.data.strip():
                 types = {}
                 sep = '=' * 80 + '\n'
@@ -563,6 +564,18 @@ class Bag:
             raise SpectrumError(f'cannot deserialize {msgtype} ({_short(exc)})') from None
 
 
+_YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
+@functools.lru_cache(maxsize=64)
+def _types_from_msg(text: str, msgtype: str) -> dict[str, Any]:
+    """Return rosbags' ``get_types_from_msg``, remembered: a campaign worker parses the same definitions again.
+
+    Its parser takes about 7 ms for a spectrum's definition (with std_msgs/Header); the result is only read.
+    """
+    return get_types_from_msg(text, msgtype)
+
+
 def bag_storage(path: str | os.PathLike[str]) -> str:
     """Return the storage plugin of a bag: ``storage_identifier`` in its ``metadata.yaml``, else the file suffix.
 
@@ -575,7 +588,8 @@ def bag_storage(path: str | os.PathLike[str]) -> str:
         return 'mcap' if path.suffix == '.mcap' else 'sqlite3'
     try:
         with (path / 'metadata.yaml').open(encoding='utf-8') as fh:
-            info = yaml.safe_load(fh)['rosbag2_bagfile_information']
+            # libyaml's parser when PyYAML has it (the PyPI wheels and Debian's do): 0.3 ms, not 20 ms.
+            info = yaml.load(fh, Loader=_YAML_LOADER)['rosbag2_bagfile_information']  # noqa: S506 - a safe loader
         storage = str(info['storage_identifier'])
     except Exception:  # noqa: BLE001 - the reader reports a broken metadata.yaml when it opens the bag
         return 'sqlite3'

@@ -280,21 +280,30 @@ class Validator:
         spectrum_n = self.predict(spectrum, grid)
         return tuple(getattr(spectrum_n, attr) for _, attr in HUB_FORCE_FIELDS)
 
-    def compare(self, row: MessageRow, grid: _Grid, pred_total: np.ndarray, meas_total: np.ndarray | None) -> None:
+    def compare(self, row: MessageRow, grid: _Grid, pred_total: np.ndarray, meas_total: np.ndarray | None, *,
+                pred_energy: np.ndarray | None = None, meas_energy: np.ndarray | None = None) -> None:
         """Queue one prediction (with its measurement, or None) for the error measures and the overall sums.
 
         The work is done in batches of :data:`BATCH` by :meth:`flush`, which
         fills ``row``; call :meth:`flush` before reading the rows or the sums.
+        ``pred_energy`` and ``meas_energy``, if given, are ``|pred_total|**2``
+        and ``|meas_total|**2`` per bin, computed as :func:`_energy` does (the
+        batch path computes them for a whole batch).
         """
         # |F|^2 now, while the arrays are in the CPU caches; the rest is vectorised in flush().
-        self._queue.append((row, grid, _energy(pred_total), None if meas_total is None else _energy(meas_total)))
+        if pred_energy is None:
+            pred_energy = _energy(pred_total)
+        if meas_energy is None and meas_total is not None:
+            meas_energy = _energy(meas_total)
+        self._queue.append((row, grid, pred_energy, meas_energy))
         if len(self._queue) >= BATCH:
             self.flush()
 
-    def predicted_level(self, row: MessageRow, grid: _Grid, pred_total: np.ndarray, accumulate: bool) -> None:
+    def predicted_level(self, row: MessageRow, grid: _Grid, pred_total: np.ndarray, accumulate: bool, *,
+                        pred_energy: np.ndarray | None = None) -> None:
         """Queue a prediction without measurement; ``accumulate`` adds it to the sums (a bag without measurements)."""
         row.accumulate = accumulate
-        self.compare(row, grid, pred_total, None)
+        self.compare(row, grid, pred_total, None, pred_energy=pred_energy)
 
     def flush(self) -> None:
         """Compute the queued error measures, grouped by grid, vectorised over messages."""
@@ -393,33 +402,39 @@ class _Pairing:
         self.predictions = _Pending()
         self.measurements = _Pending()
 
-    def _unpaired_prediction(self, item: tuple[int, MessageRow, _Grid, np.ndarray]) -> None:
-        _, row, grid, total = item
-        self.validator.predicted_level(row, grid, total, False)
+    def _unpaired_prediction(self, item: tuple[int, MessageRow, _Grid, np.ndarray, np.ndarray | None]) -> None:
+        _, row, grid, total, energy = item
+        self.validator.predicted_level(row, grid, total, False, pred_energy=energy)
         row.reason = f'no measured {self.what} with this stamp and frame id'
 
-    def _unpaired_measurement(self, item: tuple[int, Spectrum]) -> None:
+    def _unpaired_measurement(self, item: tuple[int, Spectrum, np.ndarray | None]) -> None:
         self.result.unpaired_measured += 1
 
     def prediction(self, timestamp: int, key: tuple[int, str], row: MessageRow, grid: _Grid,
-                   total: np.ndarray) -> None:
-        """Take a prediction recorded at ``timestamp`` (ns): compare it now, or keep it for its measurement."""
+                   total: np.ndarray, energy: np.ndarray | None = None) -> None:
+        """Take a prediction recorded at ``timestamp`` (ns): compare it now, or keep it for its measurement.
+
+        ``energy`` is ``|total|**2`` if already known (see :meth:`Validator.compare`).
+        """
         match = self.measurements.pop(key)
         if match is not None:
-            _pair(self.validator, row, grid, total, match[1], self.skip)
+            _pair(self.validator, row, grid, total, match[1], self.skip, energy, match[2])
         else:
-            self.predictions.add(key, (timestamp, row, grid, total))
+            self.predictions.add(key, (timestamp, row, grid, total, energy))
         self.predictions.expire(timestamp - PAIR_WINDOW_NS, self._unpaired_prediction)
         self.measurements.expire(timestamp - PAIR_WINDOW_NS, self._unpaired_measurement)
 
-    def measurement(self, timestamp: int, measured: Spectrum) -> None:
-        """Take a measurement recorded at ``timestamp`` (ns): compare it now, or keep it for its prediction."""
+    def measurement(self, timestamp: int, measured: Spectrum, energy: np.ndarray | None = None) -> None:
+        """Take a measurement recorded at ``timestamp`` (ns): compare it now, or keep it for its prediction.
+
+        ``energy`` is ``|measured.values|**2`` if already known (see :meth:`Validator.compare`).
+        """
         match = self.predictions.pop(measured.key)
         if match is not None:
-            _, row, grid, total = match
-            _pair(self.validator, row, grid, total, measured, self.skip)
+            _, row, grid, total, pred_energy = match
+            _pair(self.validator, row, grid, total, measured, self.skip, pred_energy, energy)
         else:
-            self.measurements.add(measured.key, (timestamp, measured))
+            self.measurements.add(measured.key, (timestamp, measured, energy))
 
     def finish(self) -> None:
         """At the end of the bag: everything still waiting is unpaired."""
@@ -689,7 +704,7 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                         bar.update(done)
                         hit = fast.get(p)
                         if hit is not None:
-                            s, grid, total = hit.spectrum, hit.grid, hit.total
+                            s, grid, total, energy = hit.spectrum, hit.grid, hit.total, hit.energy
                             out.add_serialized(timestamp, hit.data)
                         else:
                             try:
@@ -701,23 +716,26 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                                 result.rows.append(MessageRow(index, timestamp, 0, '', 'skipped', str(exc)))
                                 continue
                             out.add(timestamp, s, grid, forces)
-                            total = forces[0]
+                            total, energy = forces[0], None
                         row = MessageRow(index, timestamp, s.stamp_ns, s.frame_id, 'predicted_only')
                         result.rows.append(row)
                         if meas_topic is None:
-                            validator.predicted_level(row, grid, total, True)
+                            validator.predicted_level(row, grid, total, True, pred_energy=energy)
                             continue
-                        pairing.prediction(timestamp, s.key, row, grid, total)
+                        pairing.prediction(timestamp, s.key, row, grid, total, energy)
                     else:
-                        m = measured.get(p)
-                        if m is None:
+                        hit = measured.get(p)
+                        if hit is not None:
+                            m, energy = hit
+                        else:
+                            energy = None
                             try:
                                 m = decode_measured_total(bag, t.msgtype, raw, timestamp, index)
                             except SpectrumError as exc:
                                 skip('measured message', f'topic {t.name} message {index}', str(exc))
                                 result.skipped_measured += 1
                                 continue
-                        pairing.measurement(timestamp, m)
+                        pairing.measurement(timestamp, m, energy)
                 out.flush()          # the batch's predictions are views of the batcher's buffers: store them now
             pairing.finish()
             if not any(r.status != 'skipped' for r in result.rows):
@@ -767,16 +785,17 @@ def _short_error(exc: BaseException) -> str:
 
 
 def _pair(validator: Validator, row: MessageRow, grid: _Grid, pred_total: np.ndarray, measured: Spectrum,
-          skip: Callable[[str, str, str], None]) -> None:
+          skip: Callable[[str, str, str], None], pred_energy: np.ndarray | None = None,
+          meas_energy: np.ndarray | None = None) -> None:
     if not _same_grid(grid.frequency_hz, measured.frequency_hz):
         reason = (f'measured message {measured.index} has another frequency grid '
                   f'({measured.frequency_hz.size} bins against {grid.frequency_hz.size})')
-        validator.predicted_level(row, grid, pred_total, False)
+        validator.predicted_level(row, grid, pred_total, False, pred_energy=pred_energy)
         row.reason = reason
         skip('pair', f'message {row.index}', reason)
         return
     row.status = 'compared'
-    validator.compare(row, grid, pred_total, measured.values)
+    validator.compare(row, grid, pred_total, measured.values, pred_energy=pred_energy, meas_energy=meas_energy)
 
 
 def _bag_storage(path: Path) -> str:
@@ -784,8 +803,9 @@ def _bag_storage(path: Path) -> str:
     return bag_storage(path)
 
 
-def _fmt(value: float) -> str:
-    return '' if value is None or not math.isfinite(value) else f'{value:.4f}'
+def _fmt(value: float | None) -> str:
+    """``value`` with 4 decimals; '' for None, NaN and infinities."""
+    return f'{value:.4f}' if value is not None and -math.inf < value < math.inf else ''
 
 
 def write_report(result: ValidationResult, out_dir: Path, plots: bool = True) -> list[Path]:
@@ -798,10 +818,9 @@ def write_report(result: ValidationResult, out_dir: Path, plots: bool = True) ->
         w = csv.writer(fh)
         w.writerow(['index', 'record_time_ns', 'stamp_ns', 'frame_id', 'status', 'level_pred_db', 'level_meas_db',
                     'level_diff_db', 'band_mean_diff_db', 'band_rms_diff_db', 'band_max_abs_diff_db', 'reason'])
-        for r in rows:
-            w.writerow([r.index, r.timestamp_ns, r.stamp_ns, r.frame_id, r.status, _fmt(r.level_pred_db),
-                        _fmt(r.level_meas_db), _fmt(r.level_diff_db), _fmt(r.band_mean_diff_db),
-                        _fmt(r.band_rms_diff_db), _fmt(r.band_max_abs_diff_db), r.reason])
+        w.writerows([r.index, r.timestamp_ns, r.stamp_ns, r.frame_id, r.status, _fmt(r.level_pred_db),
+                     _fmt(r.level_meas_db), _fmt(r.level_diff_db), _fmt(r.band_mean_diff_db),
+                     _fmt(r.band_rms_diff_db), _fmt(r.band_max_abs_diff_db), r.reason] for r in rows)
     written.append(path)
     bands = result.bands
     band_pred_db = level_db(result.band_pred) if result.band_pred is not None else np.full(bands.centre_hz.size, np.nan)
