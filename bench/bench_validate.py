@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import statistics
 import tempfile
 import time
@@ -141,6 +142,9 @@ def main() -> None:
                         validate_bag(path, tyre, out, plots=plots, warn=print)
                         label = f'4 end to end, {name}, {"with" if plots else "no"} plots'
                         record(label, n, time.perf_counter() - t0)
+                        # Not kept: twelve predictions bags of 300 MB would each take memory this VM
+                        # has never touched, and its first touch costs the guest's kernel (sys time) far more.
+                        shutil.rmtree(out)
     load = os.getloadavg()
     print(f'bags in {args.dir or tempfile.gettempdir()}')
     print(f'1024 bins, {n} distinct spectra, {args.runs} runs; transfer function computed once in '

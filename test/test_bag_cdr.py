@@ -214,3 +214,46 @@ def test_batched_mcap_writes_read_back_by_rosbags_own_reader(tmp_path):
     with Reader(tmp_path / 'b') as reader:
         assert [(c.topic, t, bytes(d)) for c, t, d in reader.messages()] == expect
         assert {c.topic: c.msgcount for c in reader.connections} == {'/a': 92, '/b': 2}
+
+
+@pytest.mark.parametrize('msgtype', [DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM])
+def test_block_decoder_of_a_known_shape_equals_rosbags_and_checks_every_count(msgtype):
+    """``decode_block`` remembers a message's shape (frame-id length, size) and reads the next ones in one step.
+
+    Each message is decoded twice, so the second time takes the remembered shape: both must be rosbags'
+    values; a count changed in a message of a known shape, or a frame id that is not UTF-8, gives None.
+    """
+    store = typestore()
+    layout = SpectrumLayout(store, msgtype)
+    rng = np.random.default_rng(15)
+    checked = 0
+    for msg in _messages(msgtype, rng):
+        raw = bytes(store.serialize_cdr(msg, msgtype))
+        ref = store.deserialize_cdr(raw, msgtype)
+        want = _leaves(ref, layout)
+        if want[0].size == 0:
+            assert layout.decode_block(raw) is None               # a length 0: decode() reads it one by one
+            continue
+        for _ in range(2):
+            sec, nanosec, name, frame_id, block = layout.decode_block(raw)
+            assert (sec, nanosec, frame_id) == (ref.header.stamp.sec, ref.header.stamp.nanosec, ref.header.frame_id)
+            assert name == frame_id.encode('utf-8')
+            assert block.shape == (len(want), want[0].size)
+            for got, w in zip(block, want, strict=True):
+                assert got.tobytes() == w.tobytes()
+        checked += 1
+        n = want[0].size
+        first = 16 + len(name) + 1
+        first += -(first - 4) % 4                                 # the first count, 4-aligned from byte 4
+        values = first + 4 + -first % 8                           # its values, 8-aligned from byte 4
+        for j in range(len(want)):              # the count of array j changed: same size, same frame id
+            at = first if j == 0 else values + 8 * n + (j - 1) * (8 * n + 8)
+            assert int.from_bytes(raw[at:at + 4], 'little') == n
+            bad = bytearray(raw)
+            bad[at:at + 4] = (n + 1).to_bytes(4, 'little')
+            assert layout.decode_block(bytes(bad)) is None, j
+        if name:
+            bad = bytearray(raw)
+            bad[16] = 0xff                                        # not UTF-8
+            assert layout.decode_block(bytes(bad)) is None
+    assert checked == len(FRAMES) * 3

@@ -97,3 +97,58 @@ def test_bag_without_stored_definitions_falls_back_to_the_project_typestore(tmp_
         t = bag.topic('/x', (DISPLACEMENT_SPECTRUM,))
         msgs = [bag.deserialize(raw, t.msgtype) for _, _, _, raw in bag.messages([t])]
     assert [m.header.frame_id for m in msgs] == ['f', 'f']
+
+
+def _two_topic_bag(path: Path, storage: str, times_ns: list[int]) -> Path:
+    """Two topics, 4 kB messages, record times ``times_ns`` in write order (rosbags' MCAP chunks hold about 1 MB)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    store = typestore()
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    f = np.linspace(1.0, 2000.0, 250)
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
+        conns = [writer.add_connection(name, DISPLACEMENT_SPECTRUM, typestore=store) for name in ('/a', '/b')]
+        for i, t in enumerate(times_ns):
+            msg = displacement_message(t, 'f', f, np.full(f.size, 1e-3 * (i + 1)), store)
+            writer.write(conns[i % 3 == 0], t, store.serialize_cdr(msg, DISPLACEMENT_SPECTRUM))
+    return path
+
+
+@pytest.mark.parametrize(('storage', 'order'), [('mcap', 'in order'), ('mcap', 'chunks overlap'),
+                                                ('sqlite3', 'in order')])
+def test_message_lists_are_messages_in_lists(tmp_path, monkeypatch, storage, order):
+    """``Bag.message_lists`` gives what ``Bag.messages`` gives, in the same order; one list per chunk where it can.
+
+    Where chunks overlap in record time (here written newest first after an older second half), the merge
+    of ``messages`` is needed and the lists are its messages, 256 at a time.
+    """
+    from tyre_wave_ros.bag import io as bag_io
+
+    n = 1200                                                 # about 5 MB: several MCAP chunks
+    times = [1_000 + 10 * i for i in range(n)]
+    if order == 'chunks overlap':
+        times = times[n // 2:][::-1] + times[:n // 2]        # record times not in write order
+    bag = _two_topic_bag(tmp_path / 'bag', storage, times)
+    fallbacks: list[int] = []
+    lists = bag_io._lists
+
+    def counting(items, size=bag_io.MESSAGE_LIST):
+        fallbacks.append(1)
+        return lists(items, size)
+
+    monkeypatch.setattr(bag_io, '_lists', counting)
+    with Bag(bag) as b:
+        topics = [b.topic('/a', (DISPLACEMENT_SPECTRUM,)), b.topic('/b', (DISPLACEMENT_SPECTRUM,))]
+        want = [(t.name, i, ts, bytes(raw)) for t, i, ts, raw in b.messages(topics)]
+        fallbacks.clear()
+        got_lists = list(b.message_lists(topics))
+        got = [(t.name, i, ts, bytes(raw)) for items in got_lists for t, i, ts, raw in items]
+        only_b = [(t.name, i, ts, bytes(raw)) for items in b.message_lists(topics[1:]) for t, i, ts, raw in items]
+    assert len(want) == n and got == want
+    assert only_b == [w for w in want if w[0] == '/b']
+    assert [ts for _, _, ts, _ in want] == sorted(times)
+    if storage == 'mcap' and order == 'in order':
+        assert not fallbacks and len(got_lists) > 3              # one list per chunk
+        assert len({len(x) for x in got_lists}) > 1 or len(got_lists[0]) != bag_io.MESSAGE_LIST
+    else:
+        assert fallbacks and all(len(x) == bag_io.MESSAGE_LIST for x in got_lists[:-1])

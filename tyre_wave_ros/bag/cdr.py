@@ -88,6 +88,10 @@ class SpectrumLayout:
         self.position = {p: i for i, p in enumerate(self.arrays)}
         self._templates: dict[tuple[int, int], tuple[bytes, tuple[int, ...]]] = {}
         self._count_structs: dict[int, struct.Struct] = {}
+        #: (frame id length field, message size) -> (values offset, n, step, offset of the first count, Struct of
+        #: all counts, the counts expected): a shape :meth:`decode_block` has read before.
+        self._shapes: dict[tuple[int, int], tuple[int, int, int, int, struct.Struct, tuple[int, ...]]] = {}
+        self._names: dict[bytes, str] = {}
 
     def _header(self, raw: bytes | memoryview) -> tuple[int, int, bytes, str, int] | None:
         """Return ``(sec, nanosec, frame id bytes, frame id, offset after it)``; None if not handled."""
@@ -108,12 +112,45 @@ class SpectrumLayout:
 
         The usual case, read with two numpy calls; None otherwise (then :meth:`decode` handles or refuses it).
         """
+        size = len(raw)
+        if size < 16 or raw[:2] != CDR_LE or not self.supported:
+            return None
+        sec, nanosec, length = _STAMP.unpack_from(raw, 4)
+        shape = self._shapes.get((length, size))
+        if shape is None:
+            return self._first_block(raw)
+        # A shape read before: its frame-id length and size fix every offset; one unpack checks all the counts.
+        start, n, step, first_count, counts, expected = shape
+        if counts.unpack_from(raw, first_count) != expected:
+            return None
+        name = bytes(raw[16:15 + length])
+        frame_id = self._names.get(name)
+        if frame_id is None:
+            try:
+                frame_id = name.decode('utf-8')
+            except UnicodeDecodeError:
+                return None
+            if len(self._names) < 256:
+                self._names[name] = frame_id
+        return sec, nanosec, name, frame_id, np.ndarray((len(self.arrays), n), '<f8', raw, start, (step, 8))
+
+    def _first_block(self, raw: bytes | memoryview) -> tuple[int, int, bytes, str, np.ndarray] | None:
+        """:meth:`decode_block` of a message of a shape not seen before: read it step by step, remember its shape."""
         head = self._header(raw)
         if head is None:
             return None
         sec, nanosec, name, frame_id, pos = head
         block = self._equal_lengths(raw, pos)
-        return None if block is None else (sec, nanosec, name, frame_id, block)
+        if block is None:
+            return None
+        k, n = block.shape
+        first_count = pos + -(pos - 4) % 4
+        start = first_count + 4 + -first_count % 8            # as _equal_lengths: values 8-aligned from byte 4
+        step = 8 * n + 8
+        fmt = '<I' + (f'{start + 8 * n - first_count - 4}x' + f'I{8 * n + 4}x' * (k - 2) + 'I' if k > 1 else '')
+        if len(self._shapes) < 64:
+            self._shapes[(len(name) + 1, len(raw))] = (start, n, step, first_count, struct.Struct(fmt), (n,) * k)
+        return sec, nanosec, name, frame_id, block
 
     def decode(self, raw: bytes | memoryview) -> tuple[int, int, str, list[np.ndarray]] | None:
         """Return ``(sec, nanosec, frame_id, arrays)``, the arrays read-only views of ``raw``; None if not handled."""

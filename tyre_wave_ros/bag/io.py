@@ -36,6 +36,7 @@ import binascii
 import contextlib
 import functools
 import heapq
+import itertools
 import mmap
 import os
 import shutil
@@ -221,6 +222,40 @@ class _McapReader(McapStorageReader):
             if offset:
                 yield connection, timestamp, data
 
+    def message_lists(self, connections: Any) -> Iterator[list[tuple[Any, int, Any]]]:
+        """Yield the messages of :meth:`messages` (all times) in lists, in the same order.
+
+        One list per chunk when each chunk ends no later than the next one
+        (in file order) begins, as rosbag2 and rosbags write them: then the
+        merge of :meth:`messages` is that concatenation (a tie in record time
+        goes to the chunk earlier in the file there too).  Otherwise lists of
+        :data:`MESSAGE_LIST` messages of :meth:`messages`.
+        """
+        channel_map = {conn.id: conn for conn in connections}
+        chunks = [x for x in self.chunks if any(x.channel_count.get(cid, 0) for cid in channel_map)]
+        if not chunks or any(a.message_end_time > b.message_start_time for a, b in itertools.pairwise(chunks)):
+            yield from _lists(self.messages(connections))
+            return
+        mapped = self._file_view()
+        for chunk in chunks:
+            records = _chunk_records(chunk, channel_map, chunk.message_start_time, chunk.message_end_time + 1,
+                                     self.bio, mapped)
+            if records:
+                yield [(connection, timestamp, data) for timestamp, _, connection, data in records]
+
+
+#: Messages per list of :meth:`_McapReader.message_lists` and :meth:`Bag.message_lists` where not one per chunk.
+MESSAGE_LIST = 256
+
+
+def _lists(items: Iterator[Any], size: int = MESSAGE_LIST) -> Iterator[list[Any]]:
+    """Yield ``items`` in lists of ``size`` (the last one shorter)."""
+    while True:
+        chunk = list(itertools.islice(items, size))
+        if not chunk:
+            return
+        yield chunk
+
 
 def _chunk_data(chunk: Any, bio: Any, mapped: memoryview | None) -> bytes | memoryview:
     """Return the uncompressed records of ``chunk``: a view of ``mapped`` if it is stored uncompressed."""
@@ -248,6 +283,12 @@ def _chunk_messages(chunk: Any, channel_map: dict[int, Connection], start: int, 
                     bio: Any, mapped: memoryview | None = None) -> Iterator[Any]:
     """Yield a sentinel, then the chunk's messages sorted by record time (``Msg`` tuples; data as memoryviews)."""
     yield McapMsg(chunk.message_start_time, 0, None, None)
+    yield from _chunk_records(chunk, channel_map, start, stop, bio, mapped)
+
+
+def _chunk_records(chunk: Any, channel_map: dict[int, Connection], start: int, stop: int,
+                   bio: Any, mapped: memoryview | None = None) -> list[Any]:
+    """Return the chunk's messages in ``[start, stop)`` of the channels of ``channel_map``, sorted by record time."""
     raw = _chunk_data(chunk, bio, mapped)
     view = raw if isinstance(raw, memoryview) else memoryview(raw)
     size = len(raw)
@@ -266,9 +307,14 @@ def _chunk_messages(chunk: Any, channel_map: dict[int, Connection], start: int, 
                 raise McapReaderError(f'Invalid message record length {length}.')
             cid, _, log_time, _ = unpack('<HIQQ', view, body)
             if start <= log_time < stop and cid in channel_map:
-                messages.append(McapMsg(log_time, chunk.chunk_start_offset, channel_map[cid], view[body + 22:end]))
+                messages.append((log_time, chunk.chunk_start_offset, channel_map[cid], view[body + 22:end]))
         pos = end
-    yield from sorted(messages, key=lambda x: x.timestamp)
+    messages.sort(key=_record_time)
+    return messages
+
+
+def _record_time(message: Any) -> int:
+    return message[0]
 
 
 class _DirectoryReader(DirectoryReader):
@@ -547,6 +593,69 @@ class Bag:
             index = counts[topic.name]
             counts[topic.name] = index + 1
             yield topic, index, timestamp, raw
+
+    def message_lists(self, topics: Sequence[BagTopic]) -> Iterator[list[tuple[BagTopic, int, int, Any]]]:
+        """Yield every message of :meth:`messages` (the whole bag), in lists, in the same order and with its checks.
+
+        A list per MCAP chunk when the bag is one MCAP file whose chunks follow
+        each other in time (as rosbag2 writes them): three generator steps
+        less per message than :meth:`messages`.  Otherwise lists of
+        :data:`MESSAGE_LIST` messages of :meth:`messages`.
+
+        Raises
+        ------
+        BagError
+            As :meth:`messages`.
+        """
+        source = self._mcap_lists(topics)
+        if source is None:
+            yield from _lists(self.messages(topics))
+            return
+        lists, by_storage = source
+        counts = {t.name: 0 for t in topics}
+        last = topics[0] if topics else None
+        while True:
+            try:
+                items = next(lists)
+            except StopIteration:
+                self._check_counts(topics, counts)
+                return
+            except Exception as exc:
+                where = f'topic {last.name} message {counts[last.name]}' if last else 'first message'
+                raise BagError(f'bag {self.path}: {where} (or later) cannot be read ({_short(exc)})') from None
+            out = []
+            for connection, timestamp, raw in items:
+                topic = by_storage[connection.id]
+                index = counts[topic.name]
+                counts[topic.name] = index + 1
+                out.append((topic, index, timestamp, raw))
+            last = out[-1][0]
+            yield out
+
+    def _mcap_lists(self, topics: Sequence[BagTopic]) -> tuple[Iterator[list[Any]], dict[int, BagTopic]] | None:
+        """Return the chunk lists of the bag's one MCAP storage and its connection id -> topic, or None.
+
+        The storage's connections are matched to the topics' as rosbags'
+        ``DirectoryReader.messages`` matches them (topic, type, extension,
+        digest); None for anything else (sqlite3, several files, messages
+        compressed one by one).
+        """
+        storage = self.reader.storage
+        if isinstance(storage, _DirectoryReader):
+            if len(storage.storages) != 1 or storage.metadata.compression_mode == 'message':
+                return None
+            storage = storage.storages[0]
+        if not isinstance(storage, _McapReader) or not storage.chunks:
+            return None
+        by_storage: dict[int, BagTopic] = {}
+        for x in storage.connections:
+            for t in topics:
+                if any(y.topic == x.topic and y.msgtype == x.msgtype and y.ext == x.ext
+                       and (not x.digest or not y.digest or y.digest == x.digest) for y in t.connections):
+                    by_storage[x.id] = t
+                    break
+        wanted = [x for x in storage.connections if x.id in by_storage]
+        return storage.message_lists(wanted), by_storage
 
     def _check_counts(self, topics: Sequence[BagTopic], counts: dict[str, int]) -> None:
         """After a full read, compare the messages read with the bag's own count (damage loses messages)."""

@@ -692,7 +692,7 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
             out = _Predictions(writer, store)
             batcher = BatchPredictor(validator, out.encoder, bag.layout(disp_topic.msgtype))
             meas_layout = bag.layout(meas_topic.msgtype) if meas_topic else None
-            for batch in _batches(bag.messages(topics), disp_topic):
+            for batch in _batches(bag.message_lists(topics), disp_topic):
                 fast = batcher.predict([(p, index, timestamp, raw)
                                         for p, (t, index, timestamp, raw) in enumerate(batch) if t is disp_topic])
                 measured = batcher.measured([(p, index, timestamp, raw)
@@ -764,17 +764,21 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
     return result
 
 
-def _batches(messages: Any, disp_topic: Any) -> Any:
-    """Yield lists of ``messages`` items with :data:`.batch.BATCH_MESSAGES` of ``disp_topic`` (fewer at the end)."""
+def _batches(lists: Any, disp_topic: Any) -> Any:
+    """Yield lists of the items of ``lists`` (lists of messages) with :data:`.batch.BATCH_MESSAGES` of ``disp_topic``.
+
+    At most four times as many items in all; fewer at the end.
+    """
     batch: list = []
     count = 0
-    for item in messages:
-        batch.append(item)
-        if item[0] is disp_topic:
-            count += 1
-        if count >= BATCH_MESSAGES or len(batch) >= 4 * BATCH_MESSAGES:
-            yield batch
-            batch, count = [], 0
+    for items in lists:
+        for item in items:
+            batch.append(item)
+            if item[0] is disp_topic:
+                count += 1
+            if count >= BATCH_MESSAGES or len(batch) >= 4 * BATCH_MESSAGES:
+                yield batch
+                batch, count = [], 0
     if batch:
         yield batch
 
