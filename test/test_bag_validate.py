@@ -221,3 +221,19 @@ def test_pairing_by_stamp_and_frame_in_any_record_order(tmp_path):
     with (out / 'messages.csv').open() as fh:
         rows = list(csv.DictReader(fh))
     assert [r['status'] for r in rows] == ['compared', 'compared', 'compared', 'predicted_only']
+
+
+def test_message_cells_are_the_per_value_format():
+    """messages.csv's six level cells, formatted in one call when finite, equal :func:`_fmt` value by value."""
+    import math
+
+    from tyre_wave_ros.bag.validate import MessageRow, _cells, _fmt
+
+    rng = np.random.default_rng(3)
+    specials = [math.nan, math.inf, -math.inf, -0.0, 0.0, 1e308, -1e308, 5e-5, -5e-5, 123456.78905, None]
+    for _ in range(3000):
+        v = [float(x) for x in rng.normal(size=6) * 10.0 ** rng.integers(-6, 6, 6)]
+        for j in rng.choice(6, int(rng.integers(0, 3)), replace=False):
+            v[j] = specials[int(rng.integers(len(specials)))]
+        row = MessageRow(0, 0, 0, '', 'compared', '', *v)
+        assert _cells(row) == [_fmt(x) for x in v], v

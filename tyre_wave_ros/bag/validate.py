@@ -343,15 +343,18 @@ class Validator:
             n = ok.sum(axis=1)
             mean = d.sum(axis=1) / n
             rms = np.sqrt((d * d).sum(axis=1) / n)
+            diff = np.where(np.isfinite(lp) & np.isfinite(lm), lp - lm, math.nan).tolist()
         worst = np.abs(d).max(axis=1)
-        for i, (row, *_) in enumerate(items):
-            row.level_pred_db = float(lp[i])
-            row.level_meas_db = float(lm[i])
-            row.level_diff_db = float(lp[i] - lm[i]) if np.isfinite(lp[i]) and np.isfinite(lm[i]) else math.nan
-            if n[i]:
-                row.band_mean_diff_db = float(mean[i])
-                row.band_rms_diff_db = float(rms[i])
-                row.band_max_abs_diff_db = float(worst[i])
+        columns = zip(items, lp.tolist(), lm.tolist(), diff, n.tolist(), mean.tolist(), rms.tolist(),
+                      worst.tolist(), strict=True)
+        for (row, *_), pred_db, meas_db, diff_db, bands, mean_db, rms_db, worst_db in columns:
+            row.level_pred_db = pred_db
+            row.level_meas_db = meas_db
+            row.level_diff_db = diff_db
+            if bands:
+                row.band_mean_diff_db = mean_db
+                row.band_rms_diff_db = rms_db
+                row.band_max_abs_diff_db = worst_db
         self.band_pred += bp.sum(axis=0)
         self.band_meas += bm.sum(axis=0)
         grid.sum_pred += p2.sum(axis=0)
@@ -692,6 +695,7 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
             out = _Predictions(writer, store)
             batcher = BatchPredictor(validator, out.encoder, bag.layout(disp_topic.msgtype))
             meas_layout = bag.layout(meas_topic.msgtype) if meas_topic else None
+            rows, queue_times, queue_data = result.rows, out.times, out.data
             for batch in _batches(bag.message_lists(topics), disp_topic):
                 fast = batcher.predict([(p, index, timestamp, raw)
                                         for p, (t, index, timestamp, raw) in enumerate(batch) if t is disp_topic])
@@ -701,11 +705,13 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                 for p, (t, index, timestamp, raw) in enumerate(batch):
                     if t is disp_topic:
                         done += 1
-                        bar.update(done)
+                        if progress:
+                            bar.update(done)
                         hit = fast.get(p)
                         if hit is not None:
-                            s, grid, total, energy = hit.spectrum, hit.grid, hit.total, hit.energy
-                            out.add_serialized(timestamp, hit.data)
+                            s, grid, total, energy, data = hit
+                            queue_times.append(timestamp)           # out.add_serialized, inline
+                            queue_data.append(data)
                         else:
                             try:
                                 s = decode_displacement(bag, t.msgtype, raw, timestamp, index)
@@ -716,9 +722,10 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                                 result.rows.append(MessageRow(index, timestamp, 0, '', 'skipped', str(exc)))
                                 continue
                             out.add(timestamp, s, grid, forces)
+                            queue_times, queue_data = out.times, out.data      # add() may have flushed
                             total, energy = forces[0], None
                         row = MessageRow(index, timestamp, s.stamp_ns, s.frame_id, 'predicted_only')
-                        result.rows.append(row)
+                        rows.append(row)
                         if meas_topic is None:
                             validator.predicted_level(row, grid, total, True, pred_energy=energy)
                             continue
@@ -737,6 +744,7 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                                 continue
                         pairing.measurement(timestamp, m, energy)
                 out.flush()          # the batch's predictions are views of the batcher's buffers: store them now
+                queue_times, queue_data = out.times, out.data
             pairing.finish()
             if not any(r.status != 'skipped' for r in result.rows):
                 raise BagError(f'bag {bag_path}: topic {disp_topic.name}: no usable message '
@@ -812,6 +820,18 @@ def _fmt(value: float | None) -> str:
     return f'{value:.4f}' if value is not None and -math.inf < value < math.inf else ''
 
 
+_SIX = ','.join(['%.4f'] * 6)
+
+
+def _cells(r: MessageRow) -> list[str]:
+    """Return the six level cells of ``r`` in messages.csv as :func:`_fmt` writes them (one format call if finite)."""
+    v = (r.level_pred_db, r.level_meas_db, r.level_diff_db, r.band_mean_diff_db, r.band_rms_diff_db,
+         r.band_max_abs_diff_db)
+    if None not in v and -math.inf < v[0] + v[1] + v[2] + v[3] + v[4] + v[5] < math.inf:  # NaN or inf: not
+        return (_SIX % v).split(',')
+    return [_fmt(x) for x in v]
+
+
 def write_report(result: ValidationResult, out_dir: Path, plots: bool = True) -> list[Path]:
     """Write ``report.md``, ``report.json``, ``messages.csv``, ``bands.csv`` and the PNG plots; return the paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -822,9 +842,7 @@ def write_report(result: ValidationResult, out_dir: Path, plots: bool = True) ->
         w = csv.writer(fh)
         w.writerow(['index', 'record_time_ns', 'stamp_ns', 'frame_id', 'status', 'level_pred_db', 'level_meas_db',
                     'level_diff_db', 'band_mean_diff_db', 'band_rms_diff_db', 'band_max_abs_diff_db', 'reason'])
-        w.writerows([r.index, r.timestamp_ns, r.stamp_ns, r.frame_id, r.status, _fmt(r.level_pred_db),
-                     _fmt(r.level_meas_db), _fmt(r.level_diff_db), _fmt(r.band_mean_diff_db),
-                     _fmt(r.band_rms_diff_db), _fmt(r.band_max_abs_diff_db), r.reason] for r in rows)
+        w.writerows([r.index, r.timestamp_ns, r.stamp_ns, r.frame_id, r.status, *_cells(r), r.reason] for r in rows)
     written.append(path)
     bands = result.bands
     band_pred_db = level_db(result.band_pred) if result.band_pred is not None else np.full(bands.centre_hz.size, np.nan)
