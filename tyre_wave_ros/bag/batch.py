@@ -78,6 +78,20 @@ def _readable(layout: SpectrumLayout, items: list[tuple[int, int, int, Any]]) ->
             yield (position, index, timestamp) + hit
 
 
+def _gather(blocks: list[np.ndarray], row: int) -> np.ndarray:
+    """Return row ``row`` of each ``(k, n)`` block as one ``(m, n)`` array (one copy; ``np.stack`` is 2x slower)."""
+    return np.concatenate([b[row] for b in blocks]).reshape(len(blocks), -1)
+
+
+def _gather_complex(blocks: list[np.ndarray], re_row: int, im_row: int) -> np.ndarray:
+    """Return ``block[re_row] + 1j * block[im_row]`` of each block as one ``(m, n)`` complex array."""
+    out = np.empty((len(blocks), blocks[0].shape[1]), complex)
+    flat = out.view(np.float64).reshape(-1)             # a view: out is contiguous
+    np.concatenate([b[re_row] for b in blocks], out=flat[0::2])
+    np.concatenate([b[im_row] for b in blocks], out=flat[1::2])
+    return out
+
+
 class _Arena:
     """``capacity`` serialized predictions of one frame-id length and bin count, back to back (8-aligned values)."""
 
@@ -162,10 +176,8 @@ class BatchPredictor:
         if not blocks:
             return {}
         f_row, re_row, im_row = self.rows
-        freq = np.stack([b[f_row] for b in blocks])                       # (m, n) copies
-        x = np.empty(freq.shape, complex)
-        np.stack([b[re_row] for b in blocks], out=x.real)
-        np.stack([b[im_row] for b in blocks], out=x.imag)
+        freq = _gather(blocks, f_row)                                      # (m, n) copies
+        x = _gather_complex(blocks, re_row, im_row)
         re, im = x.real, x.imag
         # sum |x|^2, not finite when any value is not (or when it overflows: then the per-message path decides).
         energy_m2 = np.einsum('ij,ij->i', re, re)
@@ -267,9 +279,7 @@ class BatchPredictor:
         if not blocks:
             return {}
         f_row, re_row, im_row = rows
-        total = np.empty((len(blocks), n), complex)
-        np.stack([b[re_row] for b in blocks], out=total.real)
-        np.stack([b[im_row] for b in blocks], out=total.imag)
+        total = _gather_complex(blocks, re_row, im_row)
         energy = total.real * total.real
         energy += total.imag * total.imag
         with np.errstate(invalid='ignore'):
@@ -277,7 +287,7 @@ class BatchPredictor:
             ok = energy.max(axis=1) < 0.99e300
         grid = self.validator._last_grid
         if grid is not None and grid.frequency_hz.shape == (n,):
-            same = (np.stack([b[f_row] for b in blocks]) == grid.frequency_hz).all(axis=1)
+            same = (_gather(blocks, f_row) == grid.frequency_hz).all(axis=1)
         else:
             same = np.zeros(len(blocks), bool)
         out: dict[int, Measured] = {}

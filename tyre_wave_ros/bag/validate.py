@@ -38,7 +38,7 @@ import secrets
 import shutil
 import sqlite3
 import sys
-from collections import OrderedDict, deque
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -153,7 +153,7 @@ def _energy(values: np.ndarray) -> np.ndarray:
     return values.real ** 2 + values.imag ** 2
 
 
-@dataclass
+@dataclass(slots=True)
 class MessageRow:
     """The per-message line of the report."""
 
@@ -366,16 +366,20 @@ class _Pending:
     """Items waiting for their partner, by key ``(stamp, frame id)``, oldest first; each item starts with its time."""
 
     def __init__(self) -> None:
-        self._items: OrderedDict[tuple[int, str], deque] = OrderedDict()
+        self._items: OrderedDict[tuple[int, str], list[tuple]] = OrderedDict()
 
     def add(self, key: tuple[int, str], item: tuple) -> None:
-        self._items.setdefault(key, deque()).append(item)
+        queue = self._items.get(key)
+        if queue is None:
+            self._items[key] = [item]          # nearly always one item a key: a list, not a deque
+        else:
+            queue.append(item)
 
     def pop(self, key: tuple[int, str]) -> tuple | None:
         queue = self._items.get(key)
         if not queue:
             return None
-        item = queue.popleft()
+        item = queue.pop(0)
         if not queue:
             del self._items[key]
         return item
