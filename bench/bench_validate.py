@@ -20,7 +20,11 @@ computation is reported separately.  Stages, each including the ones above it:
 4. end to end: ``validate_bag`` on a synthetic bag (sqlite3 and mcap, in
    ``--dir``, default the system's temporary folder), reading, writing the
    predictions bag and the report (CSV, JSON, Markdown), without and with the
-   PNG plots.
+   PNG plots; each output is deleted after its run;
+5. the per-bag cost: ``validate_bag`` of a 30-message MCAP bag (opening the
+   bag, its own transfer function, the writer, the report), once per run; the
+   best end-to-end MCAP rate is also given without it (what a long bag
+   approaches).
 
 Stages 1-3 and 4 are run ``--runs`` times alternately (best and median of the
 runs are printed), and the ratio of the end-to-end rate (no plots) to the
@@ -51,6 +55,8 @@ from tyre_wave_ros.model.parameters import default_tyre
 
 TARGET_CORE = 20_000
 TARGET_END_TO_END = 8_000
+#: Messages of the small bag whose validate time is the per-bag cost (opening, the transfer function, report).
+SMALL = 30
 
 
 def _rate(n: int, seconds: float) -> float:
@@ -76,9 +82,11 @@ def main() -> None:
         rates.setdefault(label, []).append(_rate(count, seconds))
         cpu_rates.setdefault(label, []).append(_rate(count, time.process_time() - clock['cpu']))
 
+    fixed: list[float] = []
     with tempfile.TemporaryDirectory(dir=args.dir) as tmp:
         bags = {s: write_example_bag(Path(tmp) / f'bench_{s}', tyre, s, ExampleSettings(messages=n, bins=1024))
                 for s in ('sqlite3', 'mcap')}
+        small = write_example_bag(Path(tmp) / 'bench_small', tyre, 'mcap', ExampleSettings(messages=SMALL, bins=1024))
         with Bag(bags['sqlite3']) as bag:
             d_topic = bag.topic('/contact_patch/displacement_spectrum', (DISPLACEMENT_SPECTRUM,))
             m_topic = bag.topic('/hub/force_spectrum_measured_synthetic', (HUB_FORCE_SPECTRUM,))
@@ -145,6 +153,11 @@ def main() -> None:
                         # Not kept: twelve predictions bags of 300 MB would each take memory this VM
                         # has never touched, and its first touch costs the guest's kernel (sys time) far more.
                         shutil.rmtree(out)
+                out = Path(tmp) / f'out_small_{run}'
+                t0 = time.perf_counter()
+                validate_bag(small, tyre, out, plots=False, warn=print)
+                fixed.append(time.perf_counter() - t0)
+                shutil.rmtree(out)
     load = os.getloadavg()
     print(f'bags in {args.dir or tempfile.gettempdir()}')
     print(f'1024 bins, {n} distinct spectra, {args.runs} runs; transfer function computed once in '
@@ -155,6 +168,11 @@ def main() -> None:
         cpu = cpu_rates[label]
         print(f'{label:44s} {max(values):10.0f} {statistics.median(values):8.0f} {max(cpu):10.0f} '
               f'{statistics.median(cpu):8.0f}')
+    per_bag = statistics.median(fixed)
+    e2e = max(rates['4 end to end, mcap, no plots'])
+    print(f'per-bag cost (validate of a {SMALL}-message MCAP bag, no plots, its own transfer function): median '
+          f'{per_bag * 1e3:.0f} ms, min {min(fixed) * 1e3:.0f} ms; the best mcap end-to-end run without it: '
+          f'{n / (n / e2e - per_bag):.0f} spectra/s')
     for kind, table in (('wall', rates), ('CPU', cpu_rates)):
         core = table['1 predict + compare (predict-only)']
         for name in ('sqlite3', 'mcap'):

@@ -677,6 +677,13 @@ _YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
 @functools.lru_cache(maxsize=64)
+def _shared_definition(msgtype: str) -> tuple[str, str]:
+    """Return ``(message definition, RIHS01 hash)`` of ``msgtype`` in the shared typestore, as rosbags' writer."""
+    store = typestore()
+    return store.generate_msgdef(msgtype, ros_version=2)[0], store.hash_rihs01(msgtype)
+
+
+@functools.lru_cache(maxsize=64)
 def _types_from_msg(text: str, msgtype: str) -> dict[str, Any]:
     """Return rosbags' ``get_types_from_msg``, remembered: a campaign worker parses the same definitions again.
 
@@ -1015,8 +1022,14 @@ class BagWriter(Writer):
 
     def add_connection(self, topic: str, msgtype: str, *, offered_qos_profiles: Sequence[Qos] | None = None,
                        **kwargs: Any) -> Connection:
-        """Add a topic; ``offered_qos_profiles`` defaults to ``[node_qos()]``."""
+        """Add a topic; ``offered_qos_profiles`` defaults to ``[node_qos()]``.
+
+        With the package's shared :func:`.typestore.typestore` (and no ``msgdef``), its definition and
+        hash are computed once per type and process (rosbags would take 1-2 ms each time).
+        """
         profiles = [node_qos()] if offered_qos_profiles is None else list(offered_qos_profiles)
+        if kwargs.get('typestore') is typestore() and kwargs.get('msgdef') is None and kwargs.get('rihs01') is None:
+            kwargs['msgdef'], kwargs['rihs01'] = _shared_definition(msgtype)
         return super().add_connection(topic, msgtype, offered_qos_profiles=profiles, **kwargs)
 
     def write_many(self, connection: Connection, timestamps: Sequence[int], data: Sequence[bytes | bytearray]) -> None:
