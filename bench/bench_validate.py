@@ -14,8 +14,8 @@ computation is reported separately.  Stages, each including the ones above it:
 3. + encode: serializing the predicted HubForceSpectrum (precomputed layout);
    stages 1-3 one message at a time, as validate does for a message its batch
    path leaves alone;
-3b. the same work as validate does it: ``bag/batch.py``, 64 displacement and
-   64 measured spectra decoded, checked, predicted and serialized per batch,
+3b. the same work as validate does it: ``bag/batch.py``, 32 displacement and
+   32 measured spectra decoded, checked, predicted and serialized per batch,
    the error measures as in stage 1;
 4. end to end: ``validate_bag`` on a synthetic bag (sqlite3 and mcap, in
    ``--dir``, default the system's temporary folder), reading, writing the

@@ -39,8 +39,9 @@ from .io import Spectrum
 
 __all__ = ['BATCH_MESSAGES', 'BatchPredictor', 'Measured', 'Predicted']
 
-#: Displacement messages predicted together (about 7 MB of serialized 1024-bin predictions).
-BATCH_MESSAGES = 64
+#: Displacement messages predicted together (3.4 MB of serialized 1024-bin predictions; 16, 32 and 64 measured:
+#: 32 and 16 were 5-10 % faster end to end than 64, whose buffer no longer stays in the L2 cache between batches).
+BATCH_MESSAGES = 32
 #: Components of ``total_n`` in the order :func:`~tyre_wave_ros.model.hubforce.hub_force_spectrum` adds them.
 _PARTS = ('contact_patch', 'free_belt', 'free_acoustic', 'forced_acoustic', 'circumferential')
 #: Distinct frequency grids handled in one batch (the messages on further ones go the per-message way).
@@ -100,6 +101,7 @@ class _Arena:
         self.size = len(template)
         self.stride = -(-self.size // 8) * 8
         # CDR aligns the values to 8 bytes counted from byte 4 of a message: start each message at 4 mod 8.
+        self.capacity = capacity
         self.buffer = bytearray(4 + capacity * self.stride)
         for j in range(capacity):
             base = 4 + j * self.stride
@@ -146,21 +148,23 @@ class BatchPredictor:
                          [out.get(f'{f}.imag') for f, _ in HUB_FORCE_FIELDS])
         self._arenas: dict[tuple[int, int], _Arena] = {}
 
-    def _arena(self, frame_bytes: int, n: int) -> _Arena:
+    def _arena(self, frame_bytes: int, n: int, count: int) -> _Arena:
+        """Return the buffer of ``count`` (or :data:`BATCH_MESSAGES`, if more) predictions of this shape."""
         key = (frame_bytes, n)
         arena = self._arenas.get(key)
-        if arena is None:
+        if arena is None or arena.capacity < count:
             if len(self._arenas) >= 4:
                 self._arenas.clear()
-            arena = self._arenas[key] = _Arena(self.encoder.layout, frame_bytes, n, BATCH_MESSAGES)
+            arena = _Arena(self.encoder.layout, frame_bytes, n, max(count, BATCH_MESSAGES))
+            self._arenas[key] = arena
         return arena
 
     def predict(self, items: list[tuple[int, int, int, Any]]) -> dict[int, Predicted]:
         """Return ``{position: Predicted}`` for the messages of ``items`` done here (the others: per message).
 
         ``items`` holds ``(position, index on the topic, record time ns, serialized message)``,
-        at most :data:`BATCH_MESSAGES` of them; the returned ``data`` is valid
-        until the next call.
+        usually :data:`BATCH_MESSAGES` of them (more make the buffer grow); the
+        returned ``data`` is valid until the next call.
         """
         if not self.enabled or not items:
             return {}
@@ -183,7 +187,7 @@ class BatchPredictor:
         energy_m2 = np.einsum('ij,ij->i', re, re)
         energy_m2 += np.einsum('ij,ij->i', im, im)
         valid = np.isfinite(energy_m2)
-        arena = self._arena(frame_bytes, n)
+        arena = self._arena(frame_bytes, n, len(blocks))
         out: dict[int, Predicted] = {}
         used = 0
         # One group per grid: the last grid first (usually the bag's only one), then in order of appearance.
