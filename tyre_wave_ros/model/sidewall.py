@@ -47,6 +47,7 @@ import numpy as np
 
 from .parameters import SidewallParameters
 from .wave_equation import (
+    LOSSLESS_RTOL,
     amplitude_ratio_u_w,
     bending_slope_ratio,
     normalised_constants,
@@ -190,12 +191,18 @@ def sidewall_wavenumbers(sw: SidewallParameters, frequency_hz) -> np.ndarray:
     """Return the side-wall's three wavenumbers towards the hub, shape ``(n_freq, 3)``, 1/m.
 
     Columns are the paper's roots 1 (bulging/tension wave), 2 (longitudinal) and
-    3 (rotational), Section 2.2; see :func:`.wave_equation.order_roots`.
+    3 (rotational), Section 2.2; see :func:`.wave_equation.order_roots`.  Computed by the
+    vectorised form of :func:`.wave_equation.solve_wavenumbers` used by the stiffness path
+    (:func:`_plain_roots`, the same numbers to about 1e-15 relative and the same labels), so that
+    roots passed back as ``free_wavenumbers`` give exactly the numbers of the plain path.
     """
     _, omega = _omega(frequency_hz)
     m = sidewall_moduli(sw)
-    return solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
-                             m.mass_per_area, m.rotational_inertia, omega)
+    k = np.empty((omega.size, 3), dtype=complex)
+    for start in range(0, omega.size, BLOCK_CHUNK_FREQUENCIES):                # cache-sized temporaries
+        sl = slice(start, start + BLOCK_CHUNK_FREQUENCIES)
+        k[sl] = _plain_roots(m, omega[sl]).T
+    return k
 
 
 def _transforms(m: SidewallModuli) -> tuple[np.ndarray, np.ndarray]:
@@ -373,7 +380,12 @@ def _wave_stiffness(m: SidewallModuli, f: np.ndarray, omega: np.ndarray, k: np.n
 # (Section 3.3) shares them across its nine lengths; only D changes.  Block elimination with the
 # closed-form 3x3 inverse of P gives the Schur complement T = S - R D P^-1 Q D, solved by its
 # closed-form inverse.  Arrays are laid out (row, column, ..., n_freq), so each entry is one
-# contiguous vector and every operation is a plain vectorised product.
+# contiguous vector and every operation is a plain vectorised product.  The rows of P, Q, R, S are
+# 1, +-A_p and a rotation row (Eqs. 16-22), so only A_p and the rotation rows are stored and the
+# products by the ones are skipped.  The plain roots of Eq. (2) come from :func:`_plain_roots` in the
+# same layout, chunk by chunk with the blocks; plain-root frequencies the guard does not certify are
+# solved by the guarded LAPACK path with the roots of :func:`.wave_equation.solve_wavenumbers` (the
+# landed numbers exactly, as these ill-conditioned rows amplify any rounding of the roots).
 
 #: 1-norm condition number of the belt-end block P (Eq. 23, rows 16-18) above which block elimination
 #: is not trusted and the frequency goes through the guarded LAPACK solve (:func:`_solve_guarded`).
@@ -389,13 +401,20 @@ BLOCK_CHUNK_FREQUENCIES = 1024
 def _mul3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Product of 3x3 blocks ``a`` (k, 3, ...) and ``b`` (3, m, ...) laid out entry-first, shape (k, m, ...).
 
-    ``a0 b0 + a1 b1 + a2 b2`` summed left to right into one buffer (fewer temporaries, same numbers).
+    ``a0 b0 + a1 b1 + a2 b2`` summed left to right, one output row at a time into preallocated
+    buffers (an (...) entry times a (m, ...) row of ``b``: cheaper for numpy than the one-call
+    broadcast ``a[:, 0, None] * b[0]``).  Same numbers.
     """
-    out = a[:, 0, None] * b[0]
-    tmp = np.multiply(a[:, 1, None], b[1])
-    out += tmp
-    np.multiply(a[:, 2, None], b[2], out=tmp)
-    out += tmp
+    out = np.empty((a.shape[0], b.shape[1]) + a.shape[2:], dtype=np.result_type(a, b))
+    tmp = np.empty(b.shape[1:], dtype=out.dtype)
+    b0, b1, b2 = b[0], b[1], b[2]
+    for i in range(a.shape[0]):
+        o = out[i]
+        np.multiply(a[i, 0], b0, out=o)
+        np.multiply(a[i, 1], b1, out=tmp)
+        o += tmp
+        np.multiply(a[i, 2], b2, out=tmp)
+        o += tmp
     return out
 
 
@@ -416,40 +435,177 @@ def _adjugate(mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return adj, det
 
 
-def _adjugate_ones_row(row1: np.ndarray, row2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_adjugate` of ``[[1, 1, 1], row1, row2]`` (the belt-end block P, whose w row is all ones).
-
-    The same operations as :func:`_adjugate` without the multiplications by 1, so the same numbers.
-    """
-    i1, i2 = [1, 2, 0], [2, 0, 1]
-    adj = np.empty((3, 3) + row1.shape[1:], dtype=complex)
-    adj[:, 0] = row1[i1] * row2[i2] - row1[i2] * row2[i1]
-    adj[:, 1] = row2[i1] - row2[i2]
-    adj[:, 2] = row1[i2] - row1[i1]
-    det = adj[0, 0] + adj[1, 0] + adj[2, 0]
-    return adj, det
-
-
 def _mag(x: np.ndarray) -> np.ndarray:
     return np.abs(x.real) + np.abs(x.imag)
+
+
+def _rowmax3(x: np.ndarray) -> np.ndarray:
+    """Largest of the three entries along axis 0 of ``x`` (3, ...)."""
+    out = np.maximum(x[0], x[1])
+    return np.maximum(out, x[2], out=out)
+
+
+#: Imaginary part of the complex cube roots of unity, -1/2 +- i sqrt(3)/2 (Cardano's other two roots).
+_SQRT3_2 = math.sqrt(3.0) / 2.0
+
+
+def _plain_roots(m: SidewallModuli, omega: np.ndarray) -> np.ndarray:
+    """Return the side-wall's roots 1, 2, 3 of Eq. (2) towards ``+s`` at ``omega``, shape ``(3, n)``, 1/m.
+
+    The method of :func:`.wave_equation.solve_wavenumbers`, written for (n,) and (3, n) arrays (no
+    ``(n, 4)`` stack, no sort, no complex ``log``/``exp``): Cardano with the cancellation-free
+    branch, one Newton step on the cubic accepted where it reduces ``|p|``, the smallest root from
+    Vieta's ``x1 x2 x3 = -c0/c3`` (relative accuracy near the static limit; exactly 0 at 0 Hz),
+    ``k = sqrt(z^2)/a`` and the root of each pair with ``Im k < 0`` (``Re k > 0`` where lossless to
+    ``1e-12 |k|``), labelled as :func:`.wave_equation.order_roots` does.  It agrees with
+    :func:`.wave_equation.solve_wavenumbers` to about 1e-15 relative.
+    """
+    a = m.radius_m
+    axial, bend = complex(m.axial), complex(m.bending)
+    s_bar, n_bar, pa = m.shear / axial, m.tension / axial, m.pressure_radius / axial
+    r_bar = a * a * m.shear / bend
+    sn = s_bar + n_bar
+    aw2 = a * omega
+    aw2 *= aw2
+    zl2 = aw2 * (m.mass_per_area / axial)
+    zs2 = aw2 * (m.rotational_inertia / bend)
+    inv_c3 = 1.0 / sn
+    # Monic cubic x^3 + b x^2 + c x + d of Eq. (2) in x = z^2 (wave_equation_coefficients / c3)
+    b = (zl2 + (pa - n_bar * r_bar) + sn * (1.0 + zs2 + zl2)) * (-inv_c3)
+    zs2r = zs2 - r_bar
+    c = ((-zl2) * ((1.0 - pa - s_bar + n_bar * r_bar) - zl2 - zs2 * sn) + zs2r * (zl2 + (n_bar + pa))) * inv_c3
+    d = ((1.0 - pa) - zl2) * zs2r * zl2 * inv_c3
+    b3 = b * (1.0 / 3.0)
+    p = c - b * b3
+    h = b * (c * (1.0 / 6.0) - b * b * (1.0 / 27.0)) - d * 0.5                # -q/2
+    disc = np.sqrt(h * h + p * p * p * (1.0 / 27.0))
+    # u = -q/2 +- disc, the sign giving the larger |u|, then its principal cube root
+    flip = h.real * disc.real + h.imag * disc.imag < 0.0
+    np.negative(disc, out=disc, where=flip)
+    u = h + disc
+    ur, ui = u.real, u.imag
+    rho = np.cbrt(np.sqrt(ur * ur + ui * ui))
+    th = np.arctan2(ui, ur)
+    th *= 1.0 / 3.0
+    cc = np.empty_like(u)
+    np.multiply(rho, np.cos(th), out=cc.real)
+    np.multiply(rho, np.sin(th), out=cc.imag)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        v = p / (3.0 * cc)
+    v[cc == 0] = 0.0
+    # y_j = c_j - p / (3 c_j) with c_j = cc rot_j: y_0 = cc - v, y_1,2 = -(cc - v)/2 +- i sqrt(3)/2 (cc + v)
+    n = omega.shape[0]
+    x = np.empty((3, n), dtype=complex)
+    np.subtract(cc, v, out=x[0])
+    cc += v
+    cc *= 1j * _SQRT3_2
+    half = x[0] * -0.5
+    half -= b3
+    x[0] -= b3
+    np.add(half, cc, out=x[1])
+    np.subtract(half, cc, out=x[2])
+    # One Newton step on the cubic, accepted where it reduces |p(x)|
+    val = x + b
+    val *= x
+    val += c
+    val *= x
+    val += d
+    der = x * 3.0
+    der += 2.0 * b
+    der *= x
+    der += c
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        np.divide(val, der, out=der)
+        x_new = x - der
+    ok = np.isfinite(x_new)
+    np.copyto(x_new, x, where=~ok)
+    val_new = x_new + b
+    val_new *= x_new
+    val_new += c
+    val_new *= x_new
+    val_new += d
+    better = _abs2(val_new) <= _abs2(val)
+    better &= ok
+    np.copyto(x, x_new, where=better)
+    # The root of smallest modulus from Vieta with the other two (relative accuracy as c0 -> 0)
+    m2 = _abs2(x)
+    s0 = (m2[0] <= m2[1]) & (m2[0] <= m2[2])
+    s1 = ~s0 & (m2[1] <= m2[2])
+    s2 = ~(s0 | s1)
+    big = x[0] * x[1]
+    np.copyto(big, x[0] * x[2], where=s1)
+    np.copyto(big, x[1] * x[2], where=s0)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        small = -d / big
+    valid = np.isfinite(small) & (big != 0)
+    for i, si in enumerate((s0, s1, s2)):
+        np.copyto(x[i], small, where=si & valid)
+    # k = sqrt(x) / a (real arithmetic, principal branch), then the member of +-k towards +s
+    xr, xi = x.real, x.imag
+    mod = np.sqrt(xr * xr + xi * xi)
+    t = np.abs(xr)
+    t += mod
+    t *= 0.5
+    np.sqrt(t, out=t)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        o = xi / (2.0 * t)
+    o[t == 0] = 0.0
+    neg = xr < 0
+    k = np.empty((3, n), dtype=complex)
+    kre, kim = k.real, k.imag
+    np.copyto(kre, t)
+    np.copyto(kim, o)
+    np.copyto(kre, np.abs(o), where=neg)
+    np.copyto(kim, np.copysign(t, xi), where=neg)
+    np.sqrt(mod, out=mod)                                                      # |k| a
+    flip = kim > LOSSLESS_RTOL * mod                                           # Im k > 0 and not lossless
+    scale = np.where(flip, -1.0 / a, 1.0 / a)
+    kre *= scale
+    kim *= scale
+    # Labels (order_roots): root 2 has z^2 closest to z_L^2 - 1, root 3 the largest |E_p| (Eq. 11), i.e.
+    # the smallest |z^2 - z_s^2 + R|, of the other two (a NaN ratio counts as the largest); z^2 = x.
+    # Ties go to the first index, as with argmin/argmax.
+    d0, d1, d2 = _abs2(x - (zl2 - 1.0))
+    key = _abs2(x - zs2r)
+    np.copyto(key, -1.0, where=np.isnan(key))
+    e0, e1, e2 = key
+    m0 = (d0 <= d1) & (d0 <= d2)                                               # root 2 is column 0
+    m1 = ~m0 & (d1 <= d2)                                                      # root 2 is column 1
+    a12, a02, a01 = e1 <= e2, e0 <= e2, e0 <= e1
+    k0, k1, k2 = k
+    out = np.empty_like(k)
+    out[0] = np.where(m0, np.where(a12, k2, k1), np.where(m1, np.where(a02, k2, k0), np.where(a01, k1, k0)))
+    out[1] = np.where(m0, k0, np.where(m1, k1, k2))
+    out[2] = np.where(m0, np.where(a12, k1, k2), np.where(m1, np.where(a02, k0, k2), np.where(a01, k0, k1)))
+    return out
+
+
+def _abs2(x: np.ndarray) -> np.ndarray:
+    re, im = x.real, x.imag
+    out = re * re
+    out += im * im
+    return out
 
 
 @dataclass(frozen=True)
 class _WaveBlocks:
     """Length-independent parts of the wave solution at ``n`` frequencies (see the section comment).
 
-    ``mik`` (3, n) ``-i k_p``; ``p, q, r, s`` (3, 3, n) blocks of Eq. (23), ``p_inv = P^-1``,
-    ``w = P^-1 Q`` and ``y0 = P^-1 b`` for the two right-hand sides of Eq. (13); ``g_tr_a``, ``g_tr_b``
-    (2, 3, n) the hub-force rows of Eqs. (33)-(34) for the a and b waves; at the belt, with
-    ``x_a = y0 - W D x_b`` substituted, ``K_in = k0_in + h_in D x_b`` (``k0_in = G_a y0``,
-    ``h_in = G_b - G_a W``); ``p_rowmax``, ``s_rowmax`` (3, n) the largest ``|Re| + |Im|`` per row
-    of P and S; ``cond_p`` (n,) the 1-norm condition number of the row-equilibrated P.
+    ``mik`` (3, n) ``-i k_p``; ``amp`` (3, n) ``A_p``; ``rh_a``, ``rh_b`` (3, n) the hub rotation rows of
+    R and S and ``qb`` (3, n) the belt rotation row of Q (the other rows of P, Q, R, S are 1 and
+    ``+-A_p``); ``p_inv = P^-1``, ``w = P^-1 Q`` (3, 3, n) and ``y0 = P^-1 b`` for the right-hand sides
+    of Eq. (13); ``g_tr_a``, ``g_tr_b`` (k, 3, n) the hub-force rows of Eqs. (33)-(34) for the a and b
+    waves; at the belt, with ``x_a = y0 - W D x_b`` substituted, ``K_in = k0_in + h_in D x_b``
+    (``k0_in = G_a y0``, ``h_in = G_b - G_a W``); ``p_rowmax``, ``s_rowmax`` (3, n) the largest
+    ``|Re| + |Im|`` per row of P and S; ``cond_p`` (n,) the 1-norm condition number of the
+    row-equilibrated P.
     """
 
     mik: np.ndarray
-    r: np.ndarray
-    s: np.ndarray
-    q: np.ndarray
+    amp: np.ndarray
+    rh_a: np.ndarray
+    rh_b: np.ndarray
+    qb: np.ndarray
     p_inv: np.ndarray
     w: np.ndarray
     y0: np.ndarray
@@ -466,75 +622,128 @@ def _wave_blocks(m: SidewallModuli, omega: np.ndarray, k: np.ndarray,
                  k_ratio: np.ndarray | None = None, vertical_only: bool = False) -> _WaveBlocks:
     """Build the blocks of Eq. (23) and the end-force rows once per frequency (entries as :func:`_wave_matrices`).
 
-    ``vertical_only``: only the vertical input (right-hand side y) and the vertical end forces
-    (``F_y1``, ``F_y2``) are prepared, so :func:`_block_stiffness` returns 1x1 matrices.
+    ``k`` (and ``k_ratio``) ``(n, 3)``.  ``vertical_only``: only the vertical input (right-hand side y)
+    and the vertical end forces (``F_y1``, ``F_y2``) are prepared, so :func:`_block_stiffness` returns
+    1x1 matrices.
     """
+    return _wave_blocks_t(m, omega, np.ascontiguousarray(k.T),
+                          None if k_ratio is None else np.ascontiguousarray(k_ratio.T), vertical_only)
+
+
+def _wave_blocks_t(m: SidewallModuli, omega: np.ndarray, kt: np.ndarray, krt: np.ndarray | None,
+                   vertical_only: bool) -> _WaveBlocks:
+    """:func:`_wave_blocks` with the roots laid out ``(3, n)`` (contiguous rows)."""
     a = m.radius_m
-    # Constants of Eq. (2) as in normalised_constants (same expressions, so the same numbers), and the
-    # ratios of amplitude_ratio_u_w and bending_slope_ratio, in the (3, n) layout of the blocks.
-    aw2 = (a * omega) ** 2
-    axial = complex(m.axial)
+    # Constants of Eq. (2) as in normalised_constants, and the ratios of amplitude_ratio_u_w and
+    # bending_slope_ratio, in the (3, n) layout of the blocks.
+    aw2 = a * omega
+    aw2 *= aw2
     bend = complex(m.bending)
-    zl2 = aw2 * m.mass_per_area / axial
-    zs2 = aw2 * m.rotational_inertia / bend
+    zl2 = aw2 * (m.mass_per_area / complex(m.axial))
     r_bar = a ** 2 * m.shear / bend
-    kt = np.ascontiguousarray(k.T)
-    z = kt * a if k_ratio is None else np.ascontiguousarray(k_ratio.T) * a
+    rzs = r_bar - aw2 * (m.rotational_inertia / bend)                          # R - z_s^2
+    z = kt * a if krt is None else krt * a
     zz = z * z
-    den = zz - zl2
-    with np.errstate(divide='ignore', invalid='ignore'):
-        amp = -1j * z / den                                                    # Eq. (9), (3, n)
-    amp = np.where(den == 0, np.inf + 0j, amp)
-    e = (1.0 + r_bar) / (zz - zs2 + r_bar)                                     # Eq. (11)
-    d_a = -1j * kt
-    beta_a = e * d_a                                                           # beta = E dw/ds, Eq. (11)
-    dbeta = beta_a * d_a
-    one = np.ones_like(amp)
+    n = kt.shape[1]
+    with np.errstate(all='ignore'):        # den = 0 (z = z_L): amp is not finite, the block guard rejects it
+        amp = z * -1j
+        amp /= zz - zl2                                                        # Eq. (9), (3, n)
+        zz += rzs
+        e = np.divide(1.0 + r_bar, zz, out=zz)                                 # Eq. (11)
+    mik = kt * -1j                                                             # -i k (a waves)
+    beta_a = e * mik                                                           # beta = E dw/ds, Eq. (11)
+    dbeta = beta_a * mik
+    beta_b = -beta_a
     rb_a = _rotation_row(m.belt_end_condition, m.belt_end_rotational_stiffness, m.bending, beta_a, dbeta, 'belt')
-    rb_b = _rotation_row(m.belt_end_condition, m.belt_end_rotational_stiffness, m.bending, -beta_a, dbeta, 'belt')
+    rb_b = _rotation_row(m.belt_end_condition, m.belt_end_rotational_stiffness, m.bending, beta_b, dbeta, 'belt')
     rh_a = _rotation_row(m.hub_end_condition, m.hub_end_rotational_stiffness, m.bending, beta_a, dbeta, 'hub')
-    rh_b = _rotation_row(m.hub_end_condition, m.hub_end_rotational_stiffness, m.bending, -beta_a, dbeta, 'hub')
-    p = np.stack([one, amp, np.broadcast_to(rb_a, amp.shape)])                 # Eqs. (16)-(18), a waves at s = 0
-    q = np.stack([one, -amp, np.broadcast_to(rb_b, amp.shape)])                # b waves at s = 0 (times alpha)
-    r = np.stack([np.broadcast_to(rh_a, amp.shape), one, amp])                 # Eqs. (19)-(22), a waves at l_s
-    s = np.stack([np.broadcast_to(rh_b, amp.shape), one, -amp])                # b waves at l_s
-    f_a = (m.shear * (1.0 - e) + m.tension) * d_a - (m.tension / a) * amp     # Eq. (28), K_pa row 1 (Eq. 32)
-    n_a = m.axial * (d_a * amp + 1.0 / a)                                      # Eq. (29), K_pa row 2 (Eq. 32)
+    rh_b = _rotation_row(m.hub_end_condition, m.hub_end_rotational_stiffness, m.bending, beta_b, dbeta, 'hub')
+    # P = [1; A_p; rb_a] (Eqs. 16-18, a waves at s = 0), Q = [1; -A_p; rb_b] (b waves at s = 0, times alpha),
+    # R = [rh_a; 1; A_p] (Eqs. 19-22, a waves at l_s, times alpha), S = [rh_b; 1; -A_p] (b waves at l_s).
+    mag_amp = _mag(amp)
+    mag_rb = _mag(rb_a)
+    amp_max = _rowmax3(mag_amp)
+    rb_max = _rowmax3(mag_rb)
+    p_rowmax = np.empty((3, n))
+    p_rowmax[0] = 1.0
+    p_rowmax[1] = amp_max
+    p_rowmax[2] = rb_max
+    s_rowmax = np.empty((3, n))
+    s_rowmax[0] = _rowmax3(_mag(rh_b))
+    s_rowmax[1] = 1.0
+    s_rowmax[2] = amp_max
     phi1, phi2 = _transforms(m)
-    # End-force rows, Eqs. (14)-(15), (33)-(34): (F_y1, F_z1) = -Phi_1 (F, N), (F_y2, F_z2) = Phi_2 (F, N),
-    # a waves (F, N) = (f_a, n_a), b waves (-f_a, n_a) (K_pb: D and A_p change sign); one product each.
-    # (No BLAS call here: a threaded OpenBLAS on a busy machine makes small products very slow.)
-    ends = np.concatenate([-phi1, phi2]).astype(complex)[:, :, None, None]   # (4, 2, 1, 1), complex
-    n_freq = kt.shape[1]
-    g_n = ends[:, 1] * n_a
-    g_a = ends[:, 0] * f_a + g_n                                               # (4, 3, n)
-    g_b = g_n - ends[:, 0] * f_a
-    rows_in, rows_tr, n_rhs = (slice(0, 1), slice(2, 3), 1) if vertical_only else (slice(0, 2), slice(2, 4), 2)
-    g_in_a, g_in_b = g_a[rows_in], g_b[rows_in]
-    g_tr_a, g_tr_b = g_a[rows_tr], g_b[rows_tr]
-    rhs = np.zeros((3, n_rhs, n_freq), dtype=complex)
-    rhs[0:2] = phi1[:, :n_rhs, None]                                           # Eq. (13), columns y, z
-    mag_p = _mag(p)
-    p_rowmax = np.max(mag_p, axis=1)
+    nc = 1 if vertical_only else 2
     with np.errstate(all='ignore'):        # a singular P is not certified (cond_p = inf) and solved as before
-        p_adj, p_det = _adjugate_ones_row(p[1], p[2])
-        p_inv = p_adj * (1.0 / p_det)
-        w = _mul3(p_inv, q)
-        y0 = _mul3(p_inv, rhs)
+        # P^-1 = adj(P) / det(P); P's first row is all ones (cofactors as in _adjugate, without those products)
+        (a0, a1, a2), (r0, r1, r2) = amp, rb_a
+        p_inv = np.empty((3, 3, n), dtype=complex)
+        for i, (x1, y2, x2, y1) in enumerate(((a1, r2, a2, r1), (a2, r0, a0, r2), (a0, r1, a1, r0))):
+            np.subtract(x1 * y2, x2 * y1, out=p_inv[i, 0])
+        for i, (j1, j2) in enumerate(((1, 2), (2, 0), (0, 1))):
+            np.subtract(rb_a[j1], rb_a[j2], out=p_inv[i, 1])
+            np.subtract(amp[j2], amp[j1], out=p_inv[i, 2])
+        det = p_inv[0, 0] + p_inv[1, 0]
+        det += p_inv[2, 0]
+        p_inv *= 1.0 / det
+        # W = P^-1 Q, Q = [1; -A_p; rb_b] (as _mul3, without the products by the ones of row 0)
+        w = p_inv[:, 1, None] * amp
+        np.subtract(p_inv[:, 0, None], w, out=w)
+        w += p_inv[:, 2, None] * rb_b
+        # y0 = P^-1 b, b = (Phi_1 rows (w, u) at s = 0; 0), Eq. (13): real factors, so on float views
+        y0 = np.empty((3, nc, n), dtype=complex)
+        pv0, pv1 = p_inv[:, 0].view(float), p_inv[:, 1].view(float)
+        tv = np.empty_like(pv0)
+        for j in range(nc):
+            yv = y0[:, j].view(float)
+            np.multiply(pv0, phi1[0, j], out=yv)
+            np.multiply(pv1, phi1[1, j], out=tv)
+            yv += tv
         # Condition of the row-equilibrated block diag(1/p_rowmax) P (rows scaled as in _solve_guarded):
         # column i of its inverse is p_rowmax_i P^-1[:, i].
-        norm_p = np.max(np.sum(mag_p / p_rowmax[:, None], axis=0), axis=0)
-        norm_p_inv = np.max(p_rowmax * np.sum(_mag(p_inv), axis=0), axis=0)
-        cond_p = norm_p * norm_p_inv
+        col = mag_amp / amp_max
+        col += 1.0
+        col += mag_rb / rb_max
+        norm_p = _rowmax3(col)
+        mag_inv = _mag(p_inv)
+        inv_cols = mag_inv[0] + mag_inv[1]
+        inv_cols += mag_inv[2]
+        inv_cols *= p_rowmax
+        cond_p = _rowmax3(inv_cols)
+        cond_p *= norm_p
+        cond_p[~np.isfinite(cond_p)] = np.inf
+        # Forces per width, Eqs. (28)-(29) (corrected signs, module docstring):
+        #   a waves F = (S (1 - E_p) + N_s) (-i k) - (N_s / a_s) A_p,  N = A_s (-i k A_p + 1 / a_s);
+        #   b waves (-F, N) (K_pb: D and A_p both change sign).
+        f_a = e * -m.shear
+        f_a += m.shear + m.tension
+        f_a *= mik
+        f_a -= amp * (m.tension / a)
+        n_a = mik * amp
+        n_a += 1.0 / a
+        n_a *= m.axial
+        # End-force rows, Eqs. (14)-(15), (33)-(34): (F_y1, F_z1) = -Phi_1 (F, N), (F_y2, F_z2) = Phi_2 (F, N).
+        # Real factors: products on float views.
+        ends = np.concatenate([-phi1[:nc], phi2[:nc]])                          # rows in, then transfer
+        g = np.empty((2, 2 * nc, 3, n), dtype=complex)                         # (a/b, row, root, n)
+        gv, nv, fv = g.view(float), n_a.view(float), f_a.view(float)
+        fa_i = np.empty_like(fv)
+        for i in range(2 * nc):
+            np.multiply(nv, ends[i, 1], out=gv[0, i])
+            np.multiply(fv, ends[i, 0], out=fa_i)
+            np.subtract(gv[0, i], fa_i, out=gv[1, i])
+            gv[0, i] += fa_i
+        g_in_a = g[0, :nc]
         k0_in = _mul3(g_in_a, y0)
-        h_in = g_in_b - _mul3(g_in_a, w)
-    return _WaveBlocks(d_a, r, s, q, p_inv, w, y0, k0_in, h_in, g_tr_a, g_tr_b,
-                       p_rowmax, np.max(_mag(s), axis=1), np.where(np.isfinite(cond_p), cond_p, np.inf))
+        h_in = _mul3(g_in_a, w)                                                # h_in = G_b - G_a W
+        np.subtract(g[1, :nc], h_in, out=h_in)
+    return _WaveBlocks(mik, amp, rh_a, rh_b, rb_b, p_inv, w, y0, k0_in, h_in,
+                       g[0, nc:], g[1, nc:], p_rowmax, s_rowmax, cond_p)
 
 
 #: The +-1 probe of :func:`_solve_guarded` in the block order: rows (w, u, rotation) at s = 0, then at l_s.
-_PROBE_TOP = np.array([1.0, -1.0, 1.0])[:, None]
-_PROBE_BOTTOM = np.array([-1.0, -1.0, 1.0], dtype=complex)[:, None]
+_PROBE_TOP = (1.0, -1.0, 1.0)
+_PROBE_BOTTOM = (-1.0, -1.0, 1.0)
 
 
 def _block_stiffness(blocks: _WaveBlocks, length_m: float):
@@ -548,31 +757,52 @@ def _block_stiffness(blocks: _WaveBlocks, length_m: float):
     """
     b = blocks
     with np.errstate(all='ignore'):
-        alpha = np.exp(b.mik * length_m)                                       # Eq. (4), (3, n)
-        rd = b.r * alpha                                                       # R D, (3, 3, n)
-        wd = b.w * alpha                                                       # P^-1 Q D
-        t = b.s - _mul3(rd, wd)                                                # Schur complement
-        # Row scales of _solve_guarded (largest |Re| + |Im| per row of the 6x6 matrix), for the probe.
-        scale_top = np.maximum(b.p_rowmax, np.max(_mag(b.q * alpha), axis=1))
-        scale_bot = np.maximum(b.s_rowmax, np.max(_mag(rd), axis=1))
+        alpha = b.mik * length_m
+        np.exp(alpha, out=alpha)                                               # Eq. (4), (3, n)
         n = alpha.shape[1]
+        rd = np.empty((3, 3, n), dtype=complex)                                # R D = [rh_a; 1; A_p] alpha
+        np.multiply(b.rh_a, alpha, out=rd[0])
+        rd[1] = alpha
+        np.multiply(b.amp, alpha, out=rd[2])
+        # Row scales of _solve_guarded (largest |Re| + |Im| per row of the 6x6 matrix), for the probe:
+        # Q D = [alpha; -A_p alpha; rb_b alpha] and R D share their w and u rows' moduli.
+        rd_max = _rowmax3(np.moveaxis(_mag(rd), 1, 0))                         # (3, n) over the roots
+        sc = np.maximum(b.p_rowmax[1], rd_max[2])                              # u rows (top and bottom)
+        sw0 = np.maximum(1.0, rd_max[1])                                       # w rows (top and bottom)
+        s_top2 = np.maximum(b.p_rowmax[2], _rowmax3(_mag(b.qb * alpha)))       # belt rotation row
+        s_bot0 = np.maximum(b.s_rowmax[0], rd_max[0])                          # hub rotation row
+        wd = b.w * alpha                                                       # P^-1 Q D
+        t = _mul3(rd, wd)                                                      # Schur complement S - R D P^-1 Q D,
+        np.subtract(b.rh_b, t[0], out=t[0])                                    # S = [rh_b; 1; -A_p]
+        np.subtract(1.0, t[1], out=t[1])
+        np.negative(t[2], out=t[2])
+        t[2] -= b.amp
         nc = b.y0.shape[1]                                                     # 2 (y, z) or 1 (y only)
         y = np.empty((3, nc + 1, n), dtype=complex)                            # P^-1 (top right-hand sides)
         y[:, 0:nc] = b.y0
-        y[:, nc] = _mul3(b.p_inv, (scale_top * _PROBE_TOP).astype(complex)[:, None])[:, 0]
-        c = _mul3(rd, y)
-        np.negative(c, out=c)
-        c[:, nc] += scale_bot * _PROBE_BOTTOM
+        yp = y[:, nc]
+        np.multiply(b.p_inv[:, 0], sw0 * _PROBE_TOP[0], out=yp)
+        yp += b.p_inv[:, 1] * (sc * _PROBE_TOP[1])
+        yp += b.p_inv[:, 2] * (s_top2 * _PROBE_TOP[2])
+        c = _mul3(rd, y)                          # minus the bottom right-hand sides: -(0 - R D y) = R D y
+        cp = c[:, nc]
+        cp[0] -= s_bot0 * _PROBE_BOTTOM[0]
+        cp[1] -= sw0 * _PROBE_BOTTOM[1]
+        cp[2] -= sc * _PROBE_BOTTOM[2]
         t_adj, t_det = _adjugate(t)
         x_b = _mul3(t_adj, c)                                                  # b-wave amplitudes
-        x_b *= 1.0 / t_det
-        x_a = y - _mul3(wd, x_b)                                               # a-wave amplitudes
-        rcond = 1.0 / (np.sum(_mag(x_a[:, nc]), axis=0) + np.sum(_mag(x_b[:, nc]), axis=0))
+        x_b *= -1.0 / t_det                                                    # (the minus sign of c)
+        x_a = _mul3(wd, x_b)
+        np.subtract(y, x_a, out=x_a)                                           # a-wave amplitudes
+        inv_norm = _mag(x_a[:, nc])
+        inv_norm += _mag(x_b[:, nc])
+        rcond = 1.0 / (inv_norm[0] + inv_norm[1] + inv_norm[2])
         x_a2, x_b2 = x_a[:, 0:nc], x_b[:, 0:nc]
         k_in = _mul3(b.h_in * alpha, x_b2)                                     # Eqs. (33)-(34)
         k_in += b.k0_in
-        k_tr = _mul3(b.g_tr_a * alpha, x_a2) + _mul3(b.g_tr_b, x_b2)
-        rcond = np.where(np.isfinite(rcond), rcond, 0.0)
+        k_tr = _mul3(b.g_tr_a * alpha, x_a2)
+        k_tr += _mul3(b.g_tr_b, x_b2)
+        rcond[~np.isfinite(rcond)] = 0.0
         ok = ((rcond >= BLOCK_RCOND_LIMIT) & (b.cond_p <= BLOCK_COND_LIMIT)
               & np.isfinite(k_in).all(axis=(0, 1)) & np.isfinite(k_tr).all(axis=(0, 1)))
     return k_in, k_tr, rcond, ok
@@ -802,35 +1032,48 @@ def _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbe
         if plain_rows.shape != (n,):
             raise ValueError(f'free_rows must have shape (n_freq,) = ({n},), got {plain_rows.shape}')
     dyn = ~plain_rows | (f > 0.0)                 # plain problems at 0 Hz: state space only
-    k_full = np.zeros((n, 3), dtype=complex)
-    kr_full = None
+    all_dyn = bool(dyn.all())
+    idx = np.flatnonzero(dyn)
+    om_dyn = omega if all_dyn else omega[idx]
+    # Roots laid out (3, n) (one contiguous row per root, as the blocks use them).  The plain problem
+    # without roots from the caller computes them chunk by chunk with the blocks (kt = None).
+    plain_only = wavenumbers is None and free_wavenumbers is None
+    kt_full = np.zeros((3, 0 if plain_only else n), dtype=complex)
+    krt_full = None
     sub = ~plain_rows
     if sub.any():
         kw = np.asarray(wavenumbers, dtype=complex)
         if kw.shape != (n, 3):
             raise ValueError(f'wavenumbers must have shape (n_freq, 3) = ({n}, 3), got {kw.shape}')
-        k_full[sub] = kw[sub]
+        kt_full[:, sub] = kw[sub].T
         if ratio_wavenumbers is not None:
             krw = np.asarray(ratio_wavenumbers, dtype=complex)
             if krw.shape != kw.shape:
                 raise ValueError(f'ratio_wavenumbers must have shape {kw.shape}, got {krw.shape}')
-            kr_full = k_full.copy()
-            kr_full[sub] = krw[sub]
+            krt_full = kt_full.copy()
+            krt_full[:, sub] = krw[sub].T
     free = plain_rows & dyn
-    if free.any():
+    if not plain_only and free.any():
         if free_wavenumbers is None:
-            k_full[free] = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial,
-                                             m.bending, m.mass_per_area, m.rotational_inertia, omega[free])
+            all_free = bool(free.all())
+            om_free = omega if all_free else omega[free]
+            kt_free = np.empty((3, om_free.size), dtype=complex)
+            for start in range(0, om_free.size, block_chunk):              # in chunks: cache-sized temporaries
+                sl = slice(start, start + block_chunk)
+                kt_free[:, sl] = _plain_roots(m, om_free[sl])
+            if all_free:
+                kt_full = kt_free
+            else:
+                kt_full[:, free] = kt_free
         else:
             kf = np.asarray(free_wavenumbers, dtype=complex)
             if kf.shape != (n, 3):
                 raise ValueError(f'free_wavenumbers must have shape (n_freq, 3) = ({n}, 3), got {kf.shape}')
-            k_full[free] = kf[free]
-        if kr_full is not None:
-            kr_full[free] = k_full[free]
-    k = k_full[dyn]
-    kr = None if kr_full is None else kr_full[dyn]
-    idx = np.flatnonzero(dyn)
+            kt_full[:, free] = kf[free].T
+        if krt_full is not None:
+            krt_full[:, free] = kt_full[:, free]
+    kt = None if plain_only else (kt_full if all_dyn else np.ascontiguousarray(kt_full[:, dyn]))
+    krt = None if krt_full is None else (krt_full if all_dyn else np.ascontiguousarray(krt_full[:, dyn]))
     n_len, nd = lengths.size, idx.size
     # Block solves on the dynamic frequencies (compact arrays), then scattered into the full grid.
     new = functools.partial(np.full, fill_value=np.nan + 0j) if vertical_only else np.empty
@@ -840,11 +1083,12 @@ def _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbe
     ok = np.zeros((n_len, nd), dtype=bool)
     for start in range(0, nd, block_chunk):                       # chunks: the temporaries stay in cache
         sl = slice(start, start + block_chunk)
-        blocks = _wave_blocks(m, omega[idx[sl]], k[sl], None if kr is None else kr[sl], vertical_only)
+        kt_c = _plain_roots(m, om_dyn[sl]) if plain_only else kt[:, sl]
+        blocks = _wave_blocks_t(m, om_dyn[sl], kt_c, None if krt is None else krt[:, sl], vertical_only)
         for li, length in enumerate(lengths):
-            ki, kt, _, ok[li, sl] = _block_stiffness(blocks, float(length))
+            ki, kt_, _, ok[li, sl] = _block_stiffness(blocks, float(length))
             kd_in[li, sl, :nr, :nr] = ki.transpose(2, 0, 1)
-            kd_tr[li, sl, :nr, :nr] = kt.transpose(2, 0, 1)
+            kd_tr[li, sl, :nr, :nr] = kt_.transpose(2, 0, 1)
     if nd == n:
         k_in, k_tr = kd_in, kd_tr
     else:
@@ -864,11 +1108,19 @@ def _stiffness_lengths(sw, frequency_hz, lengths_m, wavenumbers, ratio_wavenumbe
             rows = slice(start, start + lapack_chunk)
             li, pos = li_g[rows], pos_g[rows]
             c = idx[pos]
+            if plain_group:
+                # Plain roots of the landed solver (solve_wavenumbers): these rows are ill-conditioned and
+                # amplify the rounding of the roots, so they get exactly the landed numbers.
+                k_bad = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
+                                          m.mass_per_area, m.rotational_inertia, omega[c])
+                kr_bad = None if krt is None else k_bad                     # plain rows: ratios at the roots
+            else:
+                k_bad = kt[:, pos].T
+                kr_bad = None if krt is None else krt[:, pos].T
             # plain roots: numerically singular frequencies go to the state space instead of raising
-            ki, kt, rcond = _wave_stiffness(m, f[c], omega[c], k[pos], warn=not plain_group,
-                                            k_ratio=None if kr is None else kr[pos], fallback=plain_group,
-                                            lengths_m=lengths[li])
-            k_in[li, c], k_tr[li, c] = ki, kt
+            ki, kt_, rcond = _wave_stiffness(m, f[c], omega[c], k_bad, warn=not plain_group, k_ratio=kr_bad,
+                                             fallback=plain_group, lengths_m=lengths[li])
+            k_in[li, c], k_tr[li, c] = ki, kt_
             if plain_group:
                 fallback[li[rcond < WARN_RCOND], c[rcond < WARN_RCOND]] = True
     # 0 Hz (degenerate wave basis) and ill-conditioned or numerically singular frequencies (far
