@@ -91,10 +91,11 @@ def _predictions(bag: Path) -> list[tuple[int, bytes]]:
         return [(t, bytes(raw)) for _, t, raw in reader.messages()]
 
 
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_batched_path_equals_the_per_message_path(tmp_path, monkeypatch, storage):
+@pytest.mark.parametrize(('storage', 'circumferential'), [('mcap', False), ('sqlite3', False), ('mcap', True)])
+def test_batched_path_equals_the_per_message_path(tmp_path, monkeypatch, storage, circumferential):
+    """Byte for byte and report for report; also with the circumferential term in the total (non-zero rows)."""
     bag = _write(tmp_path / 'bag', storage)
-    tyre = default_tyre()
+    tyre = default_tyre().replace(coupling__include_circumferential_term=circumferential)
     fast: list[int] = []
     predict = batch_module.BatchPredictor.predict
 
@@ -162,6 +163,27 @@ def test_predictions_equal_the_library_exactly(tmp_path):
                 assert np.array_equal(part.imag, getattr(want, attr).imag), field
             assert msg.header.frame_id == s.frame_id
             assert msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec == s.stamp_ns
+
+
+def test_reused_buffer_forgets_the_circumferential_rows_of_another_tyre(tmp_path):
+    """A predictor whose buffer held non-zero circumferential rows writes zeros there for a tyre without them."""
+    from tyre_wave_ros.bag.io import Bag
+    from tyre_wave_ros.bag.validate import PredictionEncoder, Validator
+
+    bag = _write(tmp_path / 'bag', 'mcap')
+    encoder = PredictionEncoder(typestore())
+    with_circ = Validator(default_tyre().replace(coupling__include_circumferential_term=True))
+    without = Validator(default_tyre())
+    with Bag(bag) as b:
+        topic = b.topic(INPUT, (DISPLACEMENT_SPECTRUM,))
+        items = [(i, index, t, bytes(raw)) for i, (_, index, t, raw) in enumerate(b.messages([topic])) if i < 20]
+        reused = batch_module.BatchPredictor(with_circ, encoder, b.layout(topic.msgtype))
+        first = {k: bytes(v.data) for k, v in reused.predict(items).items()}
+        reused.validator = without
+        got = {k: bytes(v.data) for k, v in reused.predict(items).items()}
+        want = {k: bytes(v.data) for k, v in
+                batch_module.BatchPredictor(without, encoder, b.layout(topic.msgtype)).predict(items).items()}
+    assert len(want) == 20 and got == want and first != want
 
 
 def test_writev_resumes_short_writes(tmp_path, monkeypatch):

@@ -102,6 +102,10 @@ class _Arena:
         self.stride = -(-self.size // 8) * 8
         # CDR aligns the values to 8 bytes counted from byte 4 of a message: start each message at 4 mod 8.
         self.capacity = capacity
+        #: The grid whose frequencies each slot holds, and whether its circumferential rows are zeros (the
+        #: template's): a batch on the same grid, without the circumferential term, leaves those rows alone.
+        self.slot_grid: list[Any] = [None] * capacity
+        self.slot_circ_zero = [True] * capacity
         self.buffer = bytearray(4 + capacity * self.stride)
         for j in range(capacity):
             base = 4 + j * self.stride
@@ -228,7 +232,13 @@ class BatchPredictor:
         transfer = grid.transfer
         values = arena.values[first:first + m]
         out_f, out_re, out_im = self.out_rows
-        values[:, out_f] = grid.frequency_hz
+        slots = range(first, first + m)
+        if not all(arena.slot_grid[j] is grid for j in slots):
+            values[:, out_f] = grid.frequency_hz
+            arena.slot_grid[first:first + m] = [grid] * m
+        circ = transfer.includes_circumferential
+        circ_rows = circ or not all(arena.slot_circ_zero[j] for j in slots)
+        arena.slot_circ_zero[first:first + m] = [not circ] * m
         total_all = np.empty((m, n), complex)
         energy_all = np.empty((m, n))
         part_all = np.empty((min(m, _SUB), n), complex)
@@ -236,10 +246,13 @@ class BatchPredictor:
             hi = min(lo + _SUB, m)
             xs, total, part, vs = x[lo:hi], total_all[lo:hi], part_all[:hi - lo], values[lo:hi]
             for i, name in enumerate(_PARTS):
-                if name == 'circumferential' and not transfer.includes_circumferential:
-                    part[...] = 0.0
-                else:
-                    np.multiply(getattr(transfer, name), xs, out=total if i == 0 else part)
+                if name == 'circumferential' and not circ:
+                    total += 0.0               # the library adds its zeros (-0.0 + 0.0 is +0.0: same bits)
+                    if circ_rows:
+                        vs[:, out_re[i + 1]] = 0.0
+                        vs[:, out_im[i + 1]] = 0.0
+                    continue
+                np.multiply(getattr(transfer, name), xs, out=total if i == 0 else part)
                 if i:
                     total += part
                 source = total if i == 0 else part
