@@ -97,7 +97,7 @@ class _Arena:
     """``capacity`` serialized predictions of one frame-id length and bin count, back to back (8-aligned values)."""
 
     def __init__(self, layout: SpectrumLayout, frame_bytes: int, n: int, capacity: int) -> None:
-        template, offsets = layout._template(frame_bytes, n)
+        template, offsets = layout.template(frame_bytes, n)
         self.size = len(template)
         self.stride = -(-self.size // 8) * 8
         # CDR aligns the values to 8 bytes counted from byte 4 of a message: start each message at 4 mod 8.
@@ -195,7 +195,7 @@ class BatchPredictor:
         out: dict[int, Predicted] = {}
         used = 0
         # One group per grid: the last grid first (usually the bag's only one), then in order of appearance.
-        last = self.validator._last_grid
+        last = self.validator.last_grid
         in_range = None
         for _ in range(_GRIDS_PER_BATCH):
             if not valid.any():
@@ -302,7 +302,7 @@ class BatchPredictor:
         with np.errstate(invalid='ignore'):
             # re^2 + im^2 < 0.99e300 keeps both below 1e150 N, as decode_measured_total asks; NaN fails too.
             ok = energy.max(axis=1) < 0.99e300
-        grid = self.validator._last_grid
+        grid = self.validator.last_grid
         if grid is not None and grid.frequency_hz.shape == (n,):
             same = (_gather(blocks, f_row) == grid.frequency_hz).all(axis=1)
         else:

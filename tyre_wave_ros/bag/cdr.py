@@ -217,7 +217,7 @@ class SpectrumLayout:
                 self._count_structs[n] = hit
         return hit
 
-    def _template(self, frame_bytes: int, n: int) -> tuple[bytes, tuple[int, ...]]:
+    def template(self, frame_bytes: int, n: int) -> tuple[bytes, tuple[int, ...]]:
         """Return the serialized message with zero values and the byte offset of each array's values."""
         key = (frame_bytes, n)
         hit = self._templates.get(key)
@@ -250,7 +250,7 @@ class SpectrumLayout:
         """
         name = frame_id.encode('utf-8')
         k = len(self.arrays)
-        template, offsets = self._template(len(name), n)
+        template, offsets = self.template(len(name), n)
         out = bytearray(template)
         struct.pack_into(f'<iII{len(name)}s', out, 4, sec, nanosec, len(name) + 1, name)
         if not n:

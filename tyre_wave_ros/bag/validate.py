@@ -237,6 +237,11 @@ class Validator:
         self._last_key: bytes | None = None
         self._last_grid: _Grid | None = None
 
+    @property
+    def last_grid(self) -> _Grid | None:
+        """The grid :meth:`grid` returned last (None before the first): the bag's usual grid."""
+        return self._last_grid
+
     def grid(self, frequency_hz: np.ndarray) -> _Grid:
         """Return the bookkeeping of a frequency grid, with its transfer function (computed once per grid)."""
         key = np.ascontiguousarray(frequency_hz, dtype=float).tobytes()
