@@ -67,8 +67,16 @@ def link(ros):
 
 @pytest.fixture(scope='module')
 def tally(ros, link):
-    """Spectra sent and answered by the spectrum fuzz test, and the node's counts before it."""
-    return {'sent': 0, 'answered': 0, 'before': ros.current_diagnostics(NS)}
+    """Stamps of the spectra the spectrum fuzz test sent and of those answered, and the node's counts before it.
+
+    Counted as soon as they are sent or seen, before any assertion: an example that fails (and that
+    Hypothesis then runs again) still counts what it sent, and an answer that comes late counts when it comes.
+    """
+    return {'sent': set(), 'answered': set(), 'before': ros.current_diagnostics(NS)}
+
+
+def _count_answers(tally, answers) -> None:
+    tally['answered'] |= {(a.header.stamp.sec, a.header.stamp.nanosec) for a in answers} & tally['sent']
 
 
 def _complex(spectrum) -> np.ndarray:
@@ -122,7 +130,9 @@ def test_every_spectrum_is_answered_finite_or_counted_as_rejected(ros, link, nod
     msg.displacement_m.real = [float(v) for v in real]
     msg.displacement_m.imag = [float(v) for v in imag]
     sentinel = link.message([10.0, 100.0], [1e-4, 1e-4])
+    tally['sent'] |= {(sec, nanosec), (sentinel.header.stamp.sec, sentinel.header.stamp.nanosec)}
     answers = link.send_and_collect([msg, sentinel], expected=1, settle_s=0.05)
+    _count_answers(tally, answers)
     stamps = [(a.header.stamp.sec, a.header.stamp.nanosec) for a in answers]
     assert (sentinel.header.stamp.sec, sentinel.header.stamp.nanosec) in stamps
     mine = [a for a in answers if (a.header.stamp.sec, a.header.stamp.nanosec) == (sec, nanosec)]
@@ -133,23 +143,24 @@ def test_every_spectrum_is_answered_finite_or_counted_as_rejected(ros, link, nod
                       'circumferential_n'):
             values = _complex(getattr(answer, field))
             assert values.size == len(frequencies) and np.isfinite(values).all(), field
-    tally['sent'] += 2
-    tally['answered'] += 1 + len(mine)
     assert node.proc.poll() is None, node.output()
     _assert_diagnostics_bounded(ros)
 
 
-def test_every_fuzzed_spectrum_was_answered_or_counted_as_rejected(ros, tally):
+def test_every_fuzzed_spectrum_was_answered_or_counted_as_rejected(ros, link, tally):
     before = tally['before']
-    assert tally['sent'] >= 30, 'the spectrum fuzz test did not run'
+    sent = len(tally['sent'])
+    assert sent >= 30, 'the spectrum fuzz test did not run'
 
     def delta(values, key):
         return int(values[key]) - int(before[key])
 
     after = ros.wait_diagnostics(NS, lambda v: delta(v, 'spectra_processed') + delta(v, 'spectra_rejected')
-                                 >= tally['sent'])[1]
-    assert delta(after, 'spectra_processed') + delta(after, 'spectra_rejected') == tally['sent']
-    assert delta(after, 'spectra_processed') == tally['answered']
+                                 >= sent)[1]
+    ros.spin_for(0.2)                               # an answer still on its way
+    _count_answers(tally, link.received)
+    assert delta(after, 'spectra_processed') + delta(after, 'spectra_rejected') == sent
+    assert delta(after, 'spectra_processed') == len(tally['answered'])
     assert delta(after, 'spectra_lost') == 0
 
 
