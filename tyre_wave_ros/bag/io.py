@@ -225,15 +225,17 @@ class _McapReader(McapStorageReader):
     def message_lists(self, connections: Any) -> Iterator[list[tuple[Any, int, Any]]]:
         """Yield the messages of :meth:`messages` (all times) in lists, in the same order.
 
-        One list per chunk when each chunk ends no later than the next one
-        (in file order) begins, as rosbag2 and rosbags write them: then the
-        merge of :meth:`messages` is that concatenation (a tie in record time
-        goes to the chunk earlier in the file there too).  Otherwise lists of
-        :data:`MESSAGE_LIST` messages of :meth:`messages`.
+        One list per chunk when the chunks lie in the file in the summary's
+        order and each ends no later than the next one begins, as rosbag2 and
+        rosbags write them: then the merge of :meth:`messages` is that
+        concatenation (a tie in record time goes to the chunk earlier in the
+        file there too).  Otherwise lists of :data:`MESSAGE_LIST` messages of
+        :meth:`messages`.
         """
         channel_map = {conn.id: conn for conn in connections}
         chunks = [x for x in self.chunks if any(x.channel_count.get(cid, 0) for cid in channel_map)]
-        if not chunks or any(a.message_end_time > b.message_start_time for a, b in itertools.pairwise(chunks)):
+        if not chunks or any(a.message_end_time > b.message_start_time or a.chunk_start_offset > b.chunk_start_offset
+                             for a, b in itertools.pairwise(chunks)):
             yield from _lists(self.messages(connections))
             return
         mapped = self._file_view()
