@@ -160,6 +160,42 @@ def test_sigterm_cleans_up_like_ctrl_c(tmp_path):
     assert not out.exists(), list(out.rglob("*"))
 
 
+def test_sigterm_stops_a_bag_writing_command_like_ctrl_c(tmp_path):
+    """Not only validate: every command without ROS turns SIGTERM into a clean stop (cli.main), exit 143.
+
+    The bag being written was only a hidden ``.partial`` folder, and it is gone; no traceback.
+    """
+    code = 'import sys; from tyre_wave_ros.cli import main; sys.exit(main(sys.argv[1:]))'
+    out = tmp_path / 'out'
+    proc = subprocess.Popen([sys.executable, '-c', code, 'make-example-bag', str(out), '--messages', '20000',
+                             '--bins', '1024'], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not any(p.name.startswith(f'.{out.name}.partial-') for p in tmp_path.iterdir()):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+    time.sleep(0.2)                                   # messages being written
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1] == 'tyre-wave make-example-bag: terminated' and 'Traceback' not in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_only_the_ros_commands_keep_rclpys_signal_handling():
+    """cli.main turns SIGTERM into a clean stop except where rclpy handles it (its context shuts down)."""
+    from tyre_wave_ros.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == 'command')
+    ros = {'call-stiffness', 'send-spectrum', 'param', 'replay'}
+    for name, command in sub.choices.items():
+        verbs = [a for a in command._actions if getattr(a, 'choices', None) and isinstance(a.choices, dict)]
+        parsers = list(verbs[0].choices.values()) if verbs else [command]
+        for p in parsers:
+            assert bool(p.get_default('ros_signals')) == (name in ros), name
+
+
 # ---- point 8 (bag side): a stored definition that differs
 
 def _custom_store(displacement_msg: str):

@@ -14,6 +14,8 @@ import sys
 import warnings
 from collections.abc import Sequence
 
+from .shutdown_signals import Terminated, sigterm_raises
+
 __all__ = ['CliError', 'ArgumentParser', 'build_parser', 'main']
 
 #: Modules contributing subcommands, in help order.  A module that cannot be
@@ -90,9 +92,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     0 on success; 2 with one line on stderr for every expected failure (bad
     arguments, files or input, a model without a finite answer); 130 when
-    interrupted; 1 with one line for an unexpected failure (a bug; set
+    interrupted (Ctrl-C), 143 when terminated (SIGTERM: a batch system,
+    ``kill``; every ``finally`` runs, so partial outputs are removed as on
+    Ctrl-C); 1 with one line for an unexpected failure (a bug; set
     ``TYRE_WAVE_TRACEBACK=1`` to see the traceback).  Warnings are printed as
     one line each, ``tyre-wave CMD: warning: ...``.
+
+    The subcommands that talk to ROS (``set_defaults(ros_signals=True)``)
+    keep rclpy's own SIGINT/SIGTERM handling, which shuts their context down.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -104,7 +111,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     with warnings.catch_warnings():
         warnings.showwarning = show_warning
         try:
-            return int(args.handler(args) or 0)
+            if getattr(args, 'ros_signals', False):
+                return int(args.handler(args) or 0)
+            with sigterm_raises():
+                return int(args.handler(args) or 0)
+        except Terminated:
+            print(f'{prefix}: terminated', file=sys.stderr)
+            return 143
         except CliError as exc:
             print(one_line(f'{prefix}: error: {exc}'), file=sys.stderr)
             return EXIT_USAGE

@@ -297,7 +297,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--timeout', type=float, default=DEFAULT_TIMEOUT_S, metavar='S', help=timeout_help)
     p.add_argument('--format', choices=('table', 'csv', 'json'), default='table',
                    help='output format (default: table); json has keys frequencies_hz, real, imag, unit')
-    p.set_defaults(handler=_cmd_call_stiffness)
+    p.set_defaults(handler=_cmd_call_stiffness, ros_signals=True)
 
     components = [name for name, _ in HUB_FORCE_FIELDS]
     p = sub.add_parser(
@@ -323,7 +323,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--format', choices=('table', 'csv', 'json'), default='table',
                    help='output format (default: table); with --component all, json is one object with every '
                         'component')
-    p.set_defaults(handler=_cmd_send_spectrum)
+    p.set_defaults(handler=_cmd_send_spectrum, ros_signals=True)
 
     from .cli_param import register as register_param
 

@@ -1,4 +1,8 @@
-"""SIGINT and SIGTERM for the node executables (no ROS import): stop cleanly, never die of a second signal.
+"""SIGINT and SIGTERM (no ROS import): the node executables stop cleanly, never die of a second signal.
+
+The ``tyre-wave`` commands that do not use ROS turn SIGTERM into :class:`Terminated`
+(:func:`sigterm_raises`, installed by ``tyre_wave_ros.cli.main``), so their outputs are cleaned up as
+on Ctrl-C.  For the node executables:
 
 Before ``rclpy.init`` a signal stops the start-up (``KeyboardInterrupt``).
 After it, rclpy's own handler shuts the context down, so ``spin`` returns,
@@ -13,12 +17,14 @@ signal killed the process ("process has died, exit code -2" under launch).
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ['ShutdownSignals']
+__all__ = ['ShutdownSignals', 'Terminated', 'sigterm_raises']
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -51,3 +57,27 @@ class ShutdownSignals:
         self.signalled.set()
         if not self._initialised.is_set():
             raise KeyboardInterrupt
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived (see :func:`sigterm_raises`); like ``KeyboardInterrupt``, every ``finally`` runs."""
+
+
+@contextlib.contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """Turn SIGTERM into :class:`Terminated` while inside, so partial outputs are cleaned up as on Ctrl-C.
+
+    Only in the main thread (where Python handles signals); elsewhere it does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -195,4 +195,4 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='with --rate 0: at most N messages awaiting an answer (default: 8)')
     p.add_argument('--strict', action='store_true', help='stop at the first malformed message (exit code 2)')
     _add_progress(p)
-    p.set_defaults(handler=_cmd_replay)
+    p.set_defaults(handler=_cmd_replay, ros_signals=True)
