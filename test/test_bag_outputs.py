@@ -167,14 +167,15 @@ def test_sigterm_stops_a_bag_writing_command_like_ctrl_c(tmp_path):
     """
     code = 'import sys; from tyre_wave_ros.cli import main; sys.exit(main(sys.argv[1:]))'
     out = tmp_path / 'out'
-    proc = subprocess.Popen([sys.executable, '-c', code, 'make-example-bag', str(out), '--messages', '20000',
+    proc = subprocess.Popen([sys.executable, '-c', code, 'make-example-bag', str(out), '--messages', '3000',
                              '--bins', '1024'], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while not any(p.name.startswith(f'.{out.name}.partial-') for p in tmp_path.iterdir()):
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline
         time.sleep(0.005)
-    time.sleep(0.2)                                   # messages being written
+    time.sleep(0.2)                                   # messages being written (3000 take a few seconds)
+    assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err
