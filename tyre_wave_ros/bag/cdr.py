@@ -35,6 +35,15 @@ _EMPTY = np.zeros(0)
 _EMPTY.setflags(write=False)
 
 
+def _first_offsets(pos: int) -> tuple[int, int]:
+    """Return where the first array's count and, if it is not empty, its values start after byte ``pos``.
+
+    The count is aligned to 4 bytes, the values to 8, both counted from byte 4 (after the encapsulation header).
+    """
+    count = pos + -(pos - 4) % 4
+    return count, count + 4 + -count % 8
+
+
 def flat_fields(store: Any, msgtype: str, prefix: str = '') -> list[tuple[str, str]]:
     """Return the leaves of ``msgtype`` in serialization order: ``[(dotted path, type)]``.
 
@@ -144,8 +153,7 @@ class SpectrumLayout:
         if block is None:
             return None
         k, n = block.shape
-        first_count = pos + -(pos - 4) % 4
-        start = first_count + 4 + -first_count % 8            # as _equal_lengths: values 8-aligned from byte 4
+        first_count, start = _first_offsets(pos)
         step = 8 * n + 8
         fmt = '<I' + (f'{start + 8 * n - first_count - 4}x' + f'I{8 * n + 4}x' * (k - 2) + 'I' if k > 1 else '')
         if len(self._shapes) < 64:
@@ -191,13 +199,12 @@ class SpectrumLayout:
         one by one.
         """
         size = len(raw)
-        pos += -(pos - 4) % 4
+        pos, start = _first_offsets(pos)
         if pos + 4 > size:
             return None
         (n,) = struct.unpack_from('<I', raw, pos)
         if n == 0:
             return None
-        start = pos + 4 + (-(pos + 4 - 4) % 8)
         k = len(self.arrays)
         step = 8 * n + 8
         end = start + (k - 1) * step + 8 * n

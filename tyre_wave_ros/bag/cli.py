@@ -58,7 +58,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from ..cli_model import load_config
 
     with _bag_dependencies():
-        from .errors import BagError, Terminated, sigterm_raises
+        from .errors import BagError
         from .validate import validate_bag
         from .validate_psd import is_psd_topic, validate_psd_bag
 
@@ -67,14 +67,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         raise CliError(f'--out {args.out} is a file; give a folder for the report (created if needed)')
     tyre = load_config(args.config)
     validate = validate_psd_bag if is_psd_topic(args.bag, args.topic) else validate_bag   # DisplacementPsd input
-    try:
-        with sigterm_raises():             # SIGTERM cleans up the partial outputs as Ctrl-C does
-            result = validate(args.bag, tyre, args.out, topic=args.topic, measured_topic=args.measured_topic,
-                              storage=args.storage, strict=args.strict, overwrite=args.overwrite,
-                              progress=_progress_enabled(args), plots=not args.no_plots)
-    except Terminated:
-        print('tyre-wave validate: terminated', file=sys.stderr)
-        return 143
+    try:       # SIGTERM (cli.main) cleans up the partial outputs as Ctrl-C does
+        result = validate(args.bag, tyre, args.out, topic=args.topic, measured_topic=args.measured_topic,
+                          storage=args.storage, strict=args.strict, overwrite=args.overwrite,
+                          progress=_progress_enabled(args), plots=not args.no_plots)
     except BagError as exc:
         raise CliError(str(exc)) from None
     except OSError as exc:

@@ -21,7 +21,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from ..cli_model import load_config
     from ..engine import EngineError, check_scheduler_address
     from .campaign import BagJob, find_bags, run_campaign
-    from .errors import BagError, Terminated, sigterm_raises
+    from .errors import BagError
 
     tyre = load_config(args.config)
     out = Path(args.out).resolve()
@@ -35,12 +35,9 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         jobs = [BagJob(str(bag), name, str(out), tyre, topic=args.topic, measured_topic=args.measured_topic,
                        plots=not args.no_plots) for bag, name in bags]
         progress = args.progress if args.progress is not None else sys.stderr.isatty()
-        with sigterm_raises():     # SIGTERM (a batch system, kill) stops the campaign as Ctrl-C does
-            result = run_campaign(jobs, out, workers=args.workers, scheduler=args.scheduler,
-                                  overwrite=args.overwrite, progress=progress, report_plots=not args.no_plots)
-    except Terminated:
-        print('tyre-wave campaign: terminated', file=sys.stderr)
-        return 143
+        # SIGTERM (a batch system, kill) is Terminated here (cli.main): the campaign stops as on Ctrl-C.
+        result = run_campaign(jobs, out, workers=args.workers, scheduler=args.scheduler,
+                              overwrite=args.overwrite, progress=progress, report_plots=not args.no_plots)
     except (BagError, EngineError) as exc:
         raise CliError(str(exc)) from None
     except OSError as exc:

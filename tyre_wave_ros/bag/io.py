@@ -38,6 +38,7 @@ import functools
 import heapq
 import itertools
 import mmap
+import operator
 import os
 import shutil
 import struct
@@ -311,12 +312,8 @@ def _chunk_records(chunk: Any, channel_map: dict[int, Connection], start: int, s
             if start <= log_time < stop and cid in channel_map:
                 messages.append((log_time, chunk.chunk_start_offset, channel_map[cid], view[body + 22:end]))
         pos = end
-    messages.sort(key=_record_time)
+    messages.sort(key=operator.itemgetter(0))          # by record time
     return messages
-
-
-def _record_time(message: Any) -> int:
-    return message[0]
 
 
 class _DirectoryReader(DirectoryReader):
@@ -588,8 +585,7 @@ class Bag:
                     self._check_counts(topics, counts)
                 return
             except Exception as exc:
-                where = f'topic {last.name} message {counts[last.name]}' if last else 'first message'
-                raise BagError(f'bag {self.path}: {where} (or later) cannot be read ({_short(exc)})') from None
+                raise self._unreadable(last, counts, exc) from None
             topic = by_conn[connection.id]
             last = topic
             index = counts[topic.name]
@@ -623,8 +619,7 @@ class Bag:
                 self._check_counts(topics, counts)
                 return
             except Exception as exc:
-                where = f'topic {last.name} message {counts[last.name]}' if last else 'first message'
-                raise BagError(f'bag {self.path}: {where} (or later) cannot be read ({_short(exc)})') from None
+                raise self._unreadable(last, counts, exc) from None
             out = []
             for connection, timestamp, raw in items:
                 topic = by_storage[connection.id]
@@ -658,6 +653,11 @@ class Bag:
                     break
         wanted = [x for x in storage.connections if x.id in by_storage]
         return storage.message_lists(wanted), by_storage
+
+    def _unreadable(self, last: BagTopic | None, counts: dict[str, int], exc: Exception) -> BagError:
+        """Return the error of a read that failed after ``counts`` messages, the last one on topic ``last``."""
+        where = f'topic {last.name} message {counts[last.name]}' if last else 'first message'
+        return BagError(f'bag {self.path}: {where} (or later) cannot be read ({_short(exc)})')
 
     def _check_counts(self, topics: Sequence[BagTopic], counts: dict[str, int]) -> None:
         """After a full read, compare the messages read with the bag's own count (damage loses messages)."""

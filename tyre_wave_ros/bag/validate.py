@@ -704,7 +704,6 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
             out = _Predictions(writer, store)
             batcher = BatchPredictor(validator, out.encoder, bag.layout(disp_topic.msgtype))
             meas_layout = bag.layout(meas_topic.msgtype) if meas_topic else None
-            rows, queue_times, queue_data = result.rows, out.times, out.data
             for batch in _batches(bag.message_lists(topics), disp_topic):
                 fast = batcher.predict([(p, index, timestamp, raw)
                                         for p, (t, index, timestamp, raw) in enumerate(batch) if t is disp_topic])
@@ -714,13 +713,11 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                 for p, (t, index, timestamp, raw) in enumerate(batch):
                     if t is disp_topic:
                         done += 1
-                        if progress:
-                            bar.update(done)
+                        bar.update(done)
                         hit = fast.get(p)
                         if hit is not None:
                             s, grid, total, energy, data = hit
-                            queue_times.append(timestamp)           # out.add_serialized, inline
-                            queue_data.append(data)
+                            out.add_serialized(timestamp, data)
                         else:
                             try:
                                 s = decode_displacement(bag, t.msgtype, raw, timestamp, index)
@@ -731,10 +728,9 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                                 result.rows.append(MessageRow(index, timestamp, 0, '', 'skipped', str(exc)))
                                 continue
                             out.add(timestamp, s, grid, forces)
-                            queue_times, queue_data = out.times, out.data      # add() may have flushed
                             total, energy = forces[0], None
                         row = MessageRow(index, timestamp, s.stamp_ns, s.frame_id, 'predicted_only')
-                        rows.append(row)
+                        result.rows.append(row)
                         if meas_topic is None:
                             validator.predicted_level(row, grid, total, True, pred_energy=energy)
                             continue
@@ -753,7 +749,6 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                                 continue
                         pairing.measurement(timestamp, m, energy)
                 out.flush()          # the batch's predictions are views of the batcher's buffers: store them now
-                queue_times, queue_data = out.times, out.data
             pairing.finish()
             if not any(r.status != 'skipped' for r in result.rows):
                 raise BagError(f'bag {bag_path}: topic {disp_topic.name}: no usable message '
