@@ -83,6 +83,38 @@ def test_zeros_at_0hz_mobility_and_acoustic_terms(default_surrogate):
         assert np.all(_rel_err(values[~zero], exact[~zero]) <= max(bound, 1e-9)), q
 
 
+def test_one_column_and_several_columns_evaluate_alike(default_surrogate):
+    # One quantity is summed by Clenshaw's recurrence, several by Chebyshev rows and a batched product:
+    # two independent ways to the same interpolant, equal to rounding at panel edges, 0 Hz and the band end.
+    fam = default_surrogate.families['tyre']
+    rng = np.random.default_rng(5)
+    top = fam.max_frequency_hz
+    f = np.concatenate([[0.0, top], fam.edges_hz[1:-1:7], rng.uniform(0.0, top, 3000)])
+    columns = tuple(range(fam.coefficients.shape[2]))
+    together, bounds = fam.evaluate_columns(f, columns)
+    for j in columns:
+        alone, bound = fam.evaluate_columns(f, (j,))
+        scale = np.max(np.abs(together[:, j]))
+        assert np.max(np.abs(alone[:, 0] - together[:, j])) <= 1e-13 * scale, j
+        assert bound[0] == bounds[j]
+
+
+def test_panel_lookup_fast_path_matches_the_general_rule(default_surrogate):
+    fam = default_surrogate.families['tyre']
+    top = fam.max_frequency_hz
+    f = np.array([0.0, 1e-9, *fam.edges_hz[1:-1:50], top * 0.5, top])
+    idx = fam.panels(f)
+    assert np.all((fam.edges_hz[idx] <= f) & (f <= fam.edges_hz[idx + 1]))
+    assert idx[-1] == fam.certified.size - 1                          # the band's upper edge: last panel
+    # Outside the band, NaN, or an uncertified panel: -1 for that frequency only.
+    odd = fam.panels(np.array([-1e-9, 10.0, top * (1 + 1e-12), np.nan]))
+    assert odd.tolist() == [-1, fam.panels(np.array([10.0]))[0], -1, -1]
+    step = sg.build_family(sg.Family('step', ('step',), lambda tyre, x: np.where(x < 123.4567, 1.0, 2.0)[:, None]
+                                     + 0j, ((0, False),)), default_tyre(), 300.0, 1e-7)
+    assert step.panels(np.array([100.0, 123.4567, 200.0]))[1] == -1
+    assert np.all(step.panels(np.array([100.0, 200.0])) >= 0)
+
+
 def test_registry_methods(default_surrogate):
     tyre = default_tyre()
     sg.store(default_surrogate)

@@ -218,6 +218,27 @@ def _chebyshev_rows(x: np.ndarray, n: int) -> np.ndarray:
     return t
 
 
+def _clenshaw(c: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``sum_k c[k] T_k(x)`` of complex ``c`` ``(n + 1, m)`` at real ``x`` ``(m,)``: Clenshaw's recurrence.
+
+    In place on contiguous rows: for one quantity at 1024 frequencies about 0.6x the time of Chebyshev
+    rows and a batched product (the values agree to rounding, test_surrogate.py).
+    """
+    two_x = (2.0 * x).astype(complex)             # complex once, not cast again in every step
+    b1 = c[-1].copy()
+    b2 = np.zeros_like(b1)
+    b = np.empty_like(b1)
+    for k in range(c.shape[0] - 2, 0, -1):
+        np.multiply(two_x, b1, out=b)
+        b -= b2
+        b += c[k]
+        b2, b1, b = b1, b, b2
+    out = b1 * x
+    out -= b2
+    out += c[0]
+    return out
+
+
 _NODES = _lobatto(DEGREE)
 _COEF = _coefficient_matrix(DEGREE)
 _CHECK_X = np.cos(np.pi * (np.asarray(CHECK_POINTS) + 0.5) / DEGREE)
@@ -256,8 +277,17 @@ class FamilySurrogate:
     samples: int
     build_time_s: float
     zeros: tuple[tuple[int, bool], ...] = ()
-    #: ``coefficients[:, :, columns]`` as contiguous arrays, per column tuple asked for (filled on first use).
+    #: Per column tuple asked for: the coefficients as a contiguous ``(K, q, p)`` array and the bounds as
+    #: ``(p, q)`` (filled on first use).
     _layouts: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        edges = np.asarray(self.edges_hz, dtype=float)
+        # Panel centres and inverse half-widths, and whether every panel is certified (the common case,
+        # which spares panels() its per-frequency mask).
+        object.__setattr__(self, '_centres_hz', 0.5 * (edges[1:] + edges[:-1]))
+        object.__setattr__(self, '_inverse_half_widths_per_hz', 2.0 / (edges[1:] - edges[:-1]))
+        object.__setattr__(self, '_all_certified', bool(np.all(self.certified)))
 
     @property
     def max_frequency_hz(self) -> float:
@@ -267,7 +297,12 @@ class FamilySurrogate:
     def panels(self, frequency_hz: np.ndarray) -> np.ndarray:
         """Panel index of each frequency; -1 outside the band or in an uncertified panel."""
         f = np.asarray(frequency_hz, dtype=float)
-        idx = np.clip(np.searchsorted(self.edges_hz, f, side='right') - 1, 0, self.certified.size - 1)
+        last = self.certified.size - 1
+        idx = np.searchsorted(self.edges_hz, f, side='right') - 1
+        np.minimum(idx, last, out=idx)                 # the band's upper edge belongs to the last panel
+        if self._all_certified and f.size and f.min() >= 0.0 and f.max() <= self.edges_hz[-1]:
+            return idx                                 # (a NaN fails both comparisons: the general path)
+        np.maximum(idx, 0, out=idx)
         ok = (f >= 0) & (f <= self.edges_hz[-1]) & self.certified[idx]
         return np.where(ok, idx, -1)
 
@@ -295,19 +330,29 @@ class FamilySurrogate:
             raise SurrogateError(f'frequency {float(f[i]):g} Hz is not covered by the certified surrogate '
                                  f'(band 0-{self.max_frequency_hz:g} Hz, surrogate.max_frequency_hz)')
         cols = tuple(int(c) for c in columns)
-        a, b = self.edges_hz[idx], self.edges_hz[idx + 1]
-        x = np.clip((2.0 * f - a - b) / (b - a), -1.0, 1.0)
-        t = _chebyshev_rows(x, DEGREE).T                                            # (m, K)
-        # The panel of each frequency: a gather of (K, q) complex per frequency from a contiguous copy of the
-        # columns, then one real batched product (m, 1, K) @ (m, K, 2q), the complex values as float pairs:
-        # 0.15 ms for 6 columns at 1024 frequencies, against 0.45 ms for einsum('km,mkq->mq').
+        x = f - self._centres_hz[idx]
+        x *= self._inverse_half_widths_per_hz[idx]
+        np.minimum(x, 1.0, out=x)
+        np.maximum(x, -1.0, out=x)
         layout = self._layouts.get(cols)
         if layout is None:
-            layout = self._layouts.setdefault(cols, np.ascontiguousarray(self.coefficients[:, :, list(cols)]))
-        coef = np.take(layout, idx, axis=0).view(float)                            # (m, K, 2q)
-        smooth = np.matmul(t[:, None, :], coef)[:, 0, :].view(complex)              # (m, q)
-        out = np.stack([_from_smooth(self.zeros, f, smooth[:, j], c) for j, c in enumerate(cols)], axis=-1)
-        return out, np.max(self.bound[:, list(cols)][idx], axis=0)
+            chosen = self.coefficients[:, :, list(cols)]
+            # One column: (K, p), gathered along the panels; several: (p, K, q), gathered per panel.
+            coef = np.ascontiguousarray(chosen[:, :, 0].T if len(cols) == 1 else chosen)
+            layout = self._layouts.setdefault(cols, (coef, np.ascontiguousarray(self.bound[:, list(cols)])))
+        coef, bound = layout
+        if len(cols) == 1:
+            smooth = _clenshaw(np.take(coef, idx, axis=1), x)[None, :]                 # (1, m)
+        else:
+            # A gather of (K, q) complex per frequency, then one real batched product (m, 1, K) @ (m, K, 2q),
+            # the complex values as float pairs: 0.15 ms for 6 columns at 1024 frequencies, against 0.45 ms
+            # for einsum('km,mkq->mq') and 3.5x that for Clenshaw on (q, m) rows.
+            t = _chebyshev_rows(x, DEGREE).T                                         # (m, K)
+            values = np.matmul(t[:, None, :], np.take(coef, idx, axis=0).view(float))[:, 0, :].view(complex)
+            smooth = values.T                                                        # (q, m) view
+        for j, column in enumerate(cols):
+            smooth[j] = _from_smooth(self.zeros, f, smooth[j], column)
+        return smooth.T, np.max(bound[idx], axis=0)
 
 
 #: Exact samples evaluated at once during a build; between two chunks the build may be cancelled or paused
