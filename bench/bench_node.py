@@ -343,4 +343,9 @@ def main() -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    import vm_speed   # bench/vm_speed.py (this script's folder is on sys.path)
+
+    print(vm_speed.line('VM speed before'), flush=True)
+    code = main()
+    print(vm_speed.line('VM speed after'))
+    sys.exit(code)

@@ -168,4 +168,8 @@ def main() -> None:
 
 
 if __name__ == '__main__':
+    import vm_speed   # bench/vm_speed.py (this script's folder is on sys.path)
+
+    print(vm_speed.line('VM speed before'), flush=True)
     main()
+    print(vm_speed.line('VM speed after'))
