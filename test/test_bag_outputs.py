@@ -254,6 +254,40 @@ def test_definition_with_an_extra_field_is_decoded_by_the_typestore(tmp_path):
         np.testing.assert_array_equal(np.asarray(a.total_n.real), np.asarray(b.total_n.real))
 
 
+def test_topics_whose_definitions_of_one_type_conflict_are_refused(tmp_path, capsys):
+    # The displacement topic stores a ComplexSpectrum with an extra field, the measured topic
+    # (HubForceSpectrum) the package's: registering the second topic's definitions must fail on
+    # ComplexSpectrum, in a second bag too (the generated classes of the first are reused per process).
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from tyre_wave_ros.bag.typestore import HUB_FORCE_SPECTRUM
+
+    ours = typestore()
+    odd = get_typestore(Stores.ROS2_JAZZY)
+    odd.register(get_types_from_msg('float64[] real\nfloat64[] imag\nfloat64 scale\n',
+                                    'tyre_wave_interfaces/msg/ComplexSpectrum'))
+    odd.register({DISPLACEMENT_SPECTRUM: ours.fielddefs[DISPLACEMENT_SPECTRUM]})
+    t, o = odd.types, ours.types
+    complex_odd = t['tyre_wave_interfaces/msg/ComplexSpectrum'](real=np.ones(2), imag=np.zeros(2), scale=1.0)
+    header = o['std_msgs/msg/Header'](stamp=o['builtin_interfaces/msg/Time'](sec=1, nanosec=0), frame_id='w')
+    disp = t[DISPLACEMENT_SPECTRUM](header=header, frequencies_hz=np.array([10.0, 20.0]), displacement_m=complex_odd)
+    zero = o['tyre_wave_interfaces/msg/ComplexSpectrum'](real=np.ones(2), imag=np.zeros(2))
+    meas = o[HUB_FORCE_SPECTRUM](header=header, frequencies_hz=np.array([10.0, 20.0]), total_n=zero,
+                                 contact_patch_n=zero, free_belt_n=zero, free_acoustic_n=zero,
+                                 forced_acoustic_n=zero, circumferential_n=zero)
+    for name in ('first', 'second'):
+        bag = tmp_path / name
+        with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+            d = writer.add_connection(INPUT, DISPLACEMENT_SPECTRUM, typestore=odd)
+            m = writer.add_connection('/hub/force_spectrum_measured', HUB_FORCE_SPECTRUM, typestore=ours)
+            writer.write(d, 1, odd.serialize_cdr(disp, DISPLACEMENT_SPECTRUM))
+            writer.write(m, 1, ours.serialize_cdr(meas, HUB_FORCE_SPECTRUM))
+        line = _fails(capsys, 'validate', bag, '--out', tmp_path / f'o_{name}', '--no-plots',
+                      '--measured-topic', '/hub/force_spectrum_measured')
+        assert str(bag) in line and 'conflicts with another topic' in line and 'ComplexSpectrum' in line, line
+
+
 # ---- point 13 (replay side)
 
 @pytest.mark.parametrize('rate', ['1e-300', '1e300'])

@@ -72,7 +72,7 @@ from rosbags.rosbag2.storage_mcap import McapWriter as McapStorageWriter
 from rosbags.rosbag2.storage_mcap import Msg as McapMsg
 from rosbags.rosbag2.storage_mcap import decompress as mcap_decompress
 from rosbags.rosbag2.storage_mcap import read_exact as mcap_read_exact
-from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from ..conversions import (
@@ -507,7 +507,7 @@ class Bag:
             types = {k: v for k, v in ours.fielddefs.items()
                      if k == msgtype or k.startswith(('std_msgs/', 'builtin_interfaces/', 'tyre_wave_interfaces/'))}
         try:
-            self._store.register(types)
+            _register_types(self._store, types)
         except Exception as exc:  # noqa: BLE001 - a conflicting definition of a type already registered
             raise BagError(f'{where}: its definition of {msgtype} conflicts with another topic\'s '
                            f'({_short(exc)})') from None
@@ -692,6 +692,37 @@ def _types_from_msg(text: str, msgtype: str) -> dict[str, Any]:
     Its parser takes about 7 ms for a spectrum's definition (with std_msgs/Header); the result is only read.
     """
     return get_types_from_msg(text, msgtype)
+
+
+#: rosbags' generated classes of a set of definitions (by its repr): ``(fielddefs, classes)``.
+_GENERATED: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
+
+
+def _register_types(store: Typestore, types: dict[str, Any]) -> None:
+    """``store.register(types)``, generating each set of definitions' classes once per process.
+
+    ``Typestore.register`` writes and runs the Python source of every type it is given, each time:
+    1.6 ms for a spectrum's definition with its dependencies, twice for every bag a campaign worker
+    validates.  Here a scratch store does that once per set of definitions, and its fields and classes
+    go into ``store`` under ``register``'s own rule: a type already there must have the same fields
+    (names compared in lower case), else :class:`rosbags.typesys.TypesysError`.
+    """
+    key = repr(sorted(types.items()))
+    hit = _GENERATED.get(key)
+    if hit is None:
+        scratch = get_typestore(Stores.EMPTY)
+        scratch.register(types)
+        hit = (dict(scratch.fielddefs), dict(scratch.types))
+        if len(_GENERATED) < 64:
+            _GENERATED[key] = hit
+    fielddefs, classes = hit
+    for name, (_, fields) in fielddefs.items():
+        have = store.fielddefs.get(name)
+        if have and [(f[0].lower(), f[1]) for f in have[1]] != [(f[0].lower(), f[1]) for f in fields]:
+            raise TypesysError(f'Type {name!r} is already present with different definition.')
+    for name in fielddefs.keys() - store.fielddefs.keys():
+        store.fielddefs[name] = fielddefs[name]
+        store.types[name] = classes[name]
 
 
 def bag_storage(path: str | os.PathLike[str]) -> str:
