@@ -237,3 +237,33 @@ def test_message_cells_are_the_per_value_format():
             v[j] = specials[int(rng.integers(len(specials)))]
         row = MessageRow(0, 0, 0, '', 'compared', '', *v)
         assert _cells(row) == [_fmt(x) for x in v], v
+
+
+def test_messages_csv_is_what_csv_writer_writes():
+    """messages.csv, one format operation a row, equals ``csv.writer``'s text: odd frame ids and reasons too."""
+    import io
+    import math
+
+    from tyre_wave_ros.bag.validate import MESSAGES_CSV_HEADER, MessageRow, _fmt, messages_csv
+
+    rng = np.random.default_rng(8)
+    names = ['wheel', '', 'front left', 'a,b', 'say "hi"', 'line\nbreak', 'cr\rhere', ' spaced ', 'é/ü', '"', ',']
+    reasons = ['', 'no measured spectrum with this stamp and frame id', 'grid 4, 5', 'quote " here', 'two\nlines']
+    specials = [math.nan, math.inf, -0.0, None, 1e308, 5e-5]
+    rows = []
+    for i in range(2000):
+        v = [float(x) for x in rng.normal(size=6) * 10.0 ** rng.integers(-3, 4, 6)]
+        for j in rng.choice(6, int(rng.integers(0, 2)), replace=False):
+            v[j] = specials[int(rng.integers(len(specials)))]
+        rows.append(MessageRow(i, int(rng.integers(0, 2**62)), -int(rng.integers(0, 10**12)),
+                               names[int(rng.integers(len(names)))], ('compared', 'predicted_only', 'skipped')[i % 3],
+                               reasons[int(rng.integers(len(reasons)))], *v))
+    want = io.StringIO(newline='')
+    w = csv.writer(want)
+    w.writerow(MESSAGES_CSV_HEADER)
+    for r in rows:
+        w.writerow([r.index, r.timestamp_ns, r.stamp_ns, r.frame_id, r.status,
+                    *[_fmt(x) for x in (r.level_pred_db, r.level_meas_db, r.level_diff_db, r.band_mean_diff_db,
+                                        r.band_rms_diff_db, r.band_max_abs_diff_db)], r.reason])
+    assert messages_csv(rows) == want.getvalue()
+    assert messages_csv([]) == want.getvalue().split('\r\n')[0] + '\r\n'

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import io
 import json
 import math
 import os
@@ -829,11 +830,47 @@ _SIX = ','.join(['%.4f'] * 6)
 
 def _cells(r: MessageRow) -> list[str]:
     """Return the six level cells of ``r`` in messages.csv as :func:`_fmt` writes them (one format call if finite)."""
+    return _cells_text(r).split(',')
+
+
+def _cells_text(r: MessageRow) -> str:
+    """Return the six level cells of ``r``, comma-separated (:func:`_cells` joined)."""
     v = (r.level_pred_db, r.level_meas_db, r.level_diff_db, r.band_mean_diff_db, r.band_rms_diff_db,
          r.band_max_abs_diff_db)
     if None not in v and -math.inf < v[0] + v[1] + v[2] + v[3] + v[4] + v[5] < math.inf:  # NaN or inf: not
-        return (_SIX % v).split(',')
-    return [_fmt(x) for x in v]
+        return _SIX % v
+    return ','.join([_fmt(x) for x in v])
+
+
+MESSAGES_CSV_HEADER = ('index', 'record_time_ns', 'stamp_ns', 'frame_id', 'status', 'level_pred_db', 'level_meas_db',
+                       'level_diff_db', 'band_mean_diff_db', 'band_rms_diff_db', 'band_max_abs_diff_db', 'reason')
+_LINE = '%s,%s,%s,%s,%s,%s,%s\r\n'
+
+
+def _plain(text: str) -> bool:
+    """Return True if ``csv.writer`` writes ``text`` unquoted (no comma, double quote, CR or LF)."""
+    return not (',' in text or '"' in text or '\r' in text or '\n' in text)
+
+
+def messages_csv(rows: Sequence[MessageRow]) -> str:
+    """Return the text of messages.csv, exactly as ``csv.writer`` writes it (header, one line a row, CRLF).
+
+    One format operation a row; a row whose frame id or reason ``csv`` would quote goes through ``csv``.
+    """
+    out = io.StringIO(newline='')
+    writer = csv.writer(out)
+    writer.writerow(MESSAGES_CSV_HEADER)
+    parts = [out.getvalue()]
+    for r in rows:
+        if _plain(r.frame_id) and _plain(r.reason):
+            parts.append(_LINE % (r.index, r.timestamp_ns, r.stamp_ns, r.frame_id, r.status, _cells_text(r),
+                                  r.reason))
+        else:
+            out.seek(0)
+            out.truncate()
+            writer.writerow([r.index, r.timestamp_ns, r.stamp_ns, r.frame_id, r.status, *_cells(r), r.reason])
+            parts.append(out.getvalue())
+    return ''.join(parts)
 
 
 def write_report(result: ValidationResult, out_dir: Path, plots: bool = True) -> list[Path]:
@@ -843,10 +880,7 @@ def write_report(result: ValidationResult, out_dir: Path, plots: bool = True) ->
     rows = result.rows
     path = out_dir / 'messages.csv'
     with path.open('w', newline='', encoding='utf-8') as fh:
-        w = csv.writer(fh)
-        w.writerow(['index', 'record_time_ns', 'stamp_ns', 'frame_id', 'status', 'level_pred_db', 'level_meas_db',
-                    'level_diff_db', 'band_mean_diff_db', 'band_rms_diff_db', 'band_max_abs_diff_db', 'reason'])
-        w.writerows([r.index, r.timestamp_ns, r.stamp_ns, r.frame_id, r.status, *_cells(r), r.reason] for r in rows)
+        fh.write(messages_csv(rows))
     written.append(path)
     bands = result.bands
     band_pred_db = level_db(result.band_pred) if result.band_pred is not None else np.full(bands.centre_hz.size, np.nan)
