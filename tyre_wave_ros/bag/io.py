@@ -289,6 +289,11 @@ def _chunk_messages(chunk: Any, channel_map: dict[int, Connection], start: int, 
     yield from _chunk_records(chunk, channel_map, start, stop, bio, mapped)
 
 
+#: An MCAP record's opcode and length; a message record's head (opcode, length, channel id, sequence, log time).
+_RECORD_HEAD = struct.Struct('<BQ')
+_MESSAGE_HEAD = struct.Struct('<BQHIQ')
+
+
 def _chunk_records(chunk: Any, channel_map: dict[int, Connection], start: int, stop: int,
                    bio: Any, mapped: memoryview | None = None) -> list[Any]:
     """Return the chunk's messages in ``[start, stop)`` of the channels of ``channel_map``, sorted by record time."""
@@ -297,20 +302,23 @@ def _chunk_records(chunk: Any, channel_map: dict[int, Connection], start: int, s
     size = len(raw)
     pos = 0
     messages = []
-    unpack = struct.unpack_from
+    head, message_head = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+    offset = chunk.chunk_start_offset
     while pos < size:
-        if pos + 9 > size:
+        if pos + 23 <= size:             # room for a message record's head: read it at once (op, length, ...)
+            op, length, cid, _, log_time = message_head(view, pos)
+        elif pos + 9 <= size:
+            op, length = head(view, pos)
+        else:
             raise McapReaderError('A record header exceeds its chunk.')
-        op, length = unpack('<BQ', view, pos)
-        body, end = pos + 9, pos + 9 + length
+        end = pos + 9 + length
         if end > size:
             raise McapReaderError('A record exceeds its chunk.')
         if op == 0x05:
             if length < 22:
                 raise McapReaderError(f'Invalid message record length {length}.')
-            cid, _, log_time, _ = unpack('<HIQQ', view, body)
             if start <= log_time < stop and cid in channel_map:
-                messages.append((log_time, chunk.chunk_start_offset, channel_map[cid], view[body + 22:end]))
+                messages.append((log_time, offset, channel_map[cid], view[pos + 31:end]))
         pos = end
     messages.sort(key=operator.itemgetter(0))          # by record time
     return messages
