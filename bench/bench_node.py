@@ -116,7 +116,8 @@ def wait_for_surrogate(client: Client, timeout_s: float) -> float | None:
     return time.perf_counter() - t0 if ready else None
 
 
-def bench_service(client: Client, quantity: str, warm_calls: int, cold_calls: dict[int, int]) -> list[dict]:
+def bench_service(client: Client, quantity: str, warm_calls: int, cold_calls: dict[int, int],
+                  sizes: tuple[int, ...] = SIZES) -> list[dict]:
     from tyre_wave_interfaces.srv import GetDynamicStiffness
 
     cli = client.node.create_client(GetDynamicStiffness, '/get_dynamic_stiffness')
@@ -139,7 +140,7 @@ def bench_service(client: Client, quantity: str, warm_calls: int, cold_calls: di
             raise SystemExit(f'bench: request failed: {future.result().message if future.done() else "timeout"}')
         return dt
 
-    for n in SIZES:
+    for n in sizes:
         grid = np.geomspace(5.0, 2000.0, n)
         round_trip(grid)                                   # fill the cache for the warm runs
         # Warm and cold calls interleaved (cold ones spread evenly), so that a change of the machine's speed
@@ -270,6 +271,8 @@ def main() -> int:
                                                          'if registered, else the first name)')
     parser.add_argument('--seconds', type=float, default=None, help='seconds per throughput rate (default 4)')
     parser.add_argument('--json', metavar='FILE', help='also write the results as JSON')
+    parser.add_argument('--service-only', action='store_true',
+                        help='only the 1024-frequency service series (300 new and 300 repeated grids)')
     args = parser.parse_args()
 
     load_before = os.getloadavg()[0]
@@ -287,10 +290,10 @@ def main() -> int:
             warm = 50 if args.quick else 300
             cold = {16: 10, 1024: 10, 8192: 3} if args.quick else {16: 300, 1024: 300, 8192: 30}
             surrogate_s = wait_for_surrogate(client, 60.0)
-            service = bench_service(client, quantity, warm, cold)
+            service = bench_service(client, quantity, warm, cold, (1024,) if args.service_only else SIZES)
             rates = [250.0, 500.0, 750.0, 1000.0, 1250.0, 1500.0, 2000.0, 3000.0]
             seconds = args.seconds or (2.0 if args.quick else 4.0)
-            throughput = bench_throughput(client, proc.pid, rates, seconds)
+            throughput = [] if args.service_only else bench_throughput(client, proc.pid, rates, seconds)
         finally:
             client.close()
             proc.send_signal(signal.SIGINT)
@@ -313,18 +316,20 @@ def main() -> int:
     for r in service:
         print(f'{r["frequencies"]:>11} {r["mode"]:>5} {r["calls"]:>6} {r["p50_ms"]:>9.2f} {r["p99_ms"]:>9.2f} '
               f'{r["max_ms"]:>9.2f}')
-    print(f'\nspectra, {BINS} bins, one grid, {seconds:g} s per rate (reliable, depth 1000)')
-    print(f'{"target/s":>9} {"sent":>6} {"recv":>6} {"lost":>5} {"counted":>7} {"order":>6} {"sent/s":>8} '
-          f'{"recv/s":>8} {"lag ms":>8} {"node RSS MB":>11}')
-    for r in throughput:
-        print(f'{r["target_per_s"]:>9.0f} {r["sent"]:>6} {r["received"]:>6} {r["lost"]:>5} '
-              f'{r["node_counted_lost"]:>7} {"ok" if r["in_order"] else "BAD":>6} {r["sent_per_s"]:>8.1f} '
-              f'{r["received_per_s"]:>8.1f} '
-              f'{r["last_answer_after_last_send_ms"]:>8.1f} {r["node_rss_mb"]:>11.1f}')
-    sustained = [r for r in throughput if not r['lost'] and r['in_order'] and
-                 r['received_per_s'] >= 0.95 * r['sent_per_s'] and r['sent_per_s'] >= 0.95 * r['target_per_s']]
-    best = max((r['received_per_s'] for r in sustained), default=0.0)
-    print(f'\nhighest sustained lossless rate: {best:.0f} spectra/s (target >= 500)')
+    best = 0.0
+    if not args.service_only:
+        print(f'\nspectra, {BINS} bins, one grid, {seconds:g} s per rate (reliable, depth 1000)')
+        print(f'{"target/s":>9} {"sent":>6} {"recv":>6} {"lost":>5} {"counted":>7} {"order":>6} {"sent/s":>8} '
+              f'{"recv/s":>8} {"lag ms":>8} {"node RSS MB":>11}')
+        for r in throughput:
+            print(f'{r["target_per_s"]:>9.0f} {r["sent"]:>6} {r["received"]:>6} {r["lost"]:>5} '
+                  f'{r["node_counted_lost"]:>7} {"ok" if r["in_order"] else "BAD":>6} {r["sent_per_s"]:>8.1f} '
+                  f'{r["received_per_s"]:>8.1f} '
+                  f'{r["last_answer_after_last_send_ms"]:>8.1f} {r["node_rss_mb"]:>11.1f}')
+        sustained = [r for r in throughput if not r['lost'] and r['in_order'] and
+                     r['received_per_s'] >= 0.95 * r['sent_per_s'] and r['sent_per_s'] >= 0.95 * r['target_per_s']]
+        best = max((r['received_per_s'] for r in sustained), default=0.0)
+        print(f'\nhighest sustained lossless rate: {best:.0f} spectra/s (target >= 500)')
     svc = {(r['frequencies'], r['mode']): r for r in service}
     for mode in ('warm', 'cold'):
         r = svc[1024, mode]
