@@ -51,10 +51,14 @@ def main() -> None:
     parser.add_argument('--bags', type=int, default=16, help='example bags (default: 16)')
     parser.add_argument('--messages', type=int, default=100, help='spectra per bag, 1024 bins (default: 100)')
     parser.add_argument('--plots', action='store_true', help='with the per-bag PNG plots (default: without)')
+    parser.add_argument('--dir', default=None,
+                        help='folder for the bags and outputs (default: the system temp folder; /dev/shm keeps the '
+                             'disk out: on 15 Dec the serial baseline took 1.39 s in /tmp, on the disk, and 0.92 s '
+                             'there)')
     args = parser.parse_args()
     tyre = default_tyre()
     timing = _timed_tasks()
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory(dir=args.dir) as tmp:
         root = Path(tmp)
         t0 = time.perf_counter()
         bags = [write_example_bag(root / 'bags' / f'run{i:02d}', tyre, 'sqlite3',
