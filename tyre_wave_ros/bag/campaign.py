@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 
 from ..model.parameters import TyreParameters
-from .errors import BagError, Terminated
+from ..shutdown_signals import Terminated
+from .errors import BagError
 from .progress import Progress
 from .validate import DEFAULT_INPUT_TOPIC, third_octave_bands
 

@@ -155,7 +155,8 @@ class SpectrumLayout:
         k, n = block.shape
         first_count, start = _first_offsets(pos)
         step = 8 * n + 8
-        fmt = '<I' + (f'{start + 8 * n - first_count - 4}x' + f'I{8 * n + 4}x' * (k - 2) + 'I' if k > 1 else '')
+        # The first count, then (after its values) the others as :meth:`_counts` reads them.
+        fmt = '<I' + (f'{start + 8 * n - first_count - 4}x' + self._counts(n).format[1:] if k > 1 else '')
         if len(self._shapes) < 64:
             self._shapes[(len(name) + 1, len(raw))] = (start, n, step, first_count, struct.Struct(fmt), (n,) * k)
         return sec, nanosec, name, frame_id, block

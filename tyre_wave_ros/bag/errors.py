@@ -1,10 +1,8 @@
-"""The exceptions of the bag tools, and SIGTERM turned into one (:mod:`..shutdown_signals`)."""
+"""The exception of the bag tools (SIGTERM's :class:`..shutdown_signals.Terminated` lives beside the signals)."""
 
 from __future__ import annotations
 
-from ..shutdown_signals import Terminated, sigterm_raises
-
-__all__ = ['BagError', 'Terminated', 'sigterm_raises']
+__all__ = ['BagError']
 
 
 class BagError(Exception):
