@@ -14,6 +14,7 @@ import sys
 import warnings
 from collections.abc import Sequence
 
+from .allocator import keep_freed_memory
 from .shutdown_signals import Terminated, sigterm_raises
 
 __all__ = ['CliError', 'ArgumentParser', 'build_parser', 'main']
@@ -104,6 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     prefix = f'tyre-wave {args.command}'
+    keep_freed_memory()          # large numpy temporaries reused, not faulted in again each call (allocator.py)
 
     def show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
         print(one_line(f'{prefix}: warning: {message}'), file=sys.stderr)

@@ -72,6 +72,7 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSpectrum, HubForcePsd, HubForceSpectrum
 from tyre_wave_interfaces.srv import GetDynamicStiffness
 
+from .allocator import keep_freed_memory
 from .conversions import SpectrumError, check_frequencies, displacement_from_msg, fill_complex, fill_hub_force, to_field
 from .model import quantities
 from .model.cache import LruCache
@@ -908,6 +909,7 @@ def main(args: Sequence[str] | None = None) -> int:
     if {'-h', '--help'} & set(non_ros_arguments(argv)):
         print(usage(), end='')
         return 0
+    keep_freed_memory()          # large numpy temporaries reused, not faulted in again each call (allocator.py)
     # After rclpy.init a signal only shuts rclpy down: a KeyboardInterrupt raised then interrupted whatever
     # bytecode ran next, e.g. a Future.__del__, printed as "Exception ignored ... Traceback" (shutdown_signals).
     signals = ShutdownSignals().install()

@@ -59,6 +59,7 @@ from std_msgs.msg import Header
 
 from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSamples, DisplacementSpectrum
 
+from .allocator import keep_freed_memory
 from .conversions import fill_displacement
 from .model.parameters import ParameterError
 from .params_file import params_files, read_params_file
@@ -433,6 +434,7 @@ def check_bare_blocks(paths: Sequence[str], namespace: str, fully_qualified_name
 def main(args: Sequence[str] | None = None) -> int:
     """Run the estimator until SIGINT or SIGTERM; exit 0 on a clean shutdown, 2 on a bad parameter."""
     signals = ShutdownSignals().install()      # as tyre_wave_node's (see shutdown_signals)
+    keep_freed_memory()                        # as tyre_wave_node (allocator.py)
     node = None
     try:
         argv = list(sys.argv if args is None else args)
