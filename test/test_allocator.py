@@ -40,9 +40,16 @@ print(json.dumps({'state': state, 'again': allocator.keep_freed_memory() if stat
 '''
 
 
+def _environment(**env: str) -> dict[str, str]:
+    """Return this process's environment without any malloc setting of its own, plus ``env``."""
+    drop = {'TYRE_WAVE_KEEP_FREED_MEMORY', 'GLIBC_TUNABLES', 'MALLOC_TRIM_THRESHOLD_', 'MALLOC_MMAP_THRESHOLD_',
+            'MALLOC_TOP_PAD_', 'MALLOC_MMAP_MAX_'}
+    return {**{k: v for k, v in os.environ.items() if k not in drop}, **env}
+
+
 def _probe(mode: str, **env: str) -> dict:
     done = subprocess.run([sys.executable, '-c', PROBE, mode], cwd=REPO, capture_output=True, text=True,
-                          env={**os.environ, **env}, timeout=120, check=True)
+                          env=_environment(**env), timeout=120, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
@@ -66,13 +73,24 @@ def test_environment_variable_leaves_malloc_alone():
     assert out['faults'] > 50, out
 
 
+@pytest.mark.skipif(not GLIBC, reason='the thresholds are glibc mallopt settings')
+@pytest.mark.parametrize(('name', 'value', 'state'), [
+    ('MALLOC_TRIM_THRESHOLD_', '65536', 'unchanged: MALLOC_TRIM_THRESHOLD_ is set in the environment'),  # Dask's nanny
+    ('GLIBC_TUNABLES', 'glibc.malloc.trim_threshold=65536', 'unchanged: GLIBC_TUNABLES sets malloc'),
+])
+def test_a_malloc_policy_set_in_the_environment_is_left_alone(name, value, state):
+    out = _probe('call', **{name: value})
+    assert out['state'] == state
+    assert out['faults'] > 50, out
+
+
 def test_the_cli_keeps_freed_memory():
     code = ('import sys; from tyre_wave_ros import allocator, cli\n'
             'rc = cli.main(["stiffness", "--quantity", "sidewall_vertical_input", "--frequencies-hz", "100"])\n'
             'print("STATE", allocator.describe())\n'
             'sys.exit(rc)')
     done = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True, text=True, timeout=120,
-                          env={**os.environ, 'TYRE_WAVE_KEEP_FREED_MEMORY': '1'})
+                          env=_environment())
     assert done.returncode == 0, done.stderr
     state = done.stdout.strip().splitlines()[-1]
     assert state == ('STATE malloc: freed memory kept (M_MMAP_THRESHOLD 32 MiB, M_TRIM_THRESHOLD 256 MiB)' if GLIBC

@@ -19,10 +19,12 @@ process: blocks up to 32 MiB (glibc's largest ``M_MMAP_THRESHOLD``) come from
 the heap, and the heap keeps up to :data:`TRIM_THRESHOLD_BYTES` of free memory
 instead of returning it.  The price is memory: the process keeps the peak of
 its heap (up to that much more than it uses at the moment).  The node, the
-spectrum estimator, the ``tyre-wave`` CLI and the campaign's Dask tasks call
-it at start; a script using the library calls it itself if it wants the same
-speed.  It does nothing (and says why) on a C library other than glibc, and
-when ``TYRE_WAVE_KEEP_FREED_MEMORY=0`` is set.
+spectrum estimator and the ``tyre-wave`` CLI call it at start; a script using
+the library calls it itself if it wants the same speed.  Dask workers are
+left to Dask's own policy (see :data:`GLIBC_ENVIRONMENT`): the campaign's
+and the fits' tasks do not call it.  It does nothing (and says why) on a C
+library other than glibc, when ``TYRE_WAVE_KEEP_FREED_MEMORY=0`` is set, and
+when one of glibc's own malloc variables is set.
 """
 
 from __future__ import annotations
@@ -38,6 +40,11 @@ MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
 TRIM_THRESHOLD_BYTES = 256 * 1024 * 1024
 #: Set to ``0`` to leave ``malloc`` as the C library configured it.
 ENVIRONMENT_VARIABLE = 'TYRE_WAVE_KEEP_FREED_MEMORY'
+
+#: glibc's own malloc variables: whoever set one of them chose a policy, and it is left alone.  Dask's nanny
+#: starts every worker with ``MALLOC_TRIM_THRESHOLD_=65536`` so that freed memory goes back to the system and
+#: the worker's memory reports stay true (``distributed.nanny.pre-spawn-environ``).
+GLIBC_ENVIRONMENT = ('MALLOC_TRIM_THRESHOLD_', 'MALLOC_MMAP_THRESHOLD_', 'MALLOC_TOP_PAD_', 'MALLOC_MMAP_MAX_')
 
 _M_TRIM_THRESHOLD = -1    # glibc <malloc.h>
 _M_MMAP_THRESHOLD = -3
@@ -62,6 +69,11 @@ def keep_freed_memory() -> str:
 def _configure() -> str:
     if os.environ.get(ENVIRONMENT_VARIABLE, '').strip() == '0':
         return f'unchanged: {ENVIRONMENT_VARIABLE}=0'
+    for name in GLIBC_ENVIRONMENT:
+        if name in os.environ:
+            return f'unchanged: {name} is set in the environment'
+    if 'glibc.malloc.' in os.environ.get('GLIBC_TUNABLES', ''):
+        return 'unchanged: GLIBC_TUNABLES sets malloc'
     if platform.system() != 'Linux' or platform.libc_ver()[0] != 'glibc':
         return 'unchanged: the C library is not glibc'
     try:

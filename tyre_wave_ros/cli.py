@@ -74,7 +74,10 @@ def build_parser() -> ArgumentParser:
         prog='tyre-wave',
         description="Pinnington's wave model of a pneumatic tyre: side-wall and hub-force "
                     'transfer functions, the paper\'s figures, and ROS 2 / bag tools.',
-        epilog='Run "tyre-wave SUBCOMMAND --help" for the options of each subcommand.')
+        epilog='Run "tyre-wave SUBCOMMAND --help" for the options of each subcommand. Environment: '
+               'TYRE_WAVE_TRACEBACK=1 prints the traceback of an unexpected failure; '
+               'TYRE_WAVE_KEEP_FREED_MEMORY=0 leaves glibc malloc at its default (tyre-wave keeps freed '
+               'memory for reuse, docs/node.md).')
     sub = parser.add_subparsers(dest='command', metavar='SUBCOMMAND', parser_class=ArgumentParser)
     sub.required = True
     for module_name in SUBCOMMAND_MODULES:

@@ -9,12 +9,10 @@ not on the number of workers or the order in which the fits finish.
 from __future__ import annotations
 
 import argparse
-import functools
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
-from .allocator import keep_freed_memory
 from .cli import CliError, positive_int
 
 if TYPE_CHECKING:   # imported when used, so that `tyre-wave --help` does not load scipy.stats
@@ -65,19 +63,13 @@ def wants_multistart(args: argparse.Namespace) -> bool:
     return args.starts > 1 or args.workers is not None or args.scheduler is not None
 
 
-def _on_worker(fn: Callable[[FitTask], StartOutcome], task: FitTask) -> StartOutcome:
-    """Run one start on a Dask worker with freed memory kept, as in the CLI's own process (allocator.py)."""
-    keep_freed_memory()
-    return fn(task)
-
-
 def _dask_mapper(client: Any, quiet: bool) -> Callable[[Callable, list[FitTask]], Iterator[StartOutcome]]:
     from dask.distributed import as_completed
 
     from .model.multistart import StartOutcome
 
     def mapper(fn: Callable, tasks: list[FitTask]) -> Iterator[StartOutcome]:
-        futures = dict(zip(client.map(functools.partial(_on_worker, fn), tasks, pure=False), tasks, strict=True))
+        futures = dict(zip(client.map(fn, tasks, pure=False), tasks, strict=True))
         for done, future in enumerate(as_completed(futures), start=1):
             task = futures[future]
             try:

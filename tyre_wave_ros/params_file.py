@@ -91,7 +91,9 @@ def usage() -> str:
             '  -r __ns:=/NAMESPACE   run in a namespace, e.g. -r __ns:=/front_left (absolute: starts with /)\n'
             '  -r FROM:=TO           remap a topic or service name\n\n'
             'Parameters: "tyre-wave params" and docs/parameters.md; node settings, QoS overrides and '
-            'diagnostics: docs/node.md.\n')
+            'diagnostics: docs/node.md.\n\n'
+            'Environment: TYRE_WAVE_KEEP_FREED_MEMORY=0 leaves glibc malloc at its default (the node keeps '
+            'freed memory for reuse; docs/node.md).\n')
 
 
 def _ros_argument_spans(argv: Sequence[str]) -> list[tuple[int, int]]:

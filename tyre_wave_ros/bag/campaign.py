@@ -37,7 +37,6 @@ from typing import Any
 
 import numpy as np
 
-from ..allocator import keep_freed_memory
 from ..model.parameters import TyreParameters
 from ..shutdown_signals import Terminated
 from .errors import BagError
@@ -204,7 +203,6 @@ def run_bag(job: BagJob) -> dict[str, Any]:
     """
     from .validate import validate_bag   # the same function as `tyre-wave validate`
 
-    keep_freed_memory()                  # once per worker process, as in `tyre-wave validate` (allocator.py)
     start = time.monotonic()
     target = Path(job.out_dir) / job.output
     row: dict[str, Any] = {'bag': job.bag, 'output': job.output, 'worker': _worker_name(), 'error': ''}
