@@ -57,7 +57,8 @@ def keep_freed_memory() -> str:
     """Configure glibc's ``malloc`` to keep freed memory (once per process); return what was done, in words.
 
     The answer is ``'kept'`` when the thresholds are set (by this call or an
-    earlier one), otherwise ``'unchanged: <reason>'``.  Never raises.
+    earlier one), otherwise ``'unchanged: <reason>'`` (or ``'partly: ...'``
+    if glibc took one threshold and refused the other).  Never raises.
     """
     global _state
     with _lock:
@@ -83,8 +84,10 @@ def _configure() -> str:
     mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
     mallopt.restype = ctypes.c_int
     # M_MMAP_THRESHOLD first: setting either threshold switches glibc's own adjustment of both off.
-    if mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES) != 1 or mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES) != 1:
-        return 'unchanged: mallopt refused the thresholds'
+    if mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES) != 1:
+        return 'unchanged: mallopt refused M_MMAP_THRESHOLD'
+    if mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES) != 1:     # (glibc never refuses it: any size is valid)
+        return 'partly: M_MMAP_THRESHOLD set, mallopt refused M_TRIM_THRESHOLD'
     return 'kept'
 
 
