@@ -12,7 +12,8 @@ runs, round after round until ``--minutes`` have passed, each in a fresh process
   landed path's in the same run;
 
 with a ``VM speed`` line (bench/vm_speed.py) at the start of each round. It prints one line a round
-and, at the end, how many rounds met each target.
+and, at the end, how many rounds met each target, both issue-11 targets together, and the side-wall
+target among the rounds where the landed side-wall path ran at the VM's usual speed.
 
 Usage: ``.venv/bin/python bench/target_sweep.py [--minutes 20] [--messages 3000] [--dir /dev/shm]``.
 """
@@ -72,6 +73,11 @@ TARGETS = (
 )
 
 
+#: The landed side-wall path's time per frequency at or below which a round counts as the VM at its usual speed
+#: (3.0-3.8 us in most rounds on 15 December; 4.4-5.9 us in the slow minutes).
+LANDED_USUAL_US = 3.8
+
+
 def _cell(value: float | None, fmt: str) -> str:
     return '-' if value is None else format(value, fmt)
 
@@ -100,6 +106,12 @@ def main() -> None:
     print(f'\n{len(rounds)} rounds; a target counts as met in a round when that round\'s figure meets it:')
     for name, met in TARGETS:
         print(f'  {name}: met in {sum(bool(met(r)) for r in rounds)} of {len(rounds)}')
+    service, sidewall = TARGETS[1][1], TARGETS[2][1]
+    print(f'  issue 11 (service and side-wall in the same round): met in '
+          f'{sum(bool(service(r) and sidewall(r)) for r in rounds)} of {len(rounds)}')
+    usual = [r for r in rounds if r['landed_us'] is not None and r['landed_us'] <= LANDED_USUAL_US]
+    print(f'  side-wall in the {len(usual)} rounds whose landed path took <= {LANDED_USUAL_US} us (the VM at its '
+          f'usual speed or faster): met in {sum(bool(sidewall(r)) for r in usual)}')
     for key, label in (('e2e_best', 'validate end to end, spectra/s'), ('new_p50_ms', 'service new grid p50, ms'),
                        ('sidewall_us', 'side-wall, us per frequency')):
         values = [r[key] for r in rounds if r[key] is not None]
