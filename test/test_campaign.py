@@ -386,6 +386,38 @@ def test_bad_arguments_exit_2(campaign_dir, tmp_path, capsys):
     assert code == 2 and 'no bag in this folder' in one_line_error(err)
 
 
+def test_heartbeat_failure_at_shutdown_is_the_only_record_dropped():
+    """The filter of our LocalCluster's workers drops distributed's heartbeat failure and nothing else."""
+    import logging
+
+    from tyre_wave_ros.engine_plugins import HEARTBEAT_FAILURE, keep_record
+
+    def record(name: str, message: str, level: int = logging.ERROR) -> logging.LogRecord:
+        return logging.LogRecord(name, level, __file__, 1, message, None, None)
+
+    assert not keep_record(record('distributed.worker', HEARTBEAT_FAILURE))
+    assert keep_record(record('distributed.worker', 'Unexpected exception during heartbeat. Closing worker.'))
+    assert keep_record(record('distributed.worker', HEARTBEAT_FAILURE + ' (and more)'))
+    assert keep_record(record('distributed.nanny', HEARTBEAT_FAILURE))
+    assert keep_record(record('tyre_wave_ros', HEARTBEAT_FAILURE))
+
+
+def test_local_cluster_workers_get_the_filter():
+    """dask_client's own LocalCluster registers the plugin on its workers (and so on restarted ones).
+
+    In a subprocess, as the CLI runs it (a LocalCluster inside pytest leaves a socket for the GC to close).
+    """
+    code = ('from tyre_wave_ros import engine\n'
+            'from tyre_wave_ros.engine_plugins import QuietHeartbeatAtShutdown, installed\n'
+            'with engine.dask_client(workers=1, dashboard_address=None) as client:\n'
+            '    print("WORKERS", sorted(set(client.run(installed).values())))\n'
+            '    print("PLUGINS", QuietHeartbeatAtShutdown.name in client.run_on_scheduler(\n'
+            '        lambda dask_scheduler: list(dask_scheduler.worker_plugins)))\n')
+    done = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert 'WORKERS [True]' in done.stdout and 'PLUGINS True' in done.stdout, done.stdout
+
+
 def test_unreachable_scheduler_is_one_clear_error(monkeypatch):
     from tyre_wave_ros import engine
 

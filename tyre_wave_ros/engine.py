@@ -1,12 +1,15 @@
 """The Dask engine of ``tyre-wave campaign`` and ``tyre-wave fit --starts``: a client on a local or existing cluster.
 
-This module, :mod:`tyre_wave_ros.bag.campaign` and :mod:`tyre_wave_ros.fit_campaign`
-are the only ones that import Dask; the model, the node and ``validate`` never do.
+This module, :mod:`.engine_plugins`, :mod:`tyre_wave_ros.bag.campaign` and
+:mod:`tyre_wave_ros.fit_campaign` are the only ones that import Dask; the model,
+the node and ``validate`` never do.
 
 * Without an address, :func:`dask_client` starts a ``dask.distributed.LocalCluster``
   of ``workers`` processes (default: the number of CPUs) with one thread each, so
   that every task (one bag, one fit start) has a core and numpy's own threads do
   not compete.
+  Its workers drop one log record, the heartbeat failure that a closing
+  cluster can print as an ERROR traceback (:mod:`.engine_plugins`).
 * With ``scheduler='tcp://host:port'`` it connects to a cluster started with the
   standard ``dask scheduler`` and ``dask worker`` commands.  Those workers must run
   the same ``tyre_wave_ros`` (the same venv) and see the same files under the same
@@ -87,6 +90,9 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, *,
     try:
         client = Client(cluster)
         try:
+            from .engine_plugins import QuietHeartbeatAtShutdown
+
+            client.register_plugin(QuietHeartbeatAtShutdown())     # no heartbeat traceback when the cluster closes
             yield client
         finally:
             client.close()
