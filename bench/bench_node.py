@@ -350,7 +350,4 @@ def main() -> int:
 if __name__ == '__main__':
     import vm_speed   # bench/vm_speed.py (this script's folder is on sys.path)
 
-    print(vm_speed.line('VM speed before'), flush=True)
-    code = main()
-    print(vm_speed.line('VM speed after'))
-    sys.exit(code)
+    sys.exit(vm_speed.run(main, keep_freed_memory=False))     # the node, another process, configures itself

@@ -170,11 +170,4 @@ def main() -> None:
 if __name__ == '__main__':
     import vm_speed   # bench/vm_speed.py (this script's folder is on sys.path)
 
-    from tyre_wave_ros import allocator
-
-    allocator.keep_freed_memory()   # as the node and the CLI do; TYRE_WAVE_KEEP_FREED_MEMORY=0 for glibc's default
-    print(allocator.describe())
-
-    print(vm_speed.line('VM speed before'), flush=True)
-    main()
-    print(vm_speed.line('VM speed after'))
+    vm_speed.run(main)

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -69,6 +71,25 @@ def line(label: str = 'VM speed', repeat: int = 5) -> str:
     m = measure(repeat)
     return (f'{label}: python {m["python_ns"]:.1f} ns/iteration, numpy {m["numpy_us"]:.2f} us/call, '
             f'copy {m["copy_gb_s"]:.1f} GB/s (bench/vm_speed.py: lower, lower, higher = faster)')
+
+
+def run(main: Callable[[], Any], keep_freed_memory: bool = True) -> Any:
+    """Run a benchmark's ``main`` between two VM speed lines; return what it returns.
+
+    With ``keep_freed_memory`` (benchmarks of the model in their own process) the process first keeps
+    freed memory as the node and the CLI do (:mod:`tyre_wave_ros.allocator`; ``TYRE_WAVE_KEEP_FREED_MEMORY=0``
+    measures glibc's default), and a ``malloc:`` line says so.  Benchmarks of a node in another process
+    pass False: the node configures itself.
+    """
+    if keep_freed_memory:
+        from tyre_wave_ros import allocator
+
+        allocator.keep_freed_memory()
+        print(allocator.describe())
+    print(line('VM speed before'), flush=True)
+    result = main()
+    print(line('VM speed after'))
+    return result
 
 
 def main() -> None:

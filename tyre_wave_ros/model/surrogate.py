@@ -277,8 +277,8 @@ class FamilySurrogate:
     samples: int
     build_time_s: float
     zeros: tuple[tuple[int, bool], ...] = ()
-    #: Per column tuple asked for: the coefficients as a contiguous ``(K, q, p)`` array and the bounds as
-    #: ``(p, q)`` (filled on first use).
+    #: Per column tuple asked for (filled on first use): the coefficients, contiguous, as ``(K, p)`` for one
+    #: column (gathered along the panels) or ``(p, K, q)`` for several, and the bounds as ``(p, q)``.
     _layouts: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
