@@ -85,6 +85,7 @@ from ..conversions import (
 )
 from ..model.quantities import MAX_FREQUENCY_HZ, MIN_FREQUENCY_HZ
 from .cdr import SpectrumLayout, flat_fields
+from .drop_behind import DropBehind
 from .errors import BagError
 from .typestore import COMPLEX_SPECTRUM, DISPLACEMENT_SPECTRUM, FLOAT64_MULTI_ARRAY, HUB_FORCE_SPECTRUM, typestore
 
@@ -934,7 +935,34 @@ class _McapWriter(McapStorageWriter):
     The record header and the data are written straight into the pending
     chunk, and the chunk record straight into the file (rosbags builds each
     record in a ``BytesIO`` of its own first).  Same records, same layout.
+    The chunks of :meth:`write_batch` (the bulk of a long output) leave the page
+    cache behind the writer (:class:`.drop_behind.DropBehind`, off with
+    ``TYRE_WAVE_DROP_BEHIND=0``).
     """
+
+    _drop_behind: DropBehind | None = None
+    _drop_behind_started = False
+
+    def _dropper(self) -> DropBehind | None:
+        if not self._drop_behind_started:
+            self._drop_behind_started = True
+            self._drop_behind = DropBehind.start(self.bio.fileno())
+        return self._drop_behind
+
+    def _stop_dropping(self) -> None:
+        drop, self._drop_behind = self._drop_behind, None
+        if drop is not None:
+            drop.close()
+
+    def close(self, version: int, metadata: str) -> None:
+        """Write the summary and close the file (the drop-behind thread stopped first)."""
+        self._stop_dropping()
+        super().close(version, metadata)
+
+    def abort(self) -> None:
+        """Close without the summary (the drop-behind thread stopped first)."""
+        self._stop_dropping()
+        super().abort()
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         """Write one message record into the pending chunk."""
@@ -998,6 +1026,9 @@ class _McapWriter(McapStorageWriter):
             self.chunks.append(record)
             self.bio.flush()
             _write_all(self.bio.fileno(), pieces)
+            drop = self._dropper()
+            if drop is not None:
+                drop.written(chunk_start, position - chunk_start)
             i = j
         self.bio.seek(0, os.SEEK_END)          # the buffered writer's position after the writes past it
         if self.bio.tell() != position:        # pragma: no cover - a short write raises before

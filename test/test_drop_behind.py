@@ -1,0 +1,174 @@
+"""Drop-behind of long outputs (bag/drop_behind.py): the page cache keeps only the window behind the writer.
+
+What is cached is read with ``mincore(2)`` on a private mapping of the file
+(mapping a file does not read it).  Each residency check has its control: the
+same bytes written without the advice stay cached, so the check can fail.  On
+tmpfs the pages are the file and cannot be dropped: those checks are skipped.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import mmap
+import os
+import platform
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tyre_wave_ros.bag import drop_behind
+from tyre_wave_ros.bag.drop_behind import THREAD_NAME, DropBehind
+
+MB = 1024 * 1024
+LINUX = platform.system() == 'Linux'
+
+
+def _fs_type(path: Path) -> str:
+    """Return the file system type of ``path`` (its longest mount point in /proc/self/mountinfo)."""
+    best, kind = '', ''
+    target = str(path.resolve())
+    for line in Path('/proc/self/mountinfo').read_text().splitlines():
+        fields = line.split()
+        point = fields[4]
+        dash = fields.index('-')
+        if (target == point or target.startswith(point.rstrip('/') + '/')) and len(point) >= len(best):
+            best, kind = point, fields[dash + 1]
+    return kind
+
+
+@pytest.fixture
+def disk_dir(tmp_path: Path) -> Path:
+    """``tmp_path`` where written pages can leave the page cache (Linux, not tmpfs/ramfs)."""
+    if not LINUX:
+        pytest.skip('posix_fadvise write-back and mincore residency are checked on Linux')
+    kind = _fs_type(tmp_path)
+    if kind in {'tmpfs', 'ramfs'}:
+        pytest.skip(f'{tmp_path} is on {kind}: its pages are the file and stay')
+    return tmp_path
+
+
+def resident_bytes(path: Path) -> int:
+    """Bytes of ``path`` in the page cache (``mincore`` of a private mapping; nothing is read)."""
+    size = path.stat().st_size
+    libc = ctypes.CDLL(None, use_errno=True)
+    with path.open('rb') as fh:
+        mapped = mmap.mmap(fh.fileno(), size, access=mmap.ACCESS_COPY)
+    try:
+        buf = ctypes.c_char.from_buffer(mapped)
+        pages = -(-size // mmap.PAGESIZE)
+        vec = (ctypes.c_ubyte * pages)()
+        if libc.mincore(ctypes.c_void_p(ctypes.addressof(buf)), ctypes.c_size_t(size), vec) != 0:
+            raise OSError(ctypes.get_errno(), 'mincore failed')
+        del buf
+        return sum(1 for v in bytes(vec) if v & 1) * mmap.PAGESIZE
+    finally:
+        mapped.close()
+
+
+def _threads() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name == THREAD_NAME and t.is_alive()]
+
+
+def _write_chunks(path: Path, chunks: int, window_bytes: int | None, use: bool) -> None:
+    block = np.arange(MB // 8, dtype=np.float64).tobytes()
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    drop = DropBehind(fd, window_bytes) if use else None
+    try:
+        for i in range(chunks):
+            os.write(fd, block)
+            if drop is not None:
+                drop.written(i * MB, MB)
+    finally:
+        if drop is not None:
+            drop.close()
+        os.close(fd)
+
+
+def test_only_the_window_stays_cached(disk_dir: Path) -> None:
+    dropped, kept = disk_dir / 'dropped.bin', disk_dir / 'kept.bin'
+    _write_chunks(dropped, 64, 8 * MB, use=True)
+    _write_chunks(kept, 64, None, use=False)
+    assert dropped.stat().st_size == kept.stat().st_size == 64 * MB
+    # Window 8 MB; up to 4x that for pages still being written back at the last call.
+    assert resident_bytes(dropped) <= 32 * MB
+    assert resident_bytes(kept) >= 56 * MB                       # the control: without advice they stay
+    assert not _threads()
+    assert dropped.read_bytes() == kept.read_bytes()             # the advice changes nothing written
+
+
+def _write_bag(path: Path, messages: int) -> Path:
+    from tyre_wave_ros.bag.io import BagWriter
+    from tyre_wave_ros.bag.typestore import HUB_FORCE_SPECTRUM, typestore
+
+    data = [np.full(100_000 // 8, i, dtype=np.float64).tobytes() for i in range(messages)]
+    path.parent.mkdir(parents=True)
+    writer = BagWriter(path, version=9, storage_plugin=_mcap())
+    writer.open()
+    conn = writer.add_connection('/hub/force_spectrum_predicted', HUB_FORCE_SPECTRUM, typestore=typestore())
+    for start in range(0, messages, 32):
+        chunk = range(start, min(start + 32, messages))
+        writer.write_many(conn, [1_000_000 * (i + 1) for i in chunk], [data[i] for i in chunk])
+    writer.close()
+    return next(path.glob('*.mcap'))
+
+
+def _mcap():
+    from rosbags.rosbag2 import StoragePlugin
+
+    return StoragePlugin.MCAP
+
+
+def test_bag_writer_drops_behind_and_writes_the_same_bytes(disk_dir: Path, monkeypatch) -> None:
+    monkeypatch.setattr(drop_behind, 'WINDOW_BYTES', 4 * MB)
+    on = _write_bag(disk_dir / 'on' / 'bag', 240)                 # 24 MB of messages
+    assert not _threads()                                         # stopped by close()
+    monkeypatch.setenv(drop_behind.ENVIRONMENT_VARIABLE, '0')
+    off = _write_bag(disk_dir / 'off' / 'bag', 240)
+    assert on.stat().st_size > 24_000_000
+    assert resident_bytes(on) <= 16 * MB
+    assert resident_bytes(off) >= 22 * MB                         # the control (22.9 MiB written)
+    assert on.read_bytes() == off.read_bytes()                    # the same bag (read last: reading caches it)
+
+
+def test_abort_stops_the_thread(tmp_path: Path) -> None:
+    from tyre_wave_ros.bag.io import BagWriter
+    from tyre_wave_ros.bag.typestore import HUB_FORCE_SPECTRUM, typestore
+
+    writer = BagWriter(tmp_path / 'aborted', version=9, storage_plugin=_mcap())
+    writer.open()
+    conn = writer.add_connection('/x', HUB_FORCE_SPECTRUM, typestore=typestore())
+    writer.write_many(conn, [1, 2], [b'\0' * 64, b'\0' * 64])
+    assert len(_threads()) == (1 if drop_behind.enabled() else 0)
+    writer.abort()
+    assert not _threads()
+
+
+def test_switched_off_by_the_environment(monkeypatch) -> None:
+    monkeypatch.setenv(drop_behind.ENVIRONMENT_VARIABLE, '0')
+    assert not drop_behind.enabled()
+    assert DropBehind.start(0) is None
+    monkeypatch.setenv(drop_behind.ENVIRONMENT_VARIABLE, '1')
+    assert drop_behind.enabled() == hasattr(os, 'posix_fadvise')
+
+
+@pytest.mark.skipif(not hasattr(os, 'posix_fadvise'), reason='no posix_fadvise')
+def test_an_advice_error_switches_the_advice_off() -> None:
+    read_end, write_end = os.pipe()
+    try:
+        drop = DropBehind(write_end, 0)
+        drop.written(0, 4096)                                     # ESPIPE: a pipe has no page cache
+        drop.written(4096, 4096)
+        drop.close()
+        drop.close()                                              # idempotent
+        assert drop.error is not None
+        assert not _threads()
+    finally:
+        os.close(read_end)
+        os.close(write_end)
+
+
+def test_window_must_not_be_negative() -> None:
+    with pytest.raises(ValueError, match='window_bytes must be >= 0'):
+        DropBehind(0, -1)

@@ -1,0 +1,158 @@
+"""Bounded page cache for long bag outputs: write-behind and drop-behind on a helper thread.
+
+A predictions bag is as large as the recording it predicts (106 kB for each
+1024-bin ``HubForceSpectrum``: 38 GB for an hour of one wheel at 100 spectra/s),
+and it is written once and not read again by the tool that writes it.  Left to
+itself, the kernel keeps every byte of it in the page cache, so the cache grows
+by the whole output.  Each new page cache page is memory the kernel must find:
+on a machine whose memory is full it evicts something else (the recording
+being read, the user's other files); on the virtual machine this project is
+measured on, whose kernel hands free memory back to the host (``virtio_balloon``
+free page reporting), it is memory that the host must fault in again, and
+touching it the first time cost 18.6 us per 4 kB page against 1.5 us for
+memory freed a moment before (15 December 2026, 2 GB touched twice in one
+process).
+
+:class:`DropBehind` keeps the output's share of the cache near
+:data:`WINDOW_BYTES`: after each chunk is written, a helper thread calls
+``posix_fadvise(POSIX_FADV_DONTNEED)`` on it, which on Linux starts writing it
+back to the disk (dirty pages are not dropped), and then, for everything that
+lies more than :data:`WINDOW_BYTES` behind, waits until it is written back
+and drops it.  The freed
+pages are what the next chunks are written into.  The thread runs on the other
+core (``posix_fadvise`` releases the GIL), so the writing thread only queues
+two numbers a chunk.  Measured with ``bench/bench_drop_behind.py`` (validate
+of a 20 000-spectrum MCAP bag, 2.1 GB of predictions, fresh processes
+alternating): see docs/bags.md.
+
+Nothing here changes what is written: the advice only concerns which pages
+stay cached, and the wait for the write-back (``sync_file_range(2)``, Linux)
+is the helper's, not the writer's: a disk slower than the writer lets the
+cache grow as it would without the advice.  It is advisory: a file system that ignores it (tmpfs keeps its
+pages, they are the file), an ``OSError`` from it (the first one switches the
+advice off for that file) or a platform without ``posix_fadvise`` leave the
+output as it would be without it.  ``TYRE_WAVE_DROP_BEHIND=0`` switches it off.
+"""
+
+from __future__ import annotations
+
+import collections
+import ctypes
+import os
+import platform
+import queue
+import threading
+from collections.abc import Callable
+
+__all__ = ['ENVIRONMENT_VARIABLE', 'WINDOW_BYTES', 'DropBehind', 'enabled']
+
+#: Bytes of an output that stay in the page cache behind the writer (the most recent ones).
+WINDOW_BYTES = 32 * 1024 * 1024
+#: Set to ``0`` to keep every written page in the page cache (the kernel's default behaviour).
+ENVIRONMENT_VARIABLE = 'TYRE_WAVE_DROP_BEHIND'
+#: The name of the helper threads (one per file being written).
+THREAD_NAME = 'tyre-wave-drop-behind'
+
+
+_WAIT_BEFORE, _WRITE, _WAIT_AFTER = 1, 2, 4      # SYNC_FILE_RANGE_* of <fcntl.h>
+
+
+def _sync_file_range() -> Callable[[int, int, int, int], int] | None:
+    """Linux's ``sync_file_range(2)`` through ctypes (the GIL released while it waits), or None."""
+    if platform.system() != 'Linux':
+        return None
+    try:
+        function = ctypes.CDLL(None, use_errno=True).sync_file_range
+    except (OSError, AttributeError):    # pragma: no cover - a C library without it
+        return None
+    function.argtypes = (ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_uint)
+    function.restype = ctypes.c_int
+    return function
+
+
+_SYNC_FILE_RANGE = _sync_file_range()
+
+
+def _wait_written(fd: int, end: int) -> None:
+    """Write back ``[0, end)`` of ``fd`` and wait for it (Linux; elsewhere nothing: the advice may find it dirty)."""
+    if _SYNC_FILE_RANGE is not None and _SYNC_FILE_RANGE(fd, 0, end, _WAIT_BEFORE | _WRITE | _WAIT_AFTER) != 0:
+        errno = ctypes.get_errno()
+        raise OSError(errno, os.strerror(errno))
+
+
+def enabled() -> bool:
+    """Return False when ``TYRE_WAVE_DROP_BEHIND=0`` or this platform has no ``posix_fadvise``."""
+    return os.environ.get(ENVIRONMENT_VARIABLE, '1').strip() != '0' and hasattr(os, 'posix_fadvise')
+
+
+class DropBehind:
+    """Write-behind and drop-behind of one file being written (see the module docstring).
+
+    Call :meth:`written` after each chunk written to ``fd`` and :meth:`close`
+    before ``fd`` is closed (it waits for the advice still queued, so no advice
+    can reach another file that reuses the descriptor number).
+
+    Parameters
+    ----------
+    fd : int
+        The file descriptor written to.
+    window_bytes : int or None
+        Bytes of the most recent chunks left in the page cache (None: :data:`WINDOW_BYTES`).
+    """
+
+    def __init__(self, fd: int, window_bytes: int | None = None) -> None:
+        window_bytes = WINDOW_BYTES if window_bytes is None else int(window_bytes)
+        if window_bytes < 0:
+            raise ValueError(f'window_bytes must be >= 0, got {window_bytes}')
+        self.fd = fd
+        self.window_bytes = window_bytes
+        #: The first OSError of ``posix_fadvise`` (the advice stopped there), or None.
+        self.error: OSError | None = None
+        self._queue: queue.SimpleQueue[tuple[int, int] | None] = queue.SimpleQueue()
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name=THREAD_NAME, daemon=True)
+        self._thread.start()
+
+    @classmethod
+    def start(cls, fd: int, window_bytes: int | None = None) -> DropBehind | None:
+        """Return a running :class:`DropBehind` for ``fd``, or None where it is switched off (:func:`enabled`)."""
+        return cls(fd, window_bytes) if enabled() else None
+
+    def written(self, offset: int, length: int) -> None:
+        """Note that ``length`` bytes from ``offset`` were written (and handed to the kernel) just now."""
+        if length > 0 and not self._closed:
+            self._queue.put((offset, length))
+
+    def close(self) -> None:
+        """Give the queued advice, stop the thread and wait for it (idempotent)."""
+        if not self._closed:
+            self._closed = True
+            self._queue.put(None)
+        self._thread.join()
+
+    def _run(self) -> None:
+        behind: collections.deque[tuple[int, int]] = collections.deque()
+        held = 0
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self.error is not None:
+                continue                      # switched off: drain the queue until close()
+            try:
+                os.posix_fadvise(self.fd, item[0], item[1], os.POSIX_FADV_DONTNEED)     # start the write-back
+                behind.append(item)
+                held += item[1]
+                end = None
+                while held > self.window_bytes:
+                    offset, length = behind.popleft()
+                    held -= length
+                    end = offset + length
+                if end is not None:
+                    # Everything before the window: waited for until written back (usually it is already; only
+                    # this thread waits), then dropped.  From byte 0: nothing before can have been missed.
+                    _wait_written(self.fd, end)
+                    os.posix_fadvise(self.fd, 0, end, os.POSIX_FADV_DONTNEED)
+            except OSError as exc:            # e.g. ESPIPE on a pipe; the output itself is unaffected
+                self.error = exc
+                behind.clear()
