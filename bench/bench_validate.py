@@ -20,7 +20,10 @@ computation is reported separately.  Stages, each including the ones above it:
 4. end to end: ``validate_bag`` on a synthetic bag (sqlite3 and mcap, in
    ``--dir``, default the system's temporary folder), reading, writing the
    predictions bag and the report (CSV, JSON, Markdown), without and with the
-   PNG plots; each output is deleted after its run;
+   PNG plots; each output is deleted after its run (its predictions are
+   written back and dropped from the page cache behind the writer, as in
+   every validate: ``bench_drop_behind.py`` compares with and without, and
+   with the outputs kept);
 5. the per-bag cost: ``validate_bag`` of a 30-message MCAP bag (opening the
    bag, its own transfer function, the writer, the report), once per run; the
    best end-to-end MCAP rate is also given without it (what a long bag
