@@ -935,9 +935,12 @@ class _McapWriter(McapStorageWriter):
     The record header and the data are written straight into the pending
     chunk, and the chunk record straight into the file (rosbags builds each
     record in a ``BytesIO`` of its own first).  Same records, same layout.
-    The chunks of :meth:`write_batch` (the bulk of a long output) leave the page
-    cache behind the writer (:class:`.drop_behind.DropBehind`, off with
-    ``TYRE_WAVE_DROP_BEHIND=0``).
+    The chunks of :meth:`write_batch` (validate's predictions: final outputs,
+    as long as the recording) leave the page cache behind the writer
+    (:class:`.drop_behind.DropBehind`, off with ``TYRE_WAVE_DROP_BEHIND=0``).
+    Bags written a message at a time (example bags, the estimator's spectra)
+    stay cached: they are inputs, usually read next, and a bag read from the
+    disk is slower (docs/bags.md, "Fifth round").
     """
 
     _drop_behind: DropBehind | None = None
