@@ -18,20 +18,21 @@ process).
 ``posix_fadvise(POSIX_FADV_DONTNEED)`` on it, which on Linux starts writing it
 back to the disk (dirty pages are not dropped), and then, for everything that
 lies more than :data:`WINDOW_BYTES` behind, waits until it is written back
-and drops it.  The freed
-pages are what the next chunks are written into.  The thread runs on the other
-core (``posix_fadvise`` releases the GIL), so the writing thread only queues
-two numbers a chunk.  Measured with ``bench/bench_drop_behind.py`` (validate
-of a 20 000-spectrum MCAP bag, 2.1 GB of predictions, fresh processes
-alternating): see docs/bags.md.
+and drops it.  The freed pages are what the next chunks are written into.
+The thread runs on the other core (``posix_fadvise`` and ``sync_file_range``
+release the GIL), so the writing thread only queues two numbers a chunk.
+Measured with ``bench/bench_drop_behind.py`` (validate with its outputs kept
+and deleted, and of a 20 000-spectrum MCAP bag, 2.1 GB of predictions, fresh
+processes alternating): see docs/bags.md, "Fifth round".
 
 Nothing here changes what is written: the advice only concerns which pages
 stay cached, and the wait for the write-back (``sync_file_range(2)``, Linux)
 is the helper's, not the writer's: a disk slower than the writer lets the
-cache grow as it would without the advice.  It is advisory: a file system that ignores it (tmpfs keeps its
-pages, they are the file), an ``OSError`` from it (the first one switches the
-advice off for that file) or a platform without ``posix_fadvise`` leave the
-output as it would be without it.  ``TYRE_WAVE_DROP_BEHIND=0`` switches it off.
+cache grow as it would without the advice.  It is advisory: a file system
+that ignores it (tmpfs keeps its pages, they are the file), an ``OSError``
+(the first one switches the advice off for that file) or a platform without
+``posix_fadvise`` leave the output as it would be without it.
+``TYRE_WAVE_DROP_BEHIND=0`` switches it off.
 """
 
 from __future__ import annotations
@@ -106,7 +107,7 @@ class DropBehind:
             raise ValueError(f'window_bytes must be >= 0, got {window_bytes}')
         self.fd = fd
         self.window_bytes = window_bytes
-        #: The first OSError of ``posix_fadvise`` (the advice stopped there), or None.
+        #: The first OSError of ``posix_fadvise`` or ``sync_file_range`` (the advice stopped there), or None.
         self.error: OSError | None = None
         self._queue: queue.SimpleQueue[tuple[int, int] | None] = queue.SimpleQueue()
         self._closed = False
