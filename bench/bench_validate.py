@@ -49,6 +49,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from tyre_wave_ros.bag import drop_behind
 from tyre_wave_ros.bag.batch import BATCH_MESSAGES, BatchPredictor
 from tyre_wave_ros.bag.example import ExampleSettings, write_example_bag
 from tyre_wave_ros.bag.io import Bag, decode_displacement, decode_measured_total
@@ -162,7 +163,8 @@ def main() -> None:
                 fixed.append(time.perf_counter() - t0)
                 shutil.rmtree(out)
     load = os.getloadavg()
-    print(f'bags in {args.dir or tempfile.gettempdir()}')
+    print(f'bags in {args.dir or tempfile.gettempdir()}; predictions dropped from the page cache behind the writer: '
+          f'{"yes" if drop_behind.enabled() else "no (TYRE_WAVE_DROP_BEHIND=0)"} (bench_drop_behind.py compares)')
     print(f'1024 bins, {n} distinct spectra, {args.runs} runs; transfer function computed once in '
           f'{first * 1e3:.0f} ms (then cached; end to end includes it); load average {load[0]:.1f} '
           f'{load[1]:.1f} {load[2]:.1f} on {os.cpu_count()} CPUs')
