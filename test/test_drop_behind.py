@@ -122,6 +122,7 @@ def _mcap():
 
 def test_bag_writer_drops_behind_and_writes_the_same_bytes(disk_dir: Path, monkeypatch) -> None:
     monkeypatch.setattr(drop_behind, 'WINDOW_BYTES', 4 * MB)
+    monkeypatch.setenv(drop_behind.ENVIRONMENT_VARIABLE, '1')      # whatever the caller's environment says
     on = _write_bag(disk_dir / 'on' / 'bag', 240)                 # 24 MB of messages
     assert not _threads()                                         # stopped by close()
     monkeypatch.setenv(drop_behind.ENVIRONMENT_VARIABLE, '0')
