@@ -27,8 +27,6 @@ Usage: ``python bench/bench_drop_behind.py [--messages 3000] [--runs 4] [--pairs
 from __future__ import annotations
 
 import argparse
-import ctypes
-import mmap
 import os
 import shutil
 import statistics
@@ -54,24 +52,10 @@ print(n / (time.perf_counter() - t0))
 
 
 def resident_mb(folder: Path) -> float:
-    """Megabytes of the ``.mcap`` files under ``folder`` in the page cache (``mincore`` of private mappings)."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    total = 0
-    for path in folder.rglob('*.mcap'):
-        size = path.stat().st_size
-        if not size:
-            continue
-        with path.open('rb') as fh:
-            mapped = mmap.mmap(fh.fileno(), size, access=mmap.ACCESS_COPY)
-        try:
-            buf = ctypes.c_char.from_buffer(mapped)
-            vec = (ctypes.c_ubyte * -(-size // mmap.PAGESIZE))()
-            if libc.mincore(ctypes.c_void_p(ctypes.addressof(buf)), ctypes.c_size_t(size), vec) == 0:
-                total += sum(1 for v in bytes(vec) if v & 1) * mmap.PAGESIZE
-            del buf
-        finally:
-            mapped.close()
-    return total / 2**20
+    """Megabytes of the ``.mcap`` files under ``folder`` in the page cache (:func:`.drop_behind.cached_bytes`)."""
+    from tyre_wave_ros.bag.drop_behind import cached_bytes
+
+    return sum(cached_bytes(path) for path in folder.rglob('*.mcap')) / 2**20
 
 
 def run(bag: Path, out: Path, n: int, drop: bool) -> float:

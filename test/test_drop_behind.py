@@ -1,15 +1,13 @@
 """Drop-behind of long outputs (bag/drop_behind.py): the page cache keeps only the window behind the writer.
 
-What is cached is read with ``mincore(2)`` on a private mapping of the file
-(mapping a file does not read it).  Each residency check has its control: the
+What is cached is read with :func:`~tyre_wave_ros.bag.drop_behind.cached_bytes`
+(``mincore(2)`` of a private mapping: mapping a file does not read it).  Each residency check has its control: the
 same bytes written without the advice stay cached, so the check can fail.  On
 tmpfs the pages are the file and cannot be dropped: those checks are skipped.
 """
 
 from __future__ import annotations
 
-import ctypes
-import mmap
 import os
 import platform
 import threading
@@ -19,7 +17,7 @@ import numpy as np
 import pytest
 
 from tyre_wave_ros.bag import drop_behind
-from tyre_wave_ros.bag.drop_behind import THREAD_NAME, DropBehind
+from tyre_wave_ros.bag.drop_behind import THREAD_NAME, DropBehind, cached_bytes
 
 MB = 1024 * 1024
 LINUX = platform.system() == 'Linux'
@@ -49,24 +47,6 @@ def disk_dir(tmp_path: Path) -> Path:
     return tmp_path
 
 
-def resident_bytes(path: Path) -> int:
-    """Bytes of ``path`` in the page cache (``mincore`` of a private mapping; nothing is read)."""
-    size = path.stat().st_size
-    libc = ctypes.CDLL(None, use_errno=True)
-    with path.open('rb') as fh:
-        mapped = mmap.mmap(fh.fileno(), size, access=mmap.ACCESS_COPY)
-    try:
-        buf = ctypes.c_char.from_buffer(mapped)
-        pages = -(-size // mmap.PAGESIZE)
-        vec = (ctypes.c_ubyte * pages)()
-        if libc.mincore(ctypes.c_void_p(ctypes.addressof(buf)), ctypes.c_size_t(size), vec) != 0:
-            raise OSError(ctypes.get_errno(), 'mincore failed')
-        del buf
-        return sum(1 for v in bytes(vec) if v & 1) * mmap.PAGESIZE
-    finally:
-        mapped.close()
-
-
 def _threads() -> list[threading.Thread]:
     return [t for t in threading.enumerate() if t.name == THREAD_NAME and t.is_alive()]
 
@@ -92,8 +72,8 @@ def test_only_the_window_stays_cached(disk_dir: Path) -> None:
     _write_chunks(kept, 64, None, use=False)
     assert dropped.stat().st_size == kept.stat().st_size == 64 * MB
     # Window 8 MB; up to 4x that for pages still being written back at the last call.
-    assert resident_bytes(dropped) <= 32 * MB
-    assert resident_bytes(kept) >= 56 * MB                       # the control: without advice they stay
+    assert cached_bytes(dropped) <= 32 * MB
+    assert cached_bytes(kept) >= 56 * MB                       # the control: without advice they stay
     assert not _threads()
     assert dropped.read_bytes() == kept.read_bytes()             # the advice changes nothing written
 
@@ -128,8 +108,8 @@ def test_bag_writer_drops_behind_and_writes_the_same_bytes(disk_dir: Path, monke
     monkeypatch.setenv(drop_behind.ENVIRONMENT_VARIABLE, '0')
     off = _write_bag(disk_dir / 'off' / 'bag', 240)
     assert on.stat().st_size > 24_000_000
-    assert resident_bytes(on) <= 16 * MB
-    assert resident_bytes(off) >= 22 * MB                         # the control (22.9 MiB written)
+    assert cached_bytes(on) <= 16 * MB
+    assert cached_bytes(off) >= 22 * MB                         # the control (22.9 MiB written)
     assert on.read_bytes() == off.read_bytes()                    # the same bag (read last: reading caches it)
 
 

@@ -39,13 +39,15 @@ from __future__ import annotations
 
 import collections
 import ctypes
+import mmap
 import os
 import platform
 import queue
 import threading
 from collections.abc import Callable
+from pathlib import Path
 
-__all__ = ['ENVIRONMENT_VARIABLE', 'WINDOW_BYTES', 'DropBehind', 'enabled']
+__all__ = ['ENVIRONMENT_VARIABLE', 'WINDOW_BYTES', 'DropBehind', 'cached_bytes', 'enabled']
 
 #: Bytes of an output that stay in the page cache behind the writer (the most recent ones).
 WINDOW_BYTES = 32 * 1024 * 1024
@@ -79,6 +81,38 @@ def _wait_written(fd: int, end: int) -> None:
     if _SYNC_FILE_RANGE is not None and _SYNC_FILE_RANGE(fd, 0, end, _WAIT_BEFORE | _WRITE | _WAIT_AFTER) != 0:
         errno = ctypes.get_errno()
         raise OSError(errno, os.strerror(errno))
+
+
+def cached_bytes(path: str | os.PathLike[str]) -> int:
+    """Return how many bytes of the file ``path`` are in the page cache (Linux ``mincore(2)``).
+
+    ``mincore`` of a private mapping of the file: mapping it reads nothing, so the
+    answer does not change what it measures.  For the benchmark and the tests.
+
+    Raises
+    ------
+    OSError
+        The file cannot be opened or mapped, or ``mincore`` fails (also: not Linux).
+    """
+    if platform.system() != 'Linux':
+        raise OSError('cached_bytes needs Linux mincore(2)')
+    size = Path(path).stat().st_size
+    if not size:
+        return 0
+    with open(path, 'rb') as fh:
+        mapped = mmap.mmap(fh.fileno(), size, access=mmap.ACCESS_COPY)   # writable (private): from_buffer works
+    try:
+        buf = ctypes.c_char.from_buffer(mapped)
+        vec = (ctypes.c_ubyte * -(-size // mmap.PAGESIZE))()
+        failed = ctypes.CDLL(None, use_errno=True).mincore(ctypes.c_void_p(ctypes.addressof(buf)),
+                                                          ctypes.c_size_t(size), vec) != 0
+        del buf                              # before close(): an exported buffer keeps the map open
+        if failed:
+            errno = ctypes.get_errno()
+            raise OSError(errno, f'mincore: {os.strerror(errno)}')
+        return sum(1 for v in bytes(vec) if v & 1) * mmap.PAGESIZE
+    finally:
+        mapped.close()
 
 
 def enabled() -> bool:
