@@ -153,3 +153,46 @@ def test_an_advice_error_switches_the_advice_off() -> None:
 def test_window_must_not_be_negative() -> None:
     with pytest.raises(ValueError, match='window_bytes must be >= 0'):
         DropBehind(0, -1)
+
+
+def test_step_must_not_be_negative() -> None:
+    with pytest.raises(ValueError, match='step_bytes must be >= 0'):
+        DropBehind(0, MB, -1)
+
+
+def _advice(monkeypatch, tmp_path: Path, window_bytes: int, step_bytes: int | None,
+            ranges: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Return the ``(offset, length)`` of every ``posix_fadvise`` call for chunks ``ranges`` (no real advice)."""
+    calls: list[tuple[int, int]] = []
+    monkeypatch.setattr(os, 'posix_fadvise', lambda fd, offset, length, advice: calls.append((offset, length)),
+                        raising=False)
+    monkeypatch.setattr(drop_behind, '_wait_written', lambda fd, end: None)
+    fd = os.open(tmp_path / 'advised.bin', os.O_WRONLY | os.O_CREAT, 0o644)
+    try:
+        drop = DropBehind(fd, window_bytes, step_bytes)
+        for offset, length in ranges:
+            drop.written(offset, length)
+        drop.close()
+    finally:
+        os.close(fd)
+    return calls
+
+
+def test_chunks_are_advised_in_steps(monkeypatch, tmp_path: Path) -> None:
+    chunks = [(i * MB, MB) for i in range(64)]
+    calls = _advice(monkeypatch, tmp_path, 8 * MB, None, chunks)       # the default step: half the window
+    # 16 steps of 4 MB, not 64 chunks; once more than the window (8 MB, two steps) is behind, everything
+    # before it is dropped from byte 0 right after the step that pushed it out.
+    expected: list[tuple[int, int]] = []
+    for k in range(16):
+        expected.append((k * 4 * MB, 4 * MB))
+        if k >= 2:
+            expected.append((0, (k - 1) * 4 * MB))
+    assert calls == expected
+
+
+def test_a_gap_or_close_advises_what_was_gathered(monkeypatch, tmp_path: Path) -> None:
+    calls = _advice(monkeypatch, tmp_path, 32 * MB, None, [(0, MB), (MB, MB), (5 * MB, MB)])
+    assert calls == [(0, 2 * MB), (5 * MB, MB)]                         # the gap first, close() the rest
+    calls = _advice(monkeypatch, tmp_path, 32 * MB, 0, [(0, MB), (MB, MB)])
+    assert calls == [(0, MB), (MB, MB)]                                  # step 0: every chunk as it comes

@@ -14,16 +14,26 @@ memory freed a moment before (15 December 2026, 2 GB touched twice in one
 process).
 
 :class:`DropBehind` keeps the output's share of the cache near
-:data:`WINDOW_BYTES`: after each chunk is written, a helper thread calls
+:data:`WINDOW_BYTES`: the chunks written are gathered into steps of
+:data:`STEP_BYTES`; after each step, a helper thread calls
 ``posix_fadvise(POSIX_FADV_DONTNEED)`` on it, which on Linux starts writing it
 back to the disk (dirty pages are not dropped), and then, for everything that
 lies more than :data:`WINDOW_BYTES` behind, waits until it is written back
 and drops it.  The freed pages are what the next chunks are written into.
 The thread runs on the other core (``posix_fadvise`` and ``sync_file_range``
-release the GIL), so the writing thread only queues two numbers a chunk.
+release the GIL), so the writing thread adds two numbers a chunk and queues
+them once a step.  At most about ``WINDOW_BYTES + STEP_BYTES`` (48 MiB) of
+an output stays cached.
 Measured with ``bench/bench_drop_behind.py`` (validate with its outputs kept
 and deleted, and of a 20 000-spectrum MCAP bag, 2.1 GB of predictions, fresh
-processes alternating): see docs/bags.md, "Fifth round".
+processes alternating): see docs/bags.md, "Fifth round" and "Sixth round".
+
+The steps: advice after every 1 MB chunk (as first written) cost validate
+10-15 % of its rate against no advice at all, where 16 MiB steps cost nothing
+measurable (15 December 2026, 2000-spectrum MCAP bag, ``/tmp``, fresh
+processes alternating; docs/bags.md, "Sixth round"): each advice wakes the
+helper, which takes the GIL from the writer and, in ``ext4_writepages``, the
+inode's block-allocation lock that the writer's next ``writev`` needs.
 
 Nothing here changes what is written: the advice only concerns which pages
 stay cached, and the wait for the write-back (``sync_file_range(2)``, Linux)
@@ -47,10 +57,12 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ['ENVIRONMENT_VARIABLE', 'WINDOW_BYTES', 'DropBehind', 'cached_bytes', 'enabled']
+__all__ = ['ENVIRONMENT_VARIABLE', 'STEP_BYTES', 'WINDOW_BYTES', 'DropBehind', 'cached_bytes', 'enabled']
 
 #: Bytes of an output that stay in the page cache behind the writer (the most recent ones).
 WINDOW_BYTES = 32 * 1024 * 1024
+#: Bytes written that are gathered before the helper is given them (at most half the window).
+STEP_BYTES = 16 * 1024 * 1024
 #: Set to ``0`` to keep every written page in the page cache (the kernel's default behaviour).
 ENVIRONMENT_VARIABLE = 'TYRE_WAVE_DROP_BEHIND'
 #: The name of the helper threads (one per file being written).
@@ -124,8 +136,8 @@ class DropBehind:
     """Write-behind and drop-behind of one file being written (see the module docstring).
 
     Call :meth:`written` after each chunk written to ``fd`` and :meth:`close`
-    before ``fd`` is closed (it waits for the advice still queued, so no advice
-    can reach another file that reuses the descriptor number).
+    before ``fd`` is closed (it gives the advice still gathered or queued, so no
+    advice can reach another file that reuses the descriptor number).
 
     Parameters
     ----------
@@ -133,14 +145,23 @@ class DropBehind:
         The file descriptor written to.
     window_bytes : int or None
         Bytes of the most recent chunks left in the page cache (None: :data:`WINDOW_BYTES`).
+    step_bytes : int or None
+        Contiguous bytes gathered before they are advised (None: :data:`STEP_BYTES`, at most
+        half the window; 0 advises every chunk as it comes).
     """
 
-    def __init__(self, fd: int, window_bytes: int | None = None) -> None:
+    def __init__(self, fd: int, window_bytes: int | None = None, step_bytes: int | None = None) -> None:
         window_bytes = WINDOW_BYTES if window_bytes is None else int(window_bytes)
         if window_bytes < 0:
             raise ValueError(f'window_bytes must be >= 0, got {window_bytes}')
+        step_bytes = min(STEP_BYTES, window_bytes // 2) if step_bytes is None else int(step_bytes)
+        if step_bytes < 0:
+            raise ValueError(f'step_bytes must be >= 0, got {step_bytes}')
         self.fd = fd
         self.window_bytes = window_bytes
+        self.step_bytes = step_bytes
+        self._step_start = 0
+        self._step_length = 0                 # bytes gathered from _step_start, not yet queued
         #: The first OSError of ``posix_fadvise`` or ``sync_file_range`` (the advice stopped there), or None.
         self.error: OSError | None = None
         self._queue: queue.SimpleQueue[tuple[int, int] | None] = queue.SimpleQueue()
@@ -149,18 +170,35 @@ class DropBehind:
         self._thread.start()
 
     @classmethod
-    def start(cls, fd: int, window_bytes: int | None = None) -> DropBehind | None:
+    def start(cls, fd: int, window_bytes: int | None = None, step_bytes: int | None = None) -> DropBehind | None:
         """Return a running :class:`DropBehind` for ``fd``, or None where it is switched off (:func:`enabled`)."""
-        return cls(fd, window_bytes) if enabled() else None
+        return cls(fd, window_bytes, step_bytes) if enabled() else None
 
     def written(self, offset: int, length: int) -> None:
-        """Note that ``length`` bytes from ``offset`` were written (and handed to the kernel) just now."""
-        if length > 0 and not self._closed:
-            self._queue.put((offset, length))
+        """Note that ``length`` bytes from ``offset`` were written (and handed to the kernel) just now.
+
+        Contiguous ranges are gathered until they reach ``step_bytes``; a range
+        that does not follow the gathered ones queues those first.
+        """
+        if length <= 0 or self._closed:
+            return
+        if self._step_length and self._step_start + self._step_length == offset:
+            self._step_length += length
+        else:
+            self._queue_step()
+            self._step_start, self._step_length = offset, length
+        if self._step_length >= self.step_bytes:
+            self._queue_step()
+
+    def _queue_step(self) -> None:
+        if self._step_length:
+            self._queue.put((self._step_start, self._step_length))
+            self._step_length = 0
 
     def close(self) -> None:
-        """Give the queued advice, stop the thread and wait for it (idempotent)."""
+        """Give the advice gathered and queued, stop the thread and wait for it (idempotent)."""
         if not self._closed:
+            self._queue_step()
             self._closed = True
             self._queue.put(None)
         self._thread.join()
