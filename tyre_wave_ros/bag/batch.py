@@ -61,7 +61,11 @@ class Predicted(NamedTuple):
 
 
 class Measured(NamedTuple):
-    """One measured ``HubForceSpectrum`` of a batch: ``values`` is ``total_n`` (N); ``energy`` its ``|.|**2``."""
+    """One measured ``HubForceSpectrum`` of a batch: ``energy`` is ``|total_n|**2`` per bin (N^2).
+
+    ``spectrum.values`` is None: the comparison needs only the energy, so the
+    complex ``total_n`` is not built (one copy of 16 kB a 1024-bin message less).
+    """
 
     spectrum: Spectrum
     energy: np.ndarray
@@ -274,11 +278,13 @@ class BatchPredictor:
     def measured(self, items: list[tuple[int, int, int, Any]], layout: SpectrumLayout | None) -> dict[int, Measured]:
         """Return ``{position: Measured}`` of the measured ``HubForceSpectrum`` messages of ``items`` done here.
 
-        As :func:`~tyre_wave_ros.bag.io.decode_measured_total` (``values`` is
-        ``total_n``, complex, N) for every message whose arrays all have the
-        batch's first length and whose total is finite and below 1e150 N; the
-        others are left to it.  The frequencies are the grid's own array when
-        they equal the last grid's (one comparison per message less).
+        As :func:`~tyre_wave_ros.bag.io.decode_measured_total`, but with only
+        ``|total_n|**2`` (computed as ``validate._energy`` does from the same
+        real and imaginary parts: the same bits) and ``spectrum.values`` None,
+        for every message whose arrays all have the batch's first length and
+        whose total is finite and below 1e150 N; the others are left to it.
+        The frequencies are the grid's own array when their bytes equal the
+        last grid's.
         """
         at = layout.position if layout is not None and layout.supported else {}
         rows = (at.get('frequencies_hz'), at.get('total_n.real'), at.get('total_n.imag'))
@@ -296,21 +302,24 @@ class BatchPredictor:
         if not blocks:
             return {}
         f_row, re_row, im_row = rows
-        total = _gather_complex(blocks, re_row, im_row)
-        energy = total.real * total.real
-        energy += total.imag * total.imag
+        re = _gather(blocks, re_row)
+        energy = re * re
+        im = _gather(blocks, im_row)
+        energy += im * im
         with np.errstate(invalid='ignore'):
             # re^2 + im^2 < 0.99e300 keeps both below 1e150 N, as decode_measured_total asks; NaN fails too.
             ok = energy.max(axis=1) < 0.99e300
         grid = self.validator.last_grid
         if grid is not None and grid.frequency_hz.shape == (n,):
-            same = (_gather(blocks, f_row) == grid.frequency_hz).all(axis=1)
+            # Equal bytes, not equal values: -0.0 (== 0.0) keeps its own array, as the per-message path does.
+            known = grid.frequency_hz.tobytes()
+            same = [b[f_row].tobytes() == known for b in blocks]
         else:
-            same = np.zeros(len(blocks), bool)
+            same = [False] * len(blocks)
         out: dict[int, Measured] = {}
         for j in np.flatnonzero(ok).tolist():
             position, index, timestamp, stamp, frame_id = heads[j]
             f = grid.frequency_hz if same[j] else np.array(blocks[j][f_row])
-            out[position] = Measured(Spectrum(index, timestamp, stamp, frame_id, f, total[j]), energy[j])
+            out[position] = Measured(Spectrum(index, timestamp, stamp, frame_id, f, None), energy[j])
         return out
 

@@ -355,12 +355,15 @@ class BagTopic:
     connections: tuple[Connection, ...]
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Spectrum:
     """One decoded spectrum message.
 
     ``values`` is the displacement in m (DisplacementSpectrum) or a mapping of
-    HubForceSpectrum field name to complex force in N (HubForceSpectrum).
+    HubForceSpectrum field name to complex force in N (HubForceSpectrum); the
+    measured total of validate's batch path has none (:class:`.batch.Measured`).
+    Not frozen: a frozen dataclass takes 0.8 us to build against 0.18 us, and
+    validate builds two a spectrum pair.
     """
 
     index: int

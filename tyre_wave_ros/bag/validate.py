@@ -811,6 +811,8 @@ def _pair(validator: Validator, row: MessageRow, grid: _Grid, pred_total: np.nda
         row.reason = reason
         skip('pair', f'message {row.index}', reason)
         return
+    if meas_energy is None and measured.values is None:    # the batch path's Measured always has its energy
+        raise ValueError(f'measured message {measured.index}: neither values nor energy')
     row.status = 'compared'
     validator.compare(row, grid, pred_total, measured.values, pred_energy=pred_energy, meas_energy=meas_energy)
 
