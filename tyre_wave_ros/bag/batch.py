@@ -71,18 +71,6 @@ class Measured(NamedTuple):
     energy: np.ndarray
 
 
-def _readable(layout: SpectrumLayout, items: list[tuple[int, int, int, Any]]) -> Any:
-    """Yield ``(position, index, timestamp, sec, nanosec, frame id bytes, frame id, (k, n) view)`` of ``items``.
-
-    Only the messages :meth:`~tyre_wave_ros.bag.cdr.SpectrumLayout.decode_block` reads in one strided view;
-    the others are left to the per-message path.
-    """
-    for position, index, timestamp, raw in items:
-        hit = layout.decode_block(raw)
-        if hit is not None:
-            yield (position, index, timestamp) + hit
-
-
 def _gather(blocks: list[np.ndarray], row: int) -> np.ndarray:
     """Return row ``row`` of each ``(k, n)`` block as one ``(m, n)`` array (one copy; ``np.stack`` is 2x slower)."""
     return np.concatenate([b[row] for b in blocks]).reshape(len(blocks), -1)
@@ -155,6 +143,8 @@ class BatchPredictor:
         self.out_rows = (out.get('frequencies_hz'), [out.get(f'{f}.real') for f, _ in HUB_FORCE_FIELDS],
                          [out.get(f'{f}.imag') for f, _ in HUB_FORCE_FIELDS])
         self._arenas: dict[tuple[int, int], _Arena] = {}
+        #: The last grid compared by bytes and its frequencies' bytes (None: not all finite).
+        self._known: tuple[Any, bytes | None] = (None, None)
 
     def _arena(self, frame_bytes: int, n: int, count: int) -> _Arena:
         """Return the buffer of ``count`` (or :data:`BATCH_MESSAGES`, if more) predictions of this shape."""
@@ -178,7 +168,12 @@ class BatchPredictor:
             return {}
         heads, blocks = [], []
         n = frame_bytes = None
-        for position, index, timestamp, sec, nanosec, name, frame_id, block in _readable(self.layout, items):
+        decode = self.layout.decode_block
+        for position, index, timestamp, raw in items:
+            hit = decode(raw)
+            if hit is None:
+                continue
+            sec, nanosec, name, frame_id, block = hit
             if n is None:
                 n, frame_bytes = block.shape[1], len(name)
             if block.shape[1] != n or len(name) != frame_bytes or len(block) != 3:
@@ -188,8 +183,7 @@ class BatchPredictor:
         if not blocks:
             return {}
         f_row, re_row, im_row = self.rows
-        freq = _gather(blocks, f_row)                                      # (m, n) copies
-        x = _gather_complex(blocks, re_row, im_row)
+        x = _gather_complex(blocks, re_row, im_row)                        # (m, n) copies
         re, im = x.real, x.imag
         # sum |x|^2, not finite when any value is not (or when it overflows: then the per-message path decides).
         energy_m2 = np.einsum('ij,ij->i', re, re)
@@ -201,16 +195,26 @@ class BatchPredictor:
         # One group per grid: the last grid first (usually the bag's only one), then in order of appearance.
         last = self.validator.last_grid
         in_range = None
+        freq = None                       # all the frequencies, (m, n): gathered only if not all are the last grid's
+        same = self._same_bytes(last, blocks, f_row, n)
         for _ in range(_GRIDS_PER_BATCH):
             if not valid.any():
                 break
             on_last = None
             if last is not None and last.frequency_hz.shape == (n,):
-                on_last = valid & (freq == last.frequency_hz).all(axis=1)
+                if same is not None and same.all():
+                    equal = same                   # equal bytes of a finite grid: equal values
+                else:
+                    if freq is None:
+                        freq = _gather(blocks, f_row)
+                    equal = (freq == last.frequency_hz).all(axis=1)
+                on_last = valid & equal
                 grid = last
                 if not on_last.any():
                     on_last = None
             if on_last is None:
+                if freq is None:
+                    freq = _gather(blocks, f_row)
                 if in_range is None:      # the grids seen before were checked; a new one is checked here
                     in_range = (freq.min(axis=1) >= MIN_FREQUENCY_HZ) & (freq.max(axis=1) <= MAX_FREQUENCY_HZ)
                     valid &= in_range
@@ -226,6 +230,22 @@ class BatchPredictor:
                 self._group(grid, keep, x, heads, arena, used, out)
                 used += keep.size
         return out
+
+    def _same_bytes(self, grid: Any, blocks: list[np.ndarray], row: int, n: int) -> np.ndarray | None:
+        """Return, per block, whether row ``row`` has the bytes of ``grid``'s frequencies; None if not asked.
+
+        None when there is no such grid of ``n`` bins or it is not all finite (NaN != NaN: there only the
+        values decide).  Comparing bytes reads each message's frequencies once and copies nothing.
+        """
+        if grid is None or grid.frequency_hz.shape != (n,):
+            return None
+        if self._known[0] is not grid:
+            f = grid.frequency_hz
+            self._known = (grid, f.tobytes() if np.isfinite(f).all() else None)
+        known = self._known[1]
+        if known is None:
+            return None
+        return np.array([b[row].tobytes() == known for b in blocks])
 
     def _group(self, grid: Any, keep: np.ndarray, x: np.ndarray, heads: list, arena: _Arena, first: int,
                out: dict[int, Predicted]) -> None:
@@ -292,7 +312,12 @@ class BatchPredictor:
             return {}
         heads, blocks = [], []
         n = None
-        for position, index, timestamp, sec, nanosec, _, frame_id, block in _readable(layout, items):
+        decode = layout.decode_block
+        for position, index, timestamp, raw in items:
+            hit = decode(raw)
+            if hit is None:
+                continue
+            sec, nanosec, _, frame_id, block = hit
             if n is None:
                 n = block.shape[1]
             if block.shape[1] != n:
@@ -310,12 +335,10 @@ class BatchPredictor:
             # re^2 + im^2 < 0.99e300 keeps both below 1e150 N, as decode_measured_total asks; NaN fails too.
             ok = energy.max(axis=1) < 0.99e300
         grid = self.validator.last_grid
-        if grid is not None and grid.frequency_hz.shape == (n,):
-            # Equal bytes, not equal values: -0.0 (== 0.0) keeps its own array, as the per-message path does.
-            known = grid.frequency_hz.tobytes()
-            same = [b[f_row].tobytes() == known for b in blocks]
-        else:
-            same = [False] * len(blocks)
+        # Equal bytes, not equal values: -0.0 (== 0.0) keeps its own array (pairing compares the values).
+        same = self._same_bytes(grid, blocks, f_row, n)
+        if same is None:
+            same = np.zeros(len(blocks), bool)
         out: dict[int, Measured] = {}
         for j in np.flatnonzero(ok).tolist():
             position, index, timestamp, stamp, frame_id = heads[j]
