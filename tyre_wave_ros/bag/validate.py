@@ -599,12 +599,17 @@ class _Predictions:
 
     The messages are held and stored together by :meth:`flush` (one
     ``executemany`` for sqlite3, a ``writev`` per MCAP chunk).  A writer
-    thread, to write one batch while the next is computed, was measured twice
-    on this 2-core machine and dropped: 3000 spectra (MCAP, ``/dev/shm``)
+    thread, to write one batch while the next is computed, was measured three
+    times on this 2-core machine and dropped: 3000 spectra (MCAP, ``/dev/shm``)
     took 0.81-1.2 s against 0.78 s without it when the thread wrote the
     records, 0.67-0.80 s against 0.64-0.69 s when it only ran the ``writev``
     calls; the main thread never waited for it, yet ran slower beside it (both
-    move memory, see docs/bags.md).
+    move memory, see docs/bags.md).  On ext4 (``/tmp``, one ``writev`` a batch
+    in the thread, two arenas in turn) it was 10-20 % faster with each output
+    deleted at once but erratic with the outputs kept: medians 4 822-8 795
+    against 7 174-7 768 spectra/s (2000 spectra, 15 December): some of its
+    ``writev`` calls then took 30-48 ms, preempted by the kernel's write-back
+    on the second core and waiting for the inode's block-allocation lock.
     """
 
     def __init__(self, writer: BagWriter, store: Any) -> None:
