@@ -78,7 +78,7 @@ def build_parser() -> ArgumentParser:
                'TYRE_WAVE_TRACEBACK=1 prints the traceback of an unexpected failure; '
                'TYRE_WAVE_KEEP_FREED_MEMORY=0 leaves glibc malloc at its default (tyre-wave keeps freed '
                'memory for reuse, docs/node.md); TYRE_WAVE_DROP_BEHIND=0 keeps all of a written MCAP bag '
-               'in the page cache (by default only its last 32 MiB stay, docs/bags.md).')
+               'in the page cache (by default only its last 48 MiB or so stay, docs/bags.md).')
     sub = parser.add_subparsers(dest='command', metavar='SUBCOMMAND', parser_class=ArgumentParser)
     sub.required = True
     for module_name in SUBCOMMAND_MODULES:
