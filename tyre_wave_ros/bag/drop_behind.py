@@ -29,11 +29,12 @@ and deleted, and of a 20 000-spectrum MCAP bag, 2.1 GB of predictions, fresh
 processes alternating): see docs/bags.md, "Fifth round" and "Sixth round".
 
 The steps: advice after every 1 MB chunk (as first written) cost validate
-10-15 % of its rate against no advice at all, where 16 MiB steps cost nothing
-measurable (15 December 2026, 2000-spectrum MCAP bag, ``/tmp``, fresh
-processes alternating; docs/bags.md, "Sixth round"): each advice wakes the
-helper, which takes the GIL from the writer and, in ``ext4_writepages``, the
-inode's block-allocation lock that the writer's next ``writev`` needs.
+10-15 % of its rate against no advice at all, 16 MiB steps 3-4 % at most
+(15 December 2026, MCAP bags of 2000 and 3000 spectra, ``/tmp``, outputs
+deleted, fresh processes alternating; docs/bags.md, "Sixth round").  The
+likely reason: each advice wakes the helper, which takes the GIL from the
+writer and, in ``ext4_writepages``, the inode's block-allocation lock that
+the writer's next ``writev`` needs.
 
 Nothing here changes what is written: the advice only concerns which pages
 stay cached, and the wait for the write-back (``sync_file_range(2)``, Linux)
