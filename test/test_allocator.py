@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from tyre_wave_ros import allocator
+
 REPO = Path(__file__).resolve().parents[1]
 GLIBC = platform.system() == 'Linux' and platform.libc_ver()[0] == 'glibc'
 
@@ -42,8 +44,7 @@ print(json.dumps({'state': state, 'again': allocator.keep_freed_memory() if stat
 
 def _environment(**env: str) -> dict[str, str]:
     """Return this process's environment without any malloc setting of its own, plus ``env``."""
-    drop = {'TYRE_WAVE_KEEP_FREED_MEMORY', 'GLIBC_TUNABLES', 'MALLOC_TRIM_THRESHOLD_', 'MALLOC_MMAP_THRESHOLD_',
-            'MALLOC_TOP_PAD_', 'MALLOC_MMAP_MAX_'}
+    drop = {allocator.ENVIRONMENT_VARIABLE, 'GLIBC_TUNABLES', *allocator.GLIBC_ENVIRONMENT}
     return {**{k: v for k, v in os.environ.items() if k not in drop}, **env}
 
 

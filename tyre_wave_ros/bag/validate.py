@@ -608,8 +608,8 @@ class _Predictions:
     in the thread, two arenas in turn) it was 10-20 % faster with each output
     deleted at once but erratic with the outputs kept: medians 4 822-8 795
     against 7 174-7 768 spectra/s (2000 spectra, 15 December): some of its
-    ``writev`` calls then took 30-48 ms, preempted by the kernel's write-back
-    on the second core and waiting for the inode's block-allocation lock.
+    ``writev`` calls then took 30-48 ms, preempted on their core by the
+    kernel's write-back or waiting for the inode's block-allocation lock.
     """
 
     def __init__(self, writer: BagWriter, store: Any) -> None:
