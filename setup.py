@@ -27,9 +27,9 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'tyre_wave_node = tyre_wave_ros.node_entry:main',
-            'spectrum_estimator_node = tyre_wave_ros.spectrum_estimator_node:main',
-            'tyre-wave = tyre_wave_ros.cli:main',
+            'tyre_wave_node = tyre_wave_ros.ros.node_entry:main',
+            'spectrum_estimator_node = tyre_wave_ros.ros.estimator_node:main',
+            'tyre-wave = tyre_wave_ros.cli.main:main',
         ],
     },
 )

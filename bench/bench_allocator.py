@@ -1,6 +1,6 @@
 """Benchmark (not a test): the model's hot calls with glibc's default ``malloc`` against freed memory kept.
 
-:func:`tyre_wave_ros.allocator.keep_freed_memory` raises glibc's mmap and trim
+:func:`tyre_wave_ros.process.allocator.keep_freed_memory` raises glibc's mmap and trim
 thresholds so that the large numpy temporaries of one call are reused by the
 next instead of being given back to the kernel and faulted in again.  This
 measures what that buys, with an honest baseline: each round runs two fresh
@@ -42,7 +42,7 @@ CASES = ('sidewall_4096', 'exact_transfer_1024', 'surrogate_build', 'surrogate_t
 
 
 def child() -> None:
-    from tyre_wave_ros import allocator
+    from tyre_wave_ros.process import allocator
 
     state = allocator.keep_freed_memory()
     import numpy as np

@@ -23,10 +23,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from tyre_wave_ros.bag import campaign as campaign_module
-from tyre_wave_ros.bag.campaign import BagJob, run_campaign
 from tyre_wave_ros.bag.example import ExampleSettings, write_example_bag
 from tyre_wave_ros.bag.validate import validate_bag
+from tyre_wave_ros.campaign import bags as campaign_module
+from tyre_wave_ros.campaign.bags import BagJob, run_campaign
 from tyre_wave_ros.model.parameters import default_tyre
 
 

@@ -40,7 +40,7 @@ REPO = Path(__file__).resolve().parents[1]
 CHILD = r'''
 import sys, time
 from pathlib import Path
-from tyre_wave_ros.allocator import keep_freed_memory
+from tyre_wave_ros.process.allocator import keep_freed_memory
 keep_freed_memory()
 from tyre_wave_ros.bag.validate import validate_bag
 from tyre_wave_ros.model.parameters import default_tyre
@@ -125,6 +125,6 @@ def main() -> None:
 
 
 if __name__ == '__main__':
-    import vm_speed   # bench/vm_speed.py (this script's folder is on sys.path)
+    import vm_speed  # bench/vm_speed.py (this script's folder is on sys.path)
 
     vm_speed.run(main, keep_freed_memory=False)

@@ -62,7 +62,7 @@ def reserve_domain(stack: contextlib.ExitStack) -> int:
 
 def start_node(log: Path) -> subprocess.Popen:
     exe = BIN / 'tyre_wave_node'
-    cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'tyre_wave_ros.node']
+    cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'tyre_wave_ros.ros.tyre_node']
     return subprocess.Popen([*cmd, '--ros-args', '--params-file', str(CONFIG), *NODE_EXTRA], stdout=log.open('wb'),
                             stderr=subprocess.STDOUT, cwd=REPO)
 
@@ -163,8 +163,8 @@ def bench_throughput(client: Client, node_pid: int, rates: list[float], seconds:
     from builtin_interfaces.msg import Time
 
     from tyre_wave_interfaces.msg import DisplacementSpectrum, HubForceSpectrum
-    from tyre_wave_ros.conversions import fill_displacement
-    from tyre_wave_ros.node import spectrum_qos
+    from tyre_wave_ros.ros.conversions import fill_displacement
+    from tyre_wave_ros.ros.tyre_node import spectrum_qos
 
     qos = spectrum_qos(1000)
     received: list[tuple[int, float]] = []
@@ -348,6 +348,6 @@ def main() -> int:
 
 
 if __name__ == '__main__':
-    import vm_speed   # bench/vm_speed.py (this script's folder is on sys.path)
+    import vm_speed  # bench/vm_speed.py (this script's folder is on sys.path)
 
     sys.exit(vm_speed.run(main, keep_freed_memory=False))     # the node, another process, configures itself

@@ -25,8 +25,12 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tyre_wave_ros.model import ParameterError, default_tyre, load_tyre_yaml  # noqa: E402
-from tyre_wave_ros.model import hubforce  # noqa: E402
+from tyre_wave_ros.model import (  # noqa: E402
+    ParameterError,
+    default_tyre,
+    hubforce,  # noqa: E402
+    load_tyre_yaml,
+)
 from tyre_wave_ros.model import surrogate as sg  # noqa: E402
 
 

@@ -196,6 +196,6 @@ def main() -> None:
 
 
 if __name__ == '__main__':
-    import vm_speed   # bench/vm_speed.py (this script's folder is on sys.path)
+    import vm_speed  # bench/vm_speed.py (this script's folder is on sys.path)
 
     vm_speed.run(main)

@@ -29,7 +29,7 @@ import sys
 import time
 from pathlib import Path
 
-import vm_speed   # bench/vm_speed.py (this script's folder is on sys.path)
+import vm_speed  # bench/vm_speed.py (this script's folder is on sys.path)
 
 HERE = Path(__file__).resolve().parent
 

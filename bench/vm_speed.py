@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+
 def _best(fn, repeat: int) -> float:
     best = float('inf')
     for _ in range(repeat):
@@ -77,12 +78,12 @@ def run(main: Callable[[], Any], keep_freed_memory: bool = True) -> Any:
     """Run a benchmark's ``main`` between two VM speed lines; return what it returns.
 
     With ``keep_freed_memory`` (benchmarks of the model in their own process) the process first keeps
-    freed memory as the node and the CLI do (:mod:`tyre_wave_ros.allocator`; ``TYRE_WAVE_KEEP_FREED_MEMORY=0``
+    freed memory as the node and the CLI do (:mod:`tyre_wave_ros.process.allocator`; ``TYRE_WAVE_KEEP_FREED_MEMORY=0``
     measures glibc's default), and a ``malloc:`` line says so.  Benchmarks of a node in another process
     pass False: the node configures itself.
     """
     if keep_freed_memory:
-        from tyre_wave_ros import allocator
+        from tyre_wave_ros.process import allocator
 
         allocator.keep_freed_memory()
         print(allocator.describe())

@@ -35,13 +35,13 @@ file against stand-ins of launch and launch_ros).
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler, Shutdown
 from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from tyre_wave_ros.launch_arguments import LaunchArgumentError, params_file
+from launch import LaunchDescription
+from tyre_wave_ros.ros.launch_arguments import LaunchArgumentError, params_file
 
 WHEELS = ('front_left', 'front_right', 'rear_left', 'rear_right')
 LOG_LEVELS = ('debug', 'info', 'warn', 'error', 'fatal')

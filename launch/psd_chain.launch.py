@@ -22,12 +22,12 @@ compare with this file (test/test_psd_launch.py).
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from tyre_wave_ros.launch_arguments import LaunchArgumentError, params_file  # noqa: F401 - raised, and for tests
+from launch import LaunchDescription
+from tyre_wave_ros.ros.launch_arguments import LaunchArgumentError, params_file  # noqa: F401 - raised, and for tests
 
 WHEELS = ('front_left', 'front_right', 'rear_left', 'rear_right')
 

@@ -12,21 +12,12 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
-import subprocess
-import sys
 import tempfile
-import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-CONFIG_DIR = REPO / 'config'
-DEFAULT_CONFIG = CONFIG_DIR / 'default_tyre.yaml'
-TABLE1_CONFIG = CONFIG_DIR / 'paper_table1_sidewall.yaml'
-BIN = Path(sys.executable).parent
+from helpers.node import NO_SURROGATE, NodeProcess
 
 _domain_stack = contextlib.ExitStack()
 
@@ -87,49 +78,6 @@ def rclpy_context(ros_domain_id: int) -> Iterator[object]:
         rclpy.try_shutdown(context=context)
 
 
-class NodeProcess:
-    """The real ``tyre_wave_node`` executable running in a subprocess."""
-
-    def __init__(self, args: list[str], namespace: str = '', env: dict[str, str] | None = None) -> None:
-        self.namespace = namespace
-        exe = BIN / 'tyre_wave_node'
-        cmd = [str(exe)] if exe.exists() else [sys.executable, '-m', 'tyre_wave_ros.node']
-        self.command = cmd + ['--ros-args'] + args
-        self.stdout_path = Path(tempfile.mkstemp(prefix='tyre_wave_node_', suffix='.log')[1])
-        self._log = self.stdout_path.open('wb')
-        self.proc = subprocess.Popen(self.command, stdout=self._log, stderr=subprocess.STDOUT, cwd=REPO,
-                                     env={**os.environ, **(env or {})})
-
-    def output(self) -> str:
-        """Everything the node printed so far (stdout and stderr)."""
-        if not self._log.closed:
-            self._log.flush()
-        return self.stdout_path.read_text(errors='replace')
-
-    def service_name(self, relative: str = 'get_dynamic_stiffness') -> str:
-        """Return the fully qualified name of one of the node's services or topics."""
-        return f'{self.namespace.rstrip("/")}/{relative}' if self.namespace else f'/{relative}'
-
-    def stop(self, timeout_s: float = 10.0) -> int:
-        """Send SIGINT, wait for the exit and return the exit code."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-                raise AssertionError(f'node did not stop on SIGINT within {timeout_s} s:\n{self.output()}') from None
-        self._log.close()
-        return self.proc.returncode
-
-
-#: Prepended to every test node's arguments unless ``start_node(..., surrogate=True)``: building the certified
-#: surrogate costs 0.3-0.5 CPU-s per start (measured: 1.2-1.6 against 0.9-1.2 user-s for a node that lives 6 s).
-#: Tests of start-up, parameters, names and signals do not need it (the test's own arguments come later, so
-#: they win); the surrogate in the node is tested in test_node_surrogate.py, and the smoke, documented-command
-#: and signal tests start with it.
-NO_SURROGATE = ('-p', 'surrogate.enabled:=false')
 
 
 @pytest.fixture()
@@ -153,35 +101,6 @@ def start_node(ros_domain_id: int) -> Iterator[object]:
             proc.proc.wait()
         proc._log.close()
         proc.stdout_path.unlink(missing_ok=True)
-
-
-def wait_for_service(node: object, client: object, proc: NodeProcess | None = None, timeout_s: float = 20.0) -> None:
-    """Wait until ``client``'s service is available, failing early if ``proc`` has exited."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if client.wait_for_service(timeout_sec=0.2):
-            return
-        if proc is not None and proc.proc.poll() is not None:
-            raise AssertionError(f'node exited with {proc.proc.returncode} before offering its service:\n'
-                                 f'{proc.output()}')
-    raise AssertionError(f'service {client.srv_name} not available after {timeout_s} s'
-                         + (f':\n{proc.output()}' if proc else ''))
-
-
-def call(node: object, client: object, request: object, timeout_s: float = 20.0) -> object:
-    """Call a service and spin ``node`` (in its own context) until the answer arrives."""
-    from rclpy.executors import SingleThreadedExecutor
-
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
-    try:
-        future = client.call_async(request)
-        executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-    finally:
-        executor.remove_node(node)
-        executor.shutdown()
-    assert future.done(), f'no answer from {client.srv_name} within {timeout_s} s'
-    return future.result()
 
 
 #: Modules that take longest (wall-clock seconds on one xdist worker, 15 December 2026: colcon 29-38,

@@ -149,7 +149,7 @@ fi
 # the asserts of every test module again when it collects (4-6 CPU-s a worker, four workers). pytest
 # writes a rewritten module's cached .pyc before it runs the module, so this can go on while the
 # interfaces build, even where a test module cannot be imported yet.
-if [ "${SETUP_TEST_BYTECODE:-}" = 1 ] && [ -d test ] && ! current test-bytecode test/*.py "$stamps/requirements"; then
+if [ "${SETUP_TEST_BYTECODE:-}" = 1 ] && [ -d test ] && ! current test-bytecode test/*.py test/*/*.py "$stamps/requirements"; then
   PYTHONDONTWRITEBYTECODE= "$py" -m pytest --collect-only -q -p no:xdist -p no:cacheprovider >/dev/null 2>&1 &
   test_bytecode_pid=$!
 fi

@@ -32,8 +32,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..conversions import HUB_FORCE_FIELDS
 from ..model.quantities import MAX_FREQUENCY_HZ, MIN_FREQUENCY_HZ
+from ..ros.conversions import HUB_FORCE_FIELDS
 from .cdr import SpectrumLayout
 from .io import Spectrum
 

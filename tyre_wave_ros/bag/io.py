@@ -14,8 +14,8 @@
 * :func:`decode_displacement` and :func:`decode_hub_force` turn one serialized
   message into arrays (numpy views of the CDR buffer, :mod:`.cdr`, when the
   stored definition is this package's; the typestore otherwise), reusing
-  :mod:`tyre_wave_ros.conversions`; a malformed
-  message raises :class:`~tyre_wave_ros.conversions.SpectrumError`, which the
+  :mod:`tyre_wave_ros.ros.conversions`; a malformed
+  message raises :class:`~tyre_wave_ros.ros.conversions.SpectrumError`, which the
   tools count and skip (or, with ``--strict``, report).
 * :func:`atomic_bag_writer` writes a new bag under a temporary name and renames
   it only when complete, so an interrupted run never leaves a bag that looks
@@ -45,8 +45,8 @@ import struct
 import tempfile
 from collections import defaultdict
 from collections.abc import Iterator, Sequence
-from io import BytesIO
 from dataclasses import dataclass
+from io import BytesIO
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -75,7 +75,8 @@ from rosbags.rosbag2.storage_mcap import read_exact as mcap_read_exact
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from ..conversions import (
+from ..model.quantities import MAX_FREQUENCY_HZ, MIN_FREQUENCY_HZ
+from ..ros.conversions import (
     HUB_FORCE_FIELDS,
     SpectrumError,
     complex_from_msg,
@@ -83,7 +84,6 @@ from ..conversions import (
     float_array,
     hub_force_from_msg,
 )
-from ..model.quantities import MAX_FREQUENCY_HZ, MIN_FREQUENCY_HZ
 from .cdr import SpectrumLayout, flat_fields
 from .drop_behind import DropBehind
 from .errors import BagError
@@ -777,9 +777,9 @@ def _complex_if_valid(f: np.ndarray, re: np.ndarray, im: np.ndarray) -> np.ndarr
     """Return ``re + j im`` if all frequencies lie in the model's range and all values are finite, else None.
 
     A few numpy calls; the same array
-    :func:`~tyre_wave_ros.conversions.displacement_from_msg` returns.  A grid
+    :func:`~tyre_wave_ros.ros.conversions.displacement_from_msg` returns.  A grid
     with a 0 Hz bin (allowed: the static limit) or anything out of range goes
-    to :func:`~tyre_wave_ros.conversions.displacement_from_msg`, whose
+    to :func:`~tyre_wave_ros.ros.conversions.displacement_from_msg`, whose
     frequency rule is the library's (:func:`~tyre_wave_ros.model.quantities.validate_frequencies`).
     """
     if not (f.size and re.size == f.size and im.size == f.size and f.min() >= MIN_FREQUENCY_HZ

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..conversions import SpectrumError
+from ..ros.conversions import SpectrumError
 from .errors import BagError
 from .io import DISPLACEMENT_TYPES, Bag, atomic_bag_writer, decode_displacement, displacement_message, stamp_ns
 from .progress import Progress

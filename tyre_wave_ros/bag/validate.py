@@ -48,13 +48,13 @@ from typing import Any
 
 import numpy as np
 
-from ..conversions import HUB_FORCE_FIELDS, SpectrumError
 from ..model.hubforce import HubForceCache, hub_force_spectrum
 from ..model.parameters import TyreParameters
+from ..ros.conversions import HUB_FORCE_FIELDS, SpectrumError
 from ..signal.bands import ThirdOctaveBands, third_octave_bands
-from .errors import BagError
 from .batch import BATCH_MESSAGES, BatchPredictor
 from .cdr import SpectrumLayout
+from .errors import BagError
 from .io import (
     BAG_VERSION,
     DISPLACEMENT_TYPES,

@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..conversions import SpectrumError
 from ..model.parameters import TyreParameters
-from ..psd_conversions import HUB_FORCE_PSD_FIELDS, displacement_psd_from_msg, hub_force_psd_from_msg
+from ..ros.conversions import SpectrumError
+from ..ros.psd_conversions import HUB_FORCE_PSD_FIELDS, displacement_psd_from_msg, hub_force_psd_from_msg
 from ..signal.bands import bin_widths_hz
 from ..signal.errors import SignalError
 from ..signal.force_psd import hub_force_psd, level_db_re_1

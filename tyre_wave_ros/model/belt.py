@@ -38,8 +38,8 @@ metre of width).  For a total force ``F = f b`` spread over the width, ``v / F =
 
 from __future__ import annotations
 
-import math
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np

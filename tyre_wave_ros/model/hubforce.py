@@ -254,7 +254,7 @@ class HubForceCache(LruCache):
 
     def _surrogate_transfer(self, tyre: TyreParameters, f: np.ndarray, surrogate) -> HubForceTransfer | None:
         if surrogate is None and self.method == 'auto':
-            from . import surrogate as sg     # the surrogate samples this module: import late
+            from . import surrogate as sg  # the surrogate samples this module: import late
             surrogate = sg.lookup(tyre)
             seen = self._new_grids[tyre] = self._new_grids.get(tyre, 0) + f.size
             if (surrogate is None or 'tyre' not in surrogate.families) and seen >= sg.AUTO_BUILD_MIN_FREQUENCIES:

@@ -14,7 +14,7 @@ from every start, one that trades off against another (only their product
 matters, say) spreads over its range at equal cost.
 
 The fits are independent, so any ``map``-like callable can run them: the
-built-in ``map`` here, a Dask cluster in :mod:`tyre_wave_ros.fit_campaign`.
+built-in ``map`` here, a Dask cluster in :mod:`tyre_wave_ros.campaign.fits`.
 This module imports no Dask.
 """
 

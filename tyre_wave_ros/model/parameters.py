@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .safe_files import InputFileError, read_yaml_file
+from ..core.safe_files import InputFileError, read_yaml_file
 
 __all__ = [
     'MAX_PARAMETER_FILE_BYTES',

@@ -221,7 +221,7 @@ def evaluate_detailed(name: str, tyre: TyreParameters, frequency_hz: object, max
     quantity = get(name)
     f = validate_frequencies(frequency_hz, max_count)
     if method != 'exact':
-        from . import surrogate as sg   # above the exact modules, below this registry's callers
+        from . import surrogate as sg  # above the exact modules, below this registry's callers
         model = surrogate if surrogate is not None else sg.lookup(tyre)
         if method == 'auto' and not tyre.surrogate.enabled:
             model = None

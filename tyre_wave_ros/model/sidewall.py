@@ -886,7 +886,7 @@ def _state_space(m: SidewallModuli, f, omega, n_sub=None) -> SidewallStiffness:
                 f'side-wall boundary problem at {f[0]:g} Hz: the wave basis is ill-conditioned and the state-space '
                 f'solution would need {n_sub} pieces ({f.size * size * size * 16 / 1e6:.0f} MB); no answer')
     h = ls / n_sub
-    from scipy.linalg import expm   # here, not at import: scipy costs 0.3 s of every process's start
+    from scipy.linalg import expm  # here, not at import: scipy costs 0.3 s of every process's start
 
     trans = expm(mat * h)                                                      # (n,6,6)
     r0, rl, forces = _state_rows(m)

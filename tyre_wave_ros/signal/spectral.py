@@ -115,7 +115,7 @@ def window_values(name: str, length: int) -> np.ndarray:
     """Return the periodic window ``name`` of ``length`` samples (what scipy.signal.welch applies)."""
     if name not in WINDOWS:
         raise SignalError(f'window = {name!r} is not allowed; expected one of {", ".join(WINDOWS)}')
-    import scipy.signal   # here, not at import: scipy.signal takes a second or two to import
+    import scipy.signal  # here, not at import: scipy.signal takes a second or two to import
 
     return scipy.signal.get_window(name, int(length), fftbins=True)
 

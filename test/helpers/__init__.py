@@ -1,0 +1,1 @@
+"""Helpers shared by the tests: paths, the node and estimator as subprocesses, ROS clients, bags, signals."""

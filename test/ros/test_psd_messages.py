@@ -1,0 +1,97 @@
+"""The new interfaces: built, registered in the typestore, hashes as rosidl's, wire compatible, validated."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from helpers.paths import REPO
+from tyre_wave_ros.bag.typestore import DISPLACEMENT_PSD, DISPLACEMENT_SAMPLES, HUB_FORCE_PSD, MESSAGE_FILES, typestore
+from tyre_wave_ros.ros.conversions import SpectrumError
+from tyre_wave_ros.ros.psd_conversions import HUB_FORCE_PSD_FIELDS, displacement_psd_from_msg
+
+MSG_DIR = REPO / 'tyre_wave_interfaces' / 'msg'
+
+
+def test_every_message_file_is_built_and_registered():
+    files = sorted(p.name for p in MSG_DIR.glob('*.msg'))
+    assert sorted(MESSAGE_FILES) == files
+    cmake = (REPO / 'tyre_wave_interfaces' / 'CMakeLists.txt').read_text()
+    assert all(f'"msg/{name}"' in cmake for name in files)
+    store = typestore()
+    for name in (DISPLACEMENT_SAMPLES, DISPLACEMENT_PSD, HUB_FORCE_PSD):
+        assert name in store.fielddefs
+
+
+def test_hub_force_psd_has_one_field_per_hub_force_spectrum_component():
+    spectrum = [line.split()[1] for line in (MSG_DIR / 'HubForceSpectrum.msg').read_text().splitlines()
+                if line.startswith('ComplexSpectrum ')]
+    psd = [line.split()[1] for line in (MSG_DIR / 'HubForcePsd.msg').read_text().splitlines()
+           if line.startswith('float64[] ')]
+    assert [n.removesuffix('_n') + '_n2_per_hz' for n in spectrum] == [f for f, _ in HUB_FORCE_PSD_FIELDS]
+    assert psd == ['frequencies_hz'] + [f for f, _ in HUB_FORCE_PSD_FIELDS] + ['total_level_db']
+
+
+@pytest.mark.parametrize('name', [DISPLACEMENT_SAMPLES, DISPLACEMENT_PSD, HUB_FORCE_PSD])
+def test_type_hash_equals_rosidl(name):
+    generated = Path(sys.prefix) / 'share' / 'tyre_wave_interfaces' / 'msg' / (name.rsplit('/', 1)[1] + '.json')
+    if not generated.is_file():
+        pytest.skip('tyre_wave_interfaces is not built into this interpreter')
+    hashes = json.loads(generated.read_text())['type_hashes']
+    rosidl = next(h['hash_string'] for h in hashes if h['type_name'] == name)
+    assert typestore().hash_rihs01(name) == rosidl
+
+
+def test_rclpy_and_rosbags_agree_on_the_wire(ros_domain_id):
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Header
+
+    from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSamples, HubForcePsd
+    from tyre_wave_ros.ros.psd_conversions import fill_displacement_psd, fill_hub_force_psd
+
+    store = typestore()
+    header = Header(frame_id='rear_right')
+    header.stamp.sec, header.stamp.nanosec = 12, 34
+    samples = DisplacementSamples(header=header, sample_rate_hz=4096.0, displacement_m=[1e-3, -2e-3, 0.5e-3])
+    back = store.deserialize_cdr(serialize_message(samples), DISPLACEMENT_SAMPLES)
+    assert back.sample_rate_hz == 4096.0 and list(back.displacement_m) == [1e-3, -2e-3, 0.5e-3]
+    psd = fill_displacement_psd(DisplacementPsd(), header, np.array([0.0, 1.0]), np.array([0.0, 2e-9]), 8, 'hann')
+    back = store.deserialize_cdr(serialize_message(psd), DISPLACEMENT_PSD)
+    assert (back.averages, back.window, list(back.psd_m2_per_hz)) == (8, 'hann', [0.0, 2e-9])
+    parts = {c: np.array([1.0, 2.0]) * (k + 1) for k, (_, c) in enumerate(HUB_FORCE_PSD_FIELDS)}
+    force = fill_hub_force_psd(HubForcePsd(), header, np.array([1.0, 2.0]), parts)
+    back = store.deserialize_cdr(serialize_message(force), HUB_FORCE_PSD)
+    assert list(back.free_belt_n2_per_hz) == [3.0, 6.0] and back.header.frame_id == 'rear_right'
+    np.testing.assert_allclose(back.total_level_db, [0.0, 10 * np.log10(2.0)])
+
+
+@pytest.mark.parametrize(('f', 's', 'text'), [
+    ([], [], 'frequencies_hz is empty'),
+    ([1.0, 2.0], [1.0], 'psd_m2_per_hz has 1 values but frequencies_hz has 2'),
+    ([1.0, 2.0], [1.0, -1.0], r'psd_m2_per_hz\[1\] = -1.0'),
+    ([1.0, 2.0], [float('inf'), 1.0], r'psd_m2_per_hz\[0\] = inf'),
+    ([1.0, float('nan')], [1.0, 1.0], r'frequencies_hz\[1\] = nan'),
+])
+def test_displacement_psd_validation_names_the_field(f, s, text):
+    with pytest.raises(SpectrumError, match=text):
+        displacement_psd_from_msg(SimpleNamespace(frequencies_hz=f, psd_m2_per_hz=s))
+    with pytest.raises(SpectrumError, match='at most 1'):
+        displacement_psd_from_msg(SimpleNamespace(frequencies_hz=[1.0, 2.0], psd_m2_per_hz=[1.0, 1.0]), 1)
+
+
+def test_the_tyre_node_and_the_cli_do_not_import_scipy_signal():
+    """scipy.signal costs 1-2 s of start-up; only the estimator and estimate need it."""
+    import subprocess
+    import sys
+
+    code = ('import sys, tyre_wave_ros.ros.tyre_node, tyre_wave_ros.bag.validate\n'
+            'from tyre_wave_ros.cli.main import build_parser\n'
+            'build_parser()\n'
+            'print("scipy.signal" in sys.modules)')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip().splitlines()[-1] == 'False', out.stdout + out.stderr
