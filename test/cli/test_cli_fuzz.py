@@ -171,7 +171,7 @@ _cells = st.one_of(floats.map(repr), st.sampled_from(['', 'abc', '1e305', '-0', 
 @given(rows=st.lists(st.tuples(_cells, _cells, _cells), max_size=6), header=st.sampled_from(
     ['frequency_hz,real_m,imag_m', 'imag_m,frequency_hz,real_m', 'frequency_hz,real_m', '']))
 def test_send_spectrum_csv_reader_with_generated_rows(rows, header):
-    from tyre_wave_ros.cli.main import CliError
+    from tyre_wave_ros.cli.arguments import CliError
     from tyre_wave_ros.cli.ros import read_spectrum_csv
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from helpers.paths import DEFAULT_CONFIG, REPO
-from tyre_wave_ros.cli.main import CliError, main
+from tyre_wave_ros.cli.arguments import CliError
+from tyre_wave_ros.cli.main import main
 from tyre_wave_ros.model import default_tyre, quantities
 from tyre_wave_ros.model.parameters import (
     PARAMETER_SPECS,

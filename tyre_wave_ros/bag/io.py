@@ -75,6 +75,7 @@ from rosbags.rosbag2.storage_mcap import read_exact as mcap_read_exact
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from ..core.safe_files import yaml_loader
 from ..model.quantities import MAX_FREQUENCY_HZ, MIN_FREQUENCY_HZ
 from ..ros.conversions import (
     HUB_FORCE_FIELDS,
@@ -687,7 +688,6 @@ class Bag:
             raise SpectrumError(f'cannot deserialize {msgtype} ({_short(exc)})') from None
 
 
-_YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
 @functools.lru_cache(maxsize=64)
@@ -750,7 +750,7 @@ def bag_storage(path: str | os.PathLike[str]) -> str:
     try:
         with (path / 'metadata.yaml').open(encoding='utf-8') as fh:
             # libyaml's parser when PyYAML has it (the PyPI wheels and Debian's do): 0.3 ms, not 20 ms.
-            info = yaml.load(fh, Loader=_YAML_LOADER)['rosbag2_bagfile_information']  # noqa: S506 - a safe loader
+            info = yaml.load(fh, Loader=yaml_loader())['rosbag2_bagfile_information']  # noqa: S506 - a safe loader
         storage = str(info['storage_identifier'])
     except Exception:  # noqa: BLE001 - the reader reports a broken metadata.yaml when it opens the bag
         return 'sqlite3'

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..core.errors import TyreWaveError
 from ..ros.conversions import SpectrumError
 from .errors import BagError
 from .io import DISPLACEMENT_TYPES, Bag, atomic_bag_writer, decode_displacement, displacement_message, stamp_ns
@@ -49,7 +50,7 @@ RATE_MIN = 1e-3
 RATE_MAX = 1e3
 
 
-class ReplayFailed(Exception):
+class ReplayFailed(TyreWaveError):
     """The node did not answer every message sent exactly once (``tyre-wave replay`` exits with 1)."""
 
 

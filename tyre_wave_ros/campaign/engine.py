@@ -27,6 +27,8 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
+from ..core.errors import TyreWaveError
+
 __all__ = ['EngineError', 'check_workers', 'cpu_count', 'dashboard_line', 'dask_client']
 
 #: Seconds to wait for the scheduler to answer and for the first worker to join.
@@ -34,7 +36,7 @@ CONNECT_TIMEOUT_S = 30.0
 _ADDRESS = re.compile(r'^(tcp|tls|inproc|ucx|ws|wss)://\S+$')
 
 
-class EngineError(Exception):
+class EngineError(TyreWaveError):
     """The cluster cannot be used: unreachable scheduler, no worker, a worker that cannot see the inputs."""
 
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 import re
 
+from ..core.errors import TyreWaveError
+
 __all__ = ['EXIT_INTERNAL', 'EXIT_USAGE', 'ArgumentParser', 'CliError', 'one_line', 'positive_int']
 
 EXIT_USAGE = 2
@@ -27,7 +29,7 @@ def one_line(text: str, limit: int = MAX_MESSAGE_CHARS) -> str:
     return text if len(text) <= limit else text[:limit] + f'... ({len(text)} characters)'
 
 
-class CliError(Exception):
+class CliError(TyreWaveError):
     """An expected failure: bad arguments, a bad config or input file; printed as one line."""
 
 

@@ -12,9 +12,10 @@ import sys
 import warnings
 from collections.abc import Sequence
 
+from ..core.errors import TyreWaveError
 from ..process.allocator import keep_freed_memory
 from ..process.shutdown_signals import Terminated, sigterm_raises
-from .arguments import EXIT_INTERNAL, EXIT_USAGE, ArgumentParser, CliError, one_line
+from .arguments import EXIT_INTERNAL, EXIT_USAGE, ArgumentParser, one_line
 
 __all__ = ['build_parser', 'main']
 
@@ -84,7 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except Terminated:
             print(f'{prefix}: terminated', file=sys.stderr)
             return 143
-        except CliError as exc:
+        except TyreWaveError as exc:     # CliError and every other error of the package: one line
             print(one_line(f'{prefix}: error: {exc}'), file=sys.stderr)
             return EXIT_USAGE
         except KeyboardInterrupt:

@@ -138,10 +138,10 @@ def _parse_value(text: str) -> Any:
     """Parse a command-line value as ``ros2 param set`` does (YAML), with YAML 1.2 floats (``2.5e5``)."""
     import yaml
 
-    from ..ros.params_file import _loader_class
+    from ..core.safe_files import yaml_loader
 
     try:
-        return yaml.load(text, Loader=_loader_class())  # noqa: S506 (a SafeLoader)
+        return yaml.load(text, Loader=yaml_loader())  # noqa: S506 (a SafeLoader)
     except yaml.YAMLError:
         return text
 

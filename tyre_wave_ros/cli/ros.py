@@ -3,7 +3,7 @@
 Both talk to a running ``tyre_wave_node`` over DDS (same ``ROS_DOMAIN_ID``).
 ``rclpy`` and the interfaces are imported inside the handlers only, so the
 ROS-free subcommands start without them.  Every expected failure is a
-:class:`~tyre_wave_ros.cli.main.CliError`: one line on stderr, exit code 2.
+:class:`~tyre_wave_ros.cli.arguments.CliError`: one line on stderr, exit code 2.
 
 The CSV of ``send-spectrum`` has a header row naming the columns
 ``frequency_hz,real_m,imag_m`` (any order; other columns are ignored), one

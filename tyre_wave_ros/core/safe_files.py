@@ -22,9 +22,12 @@ No ROS import; used by :mod:`.parameters`.
 
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 from typing import Any
+
+from .errors import TyreWaveError
 
 __all__ = ['MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'InputFileError', 'read_text_file', 'read_yaml_file', 'yaml_loader']
 
@@ -36,7 +39,7 @@ MAX_FILE_BYTES = 64 * 1024 * 1024
 MAX_YAML_DEPTH = 64
 
 
-class InputFileError(ValueError):
+class InputFileError(TyreWaveError, ValueError):
     """A user file cannot be read, is too large, is not UTF-8 or not acceptable YAML (one line, names the file)."""
 
 
@@ -74,8 +77,11 @@ def read_text_file(path: str | Path, what: str = 'file', max_bytes: int = MAX_FI
                              f'{exc.start}, line {line}); save it as UTF-8') from None
 
 
+@functools.cache
 def yaml_loader() -> type:
-    """Return the loader class: PyYAML's ``SafeLoader`` with YAML 1.2 floats, no aliases, bounded depth.
+    """Return the project's one YAML loader: ``SafeLoader`` with YAML 1.2 floats, no aliases, bounded depth.
+
+    Every YAML the package reads (tyre configs, params files, bag metadata) goes through it.
 
     PyYAML follows YAML 1.1, where an exponent needs a sign and ``2.0e5`` is a
     string; rcl's parameter parser reads it as a double, and so does this loader.

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..core.errors import TyreWaveError
 from . import quantities
 from .parameters import ParameterError, TyreParameters, spec_by_name
 
@@ -32,7 +33,7 @@ __all__ = ['FitError', 'FitResult', 'Measurement', 'fit_tyre', 'level_error_db']
 _INVALID_RESIDUAL_DB = 1.0e3
 
 
-class FitError(ValueError):
+class FitError(TyreWaveError, ValueError):
     """The fit cannot be set up: unknown quantity or parameter, bad measurement."""
 
 

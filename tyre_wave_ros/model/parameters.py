@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..core.errors import TyreWaveError
 from ..core.safe_files import InputFileError, read_yaml_file
 
 __all__ = [
@@ -63,7 +64,7 @@ NODE_NAME = 'tyre_wave_node'
 SIDEWALL_STIFFNESS_MODELS = ('plain', 'belt_wavenumber', 'belt_wavenumber_averaged')
 
 
-class ParameterError(ValueError):
+class ParameterError(TyreWaveError, ValueError):
     """A tyre parameter is missing, of the wrong type, out of range or inconsistent."""
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.errors import TyreWaveError
 from .parameters import TyreParameters
 
 __all__ = ['FREQUENCY_RANGE_TEXT', 'MAX_FREQUENCY_HZ', 'METHODS', 'MIN_FREQUENCY_HZ', 'Evaluation', 'Quantity',
@@ -28,7 +29,7 @@ METHODS = ('exact', 'surrogate', 'auto')
 QuantityFunction = Callable[[TyreParameters, np.ndarray], np.ndarray]
 
 
-class QuantityError(ValueError):
+class QuantityError(TyreWaveError, ValueError):
     """An unknown quantity name or bad frequencies."""
 
 

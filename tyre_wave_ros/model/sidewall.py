@@ -45,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.errors import TyreWaveError
 from .parameters import SidewallParameters
 from .wave_equation import (
     LOSSLESS_RTOL,
@@ -80,7 +81,7 @@ WARN_RCOND = 1e-8
 STATE_SPACE_MAX_BYTES = 256 * 1024 * 1024
 
 
-class SidewallSingularError(np.linalg.LinAlgError):
+class SidewallSingularError(TyreWaveError, np.linalg.LinAlgError):
     """The side-wall boundary problem is singular at some frequency (e.g. coincident wavenumbers)."""
 
 

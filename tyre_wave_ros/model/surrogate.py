@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.errors import TyreWaveError
 from . import belt as beltmod
 from . import hubforce
 from .parameters import TyreParameters
@@ -86,11 +87,11 @@ ROUNDING_FLOOR = 1.0e-10
 MIN_PANEL_WIDTH_HZ = 1.0e-3
 
 
-class SurrogateError(ValueError):
+class SurrogateError(TyreWaveError, ValueError):
     """The surrogate cannot answer (frequency outside the certified band, unknown quantity)."""
 
 
-class BuildCancelled(Exception):
+class BuildCancelled(TyreWaveError):
     """A build was stopped by its ``cancelled`` callback (a newer tyre, or shutdown)."""
 
 

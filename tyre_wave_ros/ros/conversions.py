@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from ..core.errors import TyreWaveError
+
 __all__ = [
     'HUB_FORCE_FIELDS',
     'SpectrumError',
@@ -37,7 +39,7 @@ HUB_FORCE_FIELDS: tuple[tuple[str, str], ...] = (
 )
 
 
-class SpectrumError(ValueError):
+class SpectrumError(TyreWaveError, ValueError):
     """A spectrum message is malformed; the message names the field."""
 
 

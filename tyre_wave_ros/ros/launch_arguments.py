@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import os
 
+from ..core.errors import TyreWaveError
+
 __all__ = ['LaunchArgumentError', 'params_file']
 
 
-class LaunchArgumentError(RuntimeError):
+class LaunchArgumentError(TyreWaveError, RuntimeError):
     """A launch argument (params file, namespace, flag) that cannot be used; the message names it."""
 
 

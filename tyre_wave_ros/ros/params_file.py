@@ -33,6 +33,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..core.safe_files import yaml_loader
 from ..model.parameters import MAX_PARAMETER_FILE_BYTES, NODE_NAME, ParameterError
 
 __all__ = ['MAX_FILE_BYTES', 'MAX_PARAMETERS', 'MAX_STRING_CHARS', 'CommandLine', 'ParamsFile', 'blocks_for_node',
@@ -140,26 +141,6 @@ def _check_remaps(argv: Sequence[str]) -> None:
                                          f'write {argv[i]} __ns:=/{target}')
 
 
-def _loader_class() -> type:
-    """Return a YAML loader (C parser if available) reading floats as YAML 1.2 and rcl do (``2.0e5``)."""
-    import yaml
-
-    base = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
-
-    class Loader(base):  # type: ignore[misc, valid-type]
-        pass
-
-    Loader.add_implicit_resolver(
-        'tag:yaml.org,2002:float',
-        re.compile(r'''^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-                    |[-+]?\.(?:inf|Inf|INF)
-                    |\.(?:nan|NaN|NAN))$''', re.X),
-        list('-+0123456789.'))
-    return Loader
-
-
 def _where(path: str, mark: Any) -> str:
     return f'{path}:{mark.line + 1}:{mark.column + 1}' if mark is not None else path
 
@@ -223,7 +204,7 @@ def read_params_file(path: str) -> ParamsFile:
     except UnicodeDecodeError as exc:
         raise ParameterError(f'{label}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); '
                              'save it as UTF-8') from None
-    loader = _loader_class()(text)
+    loader = yaml_loader()(text)
     try:
         try:
             document = loader.get_single_node()

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from ..core.errors import TyreWaveError
+
 __all__ = ['SignalError']
 
 
-class SignalError(ValueError):
+class SignalError(TyreWaveError, ValueError):
     """Bad input to a signal-processing function; the message names the argument and its allowed range."""
