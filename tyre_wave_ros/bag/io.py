@@ -75,6 +75,7 @@ from rosbags.rosbag2.storage_mcap import read_exact as mcap_read_exact
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from ..core.errors import short_reason
 from ..core.safe_files import yaml_loader
 from ..model.quantities import MAX_FREQUENCY_HZ, MIN_FREQUENCY_HZ
 from ..ros.conversions import (
@@ -336,11 +337,6 @@ class _Reader(Reader):
     STORAGE_PLUGINS = {**Reader.STORAGE_PLUGINS, 'dir': _DirectoryReader, '.mcap': _McapReader}
 
 
-def _short(exc: BaseException) -> str:
-    text = ' '.join(str(exc).split()) or type(exc).__name__
-    return text if len(text) <= 300 else text[:297] + '...'
-
-
 def stamp_ns(stamp: Any) -> int:
     """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
@@ -439,9 +435,9 @@ class Bag:
                                f'{exc.args[0]!r}, which rosbags 0.11 cannot read from sqlite3 (Jazzy writes '
                                "'unknown' for service events of services with primitive fields only); record in "
                                'MCAP (-s mcap) or without service events (ros2 bag record --all-topics)') from None
-            raise BagError(f'bag {self.path}: cannot open ({_short(exc)})') from None
+            raise BagError(f'bag {self.path}: cannot open ({short_reason(exc)})') from None
         except Exception as exc:  # rosbags and sqlite3/mcap raise many kinds on a damaged bag
-            raise BagError(f'bag {self.path}: cannot open ({_short(exc)})') from None
+            raise BagError(f'bag {self.path}: cannot open ({short_reason(exc)})') from None
         self._reader = reader
         return self
 
@@ -513,7 +509,8 @@ class Bag:
             else:
                 types = None
         except Exception as exc:  # noqa: BLE001 - rosbags' parsers raise several kinds
-            raise BagError(f'{where}: its stored definition of {msgtype} cannot be parsed ({_short(exc)})') from None
+            raise BagError(f'{where}: its stored definition of {msgtype} cannot be parsed '
+                           f'({short_reason(exc)})') from None
         if types is None:                  # no stored definition: this package's typestore (Jazzy + ours)
             if msgtype not in ours.fielddefs:
                 raise BagError(f'{where}: the bag stores no definition of {msgtype}, and it is not a known type')
@@ -523,7 +520,7 @@ class Bag:
             _register_types(self._store, types)
         except Exception as exc:  # noqa: BLE001 - a conflicting definition of a type already registered
             raise BagError(f'{where}: its definition of {msgtype} conflicts with another topic\'s '
-                           f'({_short(exc)})') from None
+                           f'({short_reason(exc)})') from None
         digest = connection.digest
         if digest and digest.startswith('RIHS01_'):
             try:
@@ -551,7 +548,7 @@ class Bag:
         try:
             theirs = dict(flat_fields(self._store, msgtype))
         except Exception as exc:  # noqa: BLE001 - a dependency missing from the stored definition
-            raise BagError(f'{where}: its stored definition of {msgtype} is incomplete ({_short(exc)})') from None
+            raise BagError(f'{where}: its stored definition of {msgtype} is incomplete ({short_reason(exc)})') from None
         if any(p not in theirs or theirs[p] != t for p, t in mine.items()):
             short = msgtype.rsplit('/', 1)[-1]
             raise BagError(f'{where}: its stored {short} definition differs from this package\'s: '
@@ -670,7 +667,7 @@ class Bag:
     def _unreadable(self, last: BagTopic | None, counts: dict[str, int], exc: Exception) -> BagError:
         """Return the error of a read that failed after ``counts`` messages, the last one on topic ``last``."""
         where = f'topic {last.name} message {counts[last.name]}' if last else 'first message'
-        return BagError(f'bag {self.path}: {where} (or later) cannot be read ({_short(exc)})')
+        return BagError(f'bag {self.path}: {where} (or later) cannot be read ({short_reason(exc)})')
 
     def _check_counts(self, topics: Sequence[BagTopic], counts: dict[str, int]) -> None:
         """After a full read, compare the messages read with the bag's own count (damage loses messages)."""
@@ -685,7 +682,7 @@ class Bag:
         try:
             return self._store.deserialize_cdr(raw, msgtype)
         except Exception as exc:
-            raise SpectrumError(f'cannot deserialize {msgtype} ({_short(exc)})') from None
+            raise SpectrumError(f'cannot deserialize {msgtype} ({short_reason(exc)})') from None
 
 
 

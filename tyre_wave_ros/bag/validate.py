@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.errors import short_reason
 from ..model.hubforce import HubForceCache, hub_force_spectrum
 from ..model.parameters import TyreParameters
 from ..ros.conversions import HUB_FORCE_FIELDS, SpectrumError
@@ -771,7 +772,7 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
             staging.commit([p.name for p in written])
             committed = True
         except (OSError, sqlite3.Error) as exc:
-            reason = getattr(exc, 'strerror', None) or _short_error(exc)
+            reason = getattr(exc, 'strerror', None) or short_reason(exc, 200)
             raise BagError(f'bag {bag_path}: cannot write the results into {out_dir} ({reason}); '
                            'nothing was changed there') from None
         finally:
@@ -799,11 +800,6 @@ def _batches(lists: Any, disp_topic: Any) -> Any:
                 batch, count = [], 0
     if batch:
         yield batch
-
-
-def _short_error(exc: BaseException) -> str:
-    text = ' '.join(str(exc).split()) or type(exc).__name__
-    return text if len(text) <= 200 else text[:197] + '...'
 
 
 def _pair(validator: Validator, row: MessageRow, grid: _Grid, pred_total: np.ndarray, measured: Spectrum,

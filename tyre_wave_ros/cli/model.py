@@ -10,6 +10,7 @@ from typing import TextIO
 
 import numpy as np
 
+from ..core.errors import short_reason
 from ..model import quantities, surrogate
 from ..model.parameters import PARAMETER_SPECS, ParameterError, TyreParameters, dump_tyre_yaml, load_tyre_yaml
 from .arguments import CliError, positive_int
@@ -129,7 +130,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
         try:
             written.extend(maker(tyre, out, progress=progress))
         except (ValueError, ArithmeticError) as exc:   # the model has no answer for this tyre (LinAlgError too)
-            raise CliError(f'the model cannot draw the figures for this tyre: {_short(exc)}') from None
+            raise CliError(f'the model cannot draw the figures for this tyre: {short_reason(exc, 200)}') from None
     for path in written:
         print(path)
     return 0
@@ -168,7 +169,7 @@ def read_spectrum_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
                            'expected a header line with frequency_hz,real,imag')
         rows = [(float(r['frequency_hz']), complex(float(r['real']), float(r['imag']))) for r in reader]
     except (TypeError, ValueError, csv.Error) as exc:
-        raise CliError(f'{path}: not a number in the CSV ({_short(exc)})') from None
+        raise CliError(f'{path}: not a number in the CSV ({short_reason(exc, 200)})') from None
     if not rows:
         raise CliError(f'{path}: no data rows')
     f, v = zip(*rows, strict=True)
@@ -177,11 +178,6 @@ def read_spectrum_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
     except quantities.QuantityError as exc:
         raise CliError(str(exc)) from None
     return f, np.array(v)
-
-
-def _short(exc: BaseException, limit: int = 200) -> str:
-    text = str(exc)
-    return text if len(text) <= limit else text[:limit] + '...'
 
 
 def check_output_file(path: str, option: str = '--out') -> Path:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import TyreWaveError
+from ..core.errors import TyreWaveError, short_reason
 from .parameters import TyreParameters
 
 __all__ = ['FREQUENCY_RANGE_TEXT', 'MAX_FREQUENCY_HZ', 'METHODS', 'MIN_FREQUENCY_HZ', 'Evaluation', 'Quantity',
@@ -159,11 +159,6 @@ def validate_frequencies(frequency_hz: object, max_count: int | None = None,
     return f
 
 
-def _short(exc: BaseException, limit: int = 300) -> str:
-    text = str(exc)
-    return text if len(text) <= limit else text[:limit] + '...'
-
-
 def _evaluate_exact(quantity: Quantity, tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
     """Evaluate the exact model with the finiteness checks of :func:`evaluate`."""
     name = quantity.name
@@ -176,7 +171,8 @@ def _evaluate_exact(quantity: Quantity, tyre: TyreParameters, f: np.ndarray) -> 
             raw = quantity.function(tyre, f)
         except (ValueError, ArithmeticError) as exc:   # includes numpy.linalg.LinAlgError
             raise QuantityEvaluationError(
-                f'{name}: the model cannot be evaluated for this tyre at these frequencies: {_short(exc)}') from None
+                f'{name}: the model cannot be evaluated for this tyre at these frequencies: '
+                f'{short_reason(exc)}') from None
         values = np.asarray(raw, dtype=complex).reshape(f.shape)
     bad = ~np.isfinite(values)
     if bad.any():
@@ -235,7 +231,7 @@ def evaluate_detailed(name: str, tyre: TyreParameters, frequency_hz: object, max
                     model = sg.build_surrogate(tyre, families=(family[0],))
             except (ValueError, ArithmeticError) as exc:   # the exact model failed at a sample
                 raise QuantityEvaluationError(f'{name}: the surrogate cannot be built for this tyre: '
-                                              f'{_short(exc)}') from None
+                                              f'{short_reason(exc)}') from None
             sg.store(model)
         hit = model.try_evaluate(name, f) if model is not None and model.tyre == tyre else None
         if hit is not None:
