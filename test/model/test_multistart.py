@@ -10,7 +10,7 @@ import pytest
 
 from helpers.bag import run_cli
 from helpers.paths import DEFAULT_CONFIG
-from tyre_wave_ros.campaign.fits import _print
+from tyre_wave_ros.cli.fit import print_multistart
 from tyre_wave_ros.cli.main import main
 from tyre_wave_ros.cli.model import read_spectrum_csv
 from tyre_wave_ros.model import quantities
@@ -135,7 +135,7 @@ def test_multistart_cli_on_local_dask_is_reproducible(tmp_path, two_runs, capsys
     measurements = [Measurement(q, *read_spectrum_csv(p), label=f'{q} ({p})') for p in (run1, run2)]
     serial = run_multistart(load_tyre_yaml(DEFAULT_CONFIG), measurements, names, starts=4, seed=5, bounds=bounds)
     capsys.readouterr()
-    _print(serial, names)
+    print_multistart(serial, names)
     assert two.stdout == capsys.readouterr().out + f'wrote {tmp_path / "a.yaml"}\n'   # same starts, same fits
     assert 'multi-start: 4 starts, 4 fitted, 0 failed' in two.stdout
     fitted = load_tyre_yaml(tmp_path / 'a.yaml')

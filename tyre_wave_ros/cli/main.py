@@ -25,6 +25,7 @@ SUBCOMMAND_MODULES = (
     'tyre_wave_ros.cli.model',
     'tyre_wave_ros.cli.signal',
     'tyre_wave_ros.cli.ros',
+    'tyre_wave_ros.cli.param',
     'tyre_wave_ros.cli.bag',
     'tyre_wave_ros.cli.campaign',
 )

@@ -221,7 +221,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
     if not np.isfinite(args.phase_weight) or args.phase_weight < 0:
         raise CliError(f'--phase-weight must be a finite number >= 0 dB per radian, got {args.phase_weight:g}')
-    from ..campaign.fits import bounds_from_args, run_multistart_cli, wants_multistart
+    from .fit import bounds_from_args, run_multistart_cli, wants_multistart
 
     if wants_multistart(args):
         return run_multistart_cli(args, tyre, measurements, args.measured[1::2])
@@ -304,7 +304,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='model evaluation budget, a whole number >= 1 (default: 200)')
     p.add_argument('--out', metavar='FILE', help='write the fitted tyre as a params YAML file')
     p.add_argument('--quiet', action='store_true', help='no progress line')
-    from ..campaign.fits import add_arguments as add_multistart_arguments
+    from .fit import add_arguments as add_multistart_arguments
 
     add_multistart_arguments(p)
     p.set_defaults(handler=_cmd_fit)

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from .arguments import CliError
-from .ros import DEFAULT_TIMEOUT_S, _check_timeout, _ros_session, qualified_name
+from .ros_session import DEFAULT_TIMEOUT_S, check_timeout, qualified_name, ros_session
 
 __all__ = ['dump_text', 'register']
 
@@ -123,8 +123,8 @@ def _declared(client: _Client, names: Sequence[str]) -> dict[str, Any]:
 def _cmd_get(args: argparse.Namespace) -> int:
     import yaml
 
-    timeout = _check_timeout(args.timeout)
-    with _ros_session('tyre_wave_cli_param') as ros:
+    timeout = check_timeout(args.timeout)
+    with ros_session('tyre_wave_cli_param') as ros:
         client = _Client(ros, _node_name(args), timeout)
         _declared(client, args.names)
         values = client.values(args.names)
@@ -147,12 +147,12 @@ def _parse_value(text: str) -> Any:
 
 
 def _cmd_set(args: argparse.Namespace) -> int:
-    timeout = _check_timeout(args.timeout)
+    timeout = check_timeout(args.timeout)
     pairs = args.assignments
     if len(pairs) % 2:
         raise CliError('give NAME VALUE pairs, e.g. "tyre-wave param set pressure_pa 250000"')
     changes = {pairs[i]: pairs[i + 1] for i in range(0, len(pairs), 2)}
-    with _ros_session('tyre_wave_cli_param') as ros:
+    with ros_session('tyre_wave_cli_param') as ros:
         from rcl_interfaces.msg import ParameterType
 
         client = _Client(ros, _node_name(args), timeout)
@@ -168,8 +168,8 @@ def _cmd_set(args: argparse.Namespace) -> int:
 
 
 def _cmd_dump(args: argparse.Namespace) -> int:
-    timeout = _check_timeout(args.timeout)
-    with _ros_session('tyre_wave_cli_param') as ros:
+    timeout = check_timeout(args.timeout)
+    with ros_session('tyre_wave_cli_param') as ros:
         client = _Client(ros, _node_name(args), timeout)
         values = client.values(client.names())
     text = dump_text(_node_name(args), values)
@@ -188,7 +188,7 @@ def _cmd_load(args: argparse.Namespace) -> int:
     from ..model.parameters import ParameterError
     from ..ros.params_file import _key_matches, read_params_file
 
-    timeout = _check_timeout(args.timeout)
+    timeout = check_timeout(args.timeout)
     node_name = _node_name(args)
     try:
         params = read_params_file(args.file)
@@ -200,7 +200,7 @@ def _cmd_load(args: argparse.Namespace) -> int:
             values.update(block)
     if not values:
         raise CliError(f'{args.file} has no parameters for {node_name} (node keys: {", ".join(params.blocks)})')
-    with _ros_session('tyre_wave_cli_param') as ros:
+    with ros_session('tyre_wave_cli_param') as ros:
         client = _Client(ros, node_name, timeout)
         descriptors = _declared(client, list(values))
         current = client.values(list(values))

@@ -19,12 +19,8 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
-import re
 import sys
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from types import SimpleNamespace
 from typing import Any
 
@@ -34,34 +30,16 @@ from ..model.quantities import FREQUENCY_RANGE_TEXT, frequency_allowed
 from ..ros.conversions import HUB_FORCE_FIELDS, SpectrumError, displacement_from_msg
 from .arguments import CliError
 from .model import FREQUENCIES_HELP, LOG_RANGE_HELP, format_values, frequencies_from_args
+from .ros_session import DEFAULT_TIMEOUT_S, check_timeout, interfaces, qualified_name, ros_session
 
-__all__ = ['CSV_COLUMNS', 'qualified_name', 'read_spectrum_csv', 'register']
+__all__ = ['CSV_COLUMNS', 'read_spectrum_csv', 'register']
 
 CSV_COLUMNS = ('frequency_hz', 'real_m', 'imag_m')
 SERVICE = 'get_dynamic_stiffness'
 INPUT_TOPIC = 'contact_patch/displacement_spectrum'
 OUTPUT_TOPIC = 'hub/force_spectrum'
-DEFAULT_TIMEOUT_S = 5.0
 #: Seconds without an answer after which send-spectrum publishes its spectrum again (discovery race).
 RESEND_S = 1.0
-_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
-
-
-def qualified_name(namespace: str, relative: str) -> str:
-    """Return ``relative`` in ``namespace`` as an absolute ROS name; raise :class:`CliError` if invalid.
-
-    An absolute ``relative`` (``/vehicle/wheel/stiffness``) is returned as it is, after the same check.
-    """
-    parts = [p for p in namespace.strip().split('/') if p]
-    for part in parts:
-        if not _NAME.fullmatch(part):
-            raise CliError(f'--namespace {namespace!r} is not a valid ROS namespace (letters, digits, _ and /; '
-                           'each part starts with a letter or _)')
-    names = [p for p in relative.strip().split('/') if p]
-    if not names or not all(_NAME.fullmatch(p) for p in names):
-        raise CliError(f'{relative!r} is not a valid ROS name (letters, digits, _ and /; each part starts with a '
-                       'letter or _)')
-    return '/' + '/'.join(names if relative.strip().startswith('/') else [*parts, *names])
 
 
 def read_spectrum_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -114,68 +92,12 @@ def read_spectrum_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
         raise CliError(f'{path}: {exc}') from None
 
 
-class _Session:
-    """An rclpy context of its own with one node and an executor."""
-
-    def __init__(self, rclpy: Any, name: str) -> None:
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-
-        self.context = rclpy.Context()
-        rclpy.init(args=['tyre-wave'], context=self.context)
-        self.node = Node(f'{name}_{os.getpid()}', context=self.context, start_parameter_services=False)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def spin_until(self, done: Callable[[], bool], deadline: float) -> bool:
-        """Process callbacks until ``done()`` or the monotonic ``deadline``; return ``done()``."""
-        while not done():
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return done()
-            self.executor.spin_once(timeout_sec=min(0.05, remaining))
-        return True
-
-
-@contextmanager
-def _ros_session(name: str) -> Iterator[_Session]:
-    """Yield a :class:`_Session`; turn a missing ROS installation into :class:`CliError`; always clean up."""
-    try:
-        import rclpy
-        from rclpy.executors import ExternalShutdownException
-    except ImportError as exc:
-        raise CliError(f'this subcommand needs ROS 2 (rclpy), which is not importable here: {exc}') from None
-    session = _Session(rclpy, name)
-    try:
-        yield session
-    except ExternalShutdownException:
-        raise KeyboardInterrupt from None
-    finally:
-        session.executor.shutdown()
-        session.node.destroy_node()
-        rclpy.try_shutdown(context=session.context)
-
-
-def _interfaces() -> Any:
-    try:
-        from tyre_wave_interfaces import msg, srv
-    except ImportError as exc:
-        raise CliError(f'the tyre_wave_interfaces package is not importable here: {exc}') from None
-    return SimpleNamespace(msg=msg, srv=srv)
-
-
-def _check_timeout(timeout_s: float) -> float:
-    if not (np.isfinite(timeout_s) and timeout_s > 0):
-        raise CliError(f'--timeout must be a positive number of seconds, got {timeout_s:g}')
-    return timeout_s
-
-
 def _cmd_call_stiffness(args: argparse.Namespace) -> int:
-    timeout = _check_timeout(args.timeout)
+    timeout = check_timeout(args.timeout)
     f = frequencies_from_args(args)
     service = qualified_name(args.namespace, args.service)
-    iface = _interfaces()
-    with _ros_session('tyre_wave_cli_call') as ros:
+    iface = interfaces()
+    with ros_session('tyre_wave_cli_call') as ros:
         client = ros.node.create_client(iface.srv.GetDynamicStiffness, service)
         if not ros.spin_until(client.service_is_ready, time.monotonic() + timeout):
             raise CliError(f'no node offers {service} within {timeout:g} s — is tyre_wave_node running '
@@ -199,13 +121,13 @@ def _cmd_call_stiffness(args: argparse.Namespace) -> int:
 
 
 def _cmd_send_spectrum(args: argparse.Namespace) -> int:
-    timeout = _check_timeout(args.timeout)
+    timeout = check_timeout(args.timeout)
     f, x = read_spectrum_csv(args.csv)
     input_topic = qualified_name(args.namespace, args.topic)
     output_topic = qualified_name(args.namespace, args.answer_topic)
     frame_id = args.frame_id if args.frame_id is not None else (args.namespace.strip('/') or 'tyre_wave_cli')
-    iface = _interfaces()
-    with _ros_session('tyre_wave_cli_send') as ros:
+    iface = interfaces()
+    with ros_session('tyre_wave_cli_send') as ros:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         from ..ros.conversions import fill_displacement
@@ -324,7 +246,3 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='output format (default: table); with --component all, json is one object with every '
                         'component')
     p.set_defaults(handler=_cmd_send_spectrum, ros_signals=True)
-
-    from .param import register as register_param
-
-    register_param(sub)
