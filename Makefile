@@ -19,7 +19,7 @@ TEST_JOBS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 1) * 2 )))
 help:
 	@echo "make run    - set up, then start tyre_wave_node with $(CONFIG)"
 	@echo "make test   - set up, then run the whole test suite"
-	@echo "make lint   - ruff (flake8 + pep257 rules)"
+	@echo "make lint   - ruff (flake8 + pep257 rules, import order) and mypy (mypy.ini)"
 	@echo "make bench  - benchmarks in bench/ (not tests)"
 	@echo "make figures - the paper's figures from the model into figures/"
 	@echo "make clean  - remove .venv and build outputs"
@@ -39,8 +39,10 @@ test-fast:
 	@SETUP_TEST_BYTECODE=1 bash tools/setup_env.sh
 	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder -m "not slow" $(PYTEST_ARGS)
 
+# ruff with ruff.toml; mypy with mypy.ini, which names the files and each package's level (strict for most).
 lint: setup
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
 
 bench: setup
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
@@ -49,4 +51,4 @@ figures: setup
 	$(VENV)/bin/tyre-wave figures --config $(CONFIG) --out figures
 
 clean:
-	rm -rf $(VENV) build install log .pytest_cache .ruff_cache
+	rm -rf $(VENV) build install log .pytest_cache .ruff_cache .mypy_cache

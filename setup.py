@@ -1,14 +1,29 @@
 """ament_python set-up of tyre_wave_ros (colcon on a Jazzy install, or pip into a venv)."""
 
+import os
+import xml.etree.ElementTree as ET
 from glob import glob
 
 from setuptools import find_packages, setup
 
 package_name = 'tyre_wave_ros'
 
+
+def package_xml_version() -> str:
+    """Return ``<version>`` of package.xml beside this file: the one place the version is written (ROS needs it).
+
+    The real path: ``colcon build --symlink-install`` runs a symbolic link to this file in the build directory.
+    """
+    path = os.path.join(os.path.dirname(os.path.realpath(__file__)), 'package.xml')
+    version = (ET.parse(path).getroot().findtext('version') or '').strip()
+    if not version:
+        raise SystemExit(f'{path}: no <version>')
+    return version
+
+
 setup(
     name=package_name,
-    version='0.1.0',
+    version=package_xml_version(),
     packages=find_packages(exclude=['test', 'test.*', 'bench']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),

@@ -6,7 +6,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-#: The issue's check: sampled at 4096 Hz; f0 on bin 256 of a 4096-sample segment (1 Hz bins).
+#: The PSD check's signal: sampled at 4096 Hz; f0 on bin 256 of a 4096-sample segment (1 Hz bins).
 SAMPLE_RATE_HZ = 4096.0
 AMPLITUDE_M = 1e-3
 F0_HZ = 256.0
@@ -42,7 +42,7 @@ def expected_variance(amplitude_m: float = AMPLITUDE_M, noise_rms_m: float = NOI
 
 
 def check_estimate(frequency_hz: np.ndarray, psd: np.ndarray, record_variance: float) -> None:
-    """Assert the issue's PSD checks: peak at f0 +-1 bin, Parseval within 2 % of the record's variance."""
+    """Assert the PSD checks: peak at f0 +-1 bin, Parseval within 2 % of the record's variance."""
     df = frequency_hz[1] - frequency_hz[0]
     peak = frequency_hz[int(np.argmax(psd))]
     assert abs(peak - F0_HZ) <= df, f'PSD peak at {peak} Hz, expected {F0_HZ} +- {df} Hz'

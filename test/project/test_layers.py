@@ -86,7 +86,7 @@ def imports_of(module: str) -> Iterator[tuple[str, int]]:
 
 
 def internal_target(name: str) -> str | None:
-    """The module of this package that importing ``name`` runs last (its deepest existing prefix)."""
+    """Return the module of this package that importing ``name`` runs last (its deepest existing prefix)."""
     parts = name.split('.')
     while parts:
         candidate = '.'.join(parts)

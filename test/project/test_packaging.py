@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import ast
+import importlib.metadata
+import os
 import re
+import shutil
+import subprocess
 import sys
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 from helpers.paths import REPO
 
@@ -79,3 +84,38 @@ def test_docs_are_current_about_set_up_launch_defaults_order_and_images():
                           ('validate_third_octave.png', 'config/default_tyre.yaml')):
         before = ''.join(readme.split(f'(docs/images/{image})', 1)[0].rsplit('\n\n', 2)[-2:])
         assert config in before, image
+
+
+def _package_xml_version(path: Path = REPO / 'package.xml') -> str:
+    return ET.parse(path).getroot().findtext('version').strip()
+
+
+def test_one_version_package_xml_setup_py_and_the_package_agree():
+    """package.xml holds the version; setup.py reads it, the installed metadata and __version__ say the same."""
+    import tyre_wave_ros
+
+    version = _package_xml_version()
+    assert re.fullmatch(r'\d+\.\d+\.\d+', version), version
+    assert not re.search(r"version\s*=\s*['\"]", (REPO / 'setup.py').read_text())         # no second copy
+    assert "__version__ = '" not in (REPO / 'tyre_wave_ros' / '__init__.py').read_text()
+    result = subprocess.run([sys.executable, 'setup.py', '--version'], capture_output=True, text=True, cwd=REPO)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split()[-1] == version
+    assert importlib.metadata.version('tyre_wave_ros') == version      # the venv's editable install
+    assert tyre_wave_ros.__version__ == version
+
+
+def test_version_of_a_checkout_that_is_not_installed_comes_from_package_xml(tmp_path):
+    """Without the distribution's metadata, __version__ is package.xml's <version> beside the package."""
+    (tmp_path / 'tyre_wave_ros').mkdir()
+    shutil.copy(REPO / 'tyre_wave_ros' / '__init__.py', tmp_path / 'tyre_wave_ros' / '__init__.py')
+    text = (REPO / 'package.xml').read_text()
+    (tmp_path / 'package.xml').write_text(text.replace(f'<version>{_package_xml_version()}</version>',
+                                                       '<version>9.8.7</version>'))
+    # -S: no site-packages, so no installed tyre_wave_ros metadata; the copy in tmp_path is what is imported.
+    env = {k: v for k, v in os.environ.items() if k != 'PYTHONPATH'}
+    code = 'import sys, tyre_wave_ros; print(tyre_wave_ros.__version__, tyre_wave_ros.__file__, "numpy" in sys.modules)'
+    result = subprocess.run([sys.executable, '-S', '-c', code], capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert result.returncode == 0, result.stderr
+    version, path, numpy_imported = result.stdout.split()
+    assert version == '9.8.7' and Path(path).parent.parent == tmp_path and numpy_imported == 'False'

@@ -81,6 +81,15 @@ def test_road_psd_bad_input_names_the_argument(kwargs, text):
                           waviness=kwargs.get('waviness', 2.0))
 
 
+def test_road_psd_takes_exactly_one_of_a_class_and_gd_n0():
+    np.testing.assert_array_equal(road_psd_spatial([0.2], gd_n0_m3=64e-6), road_psd_spatial([0.2], 'B'))
+    for kwargs in ({}, {'road_class': 'B', 'gd_n0_m3': 64e-6}):
+        with pytest.raises(SignalError, match='give exactly one of road_class and gd_n0_m3'):
+            road_psd_spatial([0.2], **kwargs)
+    with pytest.raises(SignalError, match='gd_n0_m3 = 0.0 is not allowed'):
+        road_psd_spatial([0.2], gd_n0_m3=0.0)
+
+
 # -- bands --
 def test_default_bands_are_the_23_of_20_hz_to_3150_hz_iec_61260_base_10():
     b = third_octave_bands()
@@ -146,7 +155,7 @@ def _stream(x, sizes=(100, 357, 1000, 1), **kwargs):
     return est, out
 
 
-def test_streamed_sine_plus_noise_meets_the_issue_checks_and_equals_the_offline_welch():
+def test_streamed_sine_plus_noise_meets_the_psd_checks_and_equals_the_offline_welch():
     x = sine_plus_noise(12 * 4096)
     est, estimates = _stream(x)
     s = est.settings

@@ -17,7 +17,7 @@ memory:
   size of the file.  Nesting deeper than :data:`MAX_YAML_DEPTH` is refused too
   (PyYAML's composer is recursive).
 
-No ROS import; used by :mod:`.parameters`.
+Standard library and PyYAML (imported on first use) only.
 """
 
 from __future__ import annotations
@@ -25,9 +25,12 @@ from __future__ import annotations
 import functools
 import re
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import TyreWaveError
+
+if TYPE_CHECKING:
+    import yaml
 
 __all__ = ['MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'InputFileError', 'read_text_file', 'read_yaml_file', 'yaml_loader']
 
@@ -78,7 +81,7 @@ def read_text_file(path: str | Path, what: str = 'file', max_bytes: int = MAX_FI
 
 
 @functools.cache
-def yaml_loader() -> type:
+def yaml_loader() -> type[yaml.SafeLoader]:
     """Return the project's one YAML loader: ``SafeLoader`` with YAML 1.2 floats, no aliases, bounded depth.
 
     Every YAML the package reads (tyre configs, params files, bag metadata) goes through it.
@@ -91,9 +94,10 @@ def yaml_loader() -> type:
     class Loader(yaml.SafeLoader):
         _depth = 0
 
-        def compose_node(self, parent: Any, index: Any) -> Any:  # noqa: D102 (PyYAML API)
+        # index: the position in a sequence; in a mapping None for a key and the key node for its value.
+        def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:  # noqa: D102 (PyYAML API)
             if self.check_event(yaml.AliasEvent):
-                event = self.peek_event()
+                event = self.peek_event()  # type: ignore[no-untyped-call]  # unannotated in types-PyYAML
                 raise yaml.composer.ComposerError(
                     None, None, f'YAML alias *{event.anchor} is not allowed (anchors and aliases are refused in '
                     'parameter files)', event.start_mark)
@@ -101,7 +105,8 @@ def yaml_loader() -> type:
             try:
                 if self._depth > MAX_YAML_DEPTH:
                     raise yaml.composer.ComposerError(
-                        None, None, f'nested deeper than {MAX_YAML_DEPTH} levels', self.peek_event().start_mark)
+                        None, None, f'nested deeper than {MAX_YAML_DEPTH} levels',
+                        self.peek_event().start_mark)  # type: ignore[no-untyped-call]  # as above
                 return super().compose_node(parent, index)
             finally:
                 self._depth -= 1

@@ -1,18 +1,14 @@
 """Keep freed heap memory in the process, so that numpy's large temporaries stop costing page faults.
 
-The model works on arrays of a few kB to a few MB per call (a 1024-frequency
-hub-force transfer allocates and frees about 15 MB of temporaries).  glibc's
-``malloc`` gives such blocks back to the kernel when they are freed (``munmap``
-of blocks above ``M_MMAP_THRESHOLD``, ``sbrk`` trimming of the heap's top above
+The model works on arrays of a few kB to a few MB per call, and allocates and
+frees temporaries of that size on every call.  glibc's ``malloc`` gives such
+blocks back to the kernel when they are freed (``munmap`` of blocks above
+``M_MMAP_THRESHOLD``, ``sbrk`` trimming of the heap's top above
 ``M_TRIM_THRESHOLD``), so the next call touches fresh pages, and every first
-touch of a 4 kB page is a page fault that the kernel must zero-fill.  On the
-virtual machine we measured on (a Firecracker guest) a fault cost 1-6 us,
-changing within minutes.  ``bench/bench_allocator.py`` (fresh processes,
-glibc's default against this setting; docs/node.md has the table), 15
-December 2026: the side-wall at 4096 frequencies faulted 257-402 pages a call
-with the default and 3-11 with the memory kept, and took 0.83-0.93x the time;
-the exact hub-force transfer at 1024 frequencies 288-307 against 0-1 faults,
-0.68-0.98x the time.
+touch of a 4 kB page is a page fault that the kernel must zero-fill.  With the
+memory kept, the calls reuse pages they already touched: far fewer faults and
+less time per call (``bench/bench_allocator.py`` compares the two in fresh
+processes; ``docs/node.md`` has its table).
 
 :func:`keep_freed_memory` raises both thresholds with ``mallopt(3)``, once per
 process: blocks up to 32 MiB (glibc's largest ``M_MMAP_THRESHOLD``) come from

@@ -12,7 +12,7 @@ or a ``KeyboardInterrupt`` fires at whatever bytecode runs next (a
 shuts down, both signals are ignored: a terminal's Ctrl-C reaches every
 process of the group and ``ros2 launch`` then signals each node again, and
 the interpreter's exit resets a Python handler to the default, so that second
-signal killed the process ("process has died, exit code -2" under launch).
+signal would kill the process ("process has died, exit code -2" under launch).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import signal
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from types import FrameType
 
 __all__ = ['ShutdownSignals', 'Terminated', 'sigterm_raises']
 
@@ -53,7 +53,7 @@ class ShutdownSignals:
         for number in _SIGNALS:
             signal.signal(number, signal.SIG_IGN)
 
-    def _on_signal(self, number: int, frame: Any) -> None:
+    def _on_signal(self, number: int, frame: FrameType | None) -> None:
         self.signalled.set()
         if not self._initialised.is_set():
             raise KeyboardInterrupt
@@ -73,7 +73,7 @@ def sigterm_raises() -> Iterator[None]:
         yield
         return
 
-    def handler(signum: int, frame: object) -> None:
+    def handler(signum: int, frame: FrameType | None) -> None:
         raise Terminated
 
     previous = signal.signal(signal.SIGTERM, handler)

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import SignalError
 
@@ -29,9 +30,9 @@ _K_FIRST = -20
 class ThirdOctaveBands:
     """Base-10 third-octave bands: exact centre, lower and upper edges (Hz), and the nominal label."""
 
-    centre_hz: np.ndarray
-    lower_hz: np.ndarray
-    upper_hz: np.ndarray
+    centre_hz: NDArray[np.float64]
+    lower_hz: NDArray[np.float64]
+    upper_hz: NDArray[np.float64]
     nominal: tuple[str, ...]
 
 
@@ -56,7 +57,7 @@ def third_octave_bands(lowest: str = '20', highest: str = '3150') -> ThirdOctave
     return ThirdOctaveBands(centre, centre * 10 ** (-1 / 20), centre * 10 ** (1 / 20), NOMINAL_THIRD_OCTAVES[i:j + 1])
 
 
-def bin_widths_hz(frequency_hz: np.ndarray) -> np.ndarray:
+def bin_widths_hz(frequency_hz: ArrayLike) -> NDArray[np.float64]:
     """Return the width (Hz) each frequency stands for: half the distance to each neighbour (midpoint rule).
 
     On a uniform grid of spacing ``df`` (a Welch estimate) that is ``df``,
@@ -73,7 +74,8 @@ def bin_widths_hz(frequency_hz: np.ndarray) -> np.ndarray:
     return np.diff(edges)
 
 
-def band_mean_square(frequency_hz: np.ndarray, psd: np.ndarray, bands: ThirdOctaveBands | None = None) -> np.ndarray:
+def band_mean_square(frequency_hz: ArrayLike, psd: ArrayLike,
+                     bands: ThirdOctaveBands | None = None) -> NDArray[np.float64]:
     """Return the mean square in each band, ``sum psd_k df_k`` over the bins with ``lower <= f_k < upper``.
 
     Parameters

@@ -9,9 +9,8 @@ components' PSDs do **not** add up to the total's: ``|sum H_c|^2 != sum |H_c|^2`
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import SignalError
 
@@ -22,7 +21,7 @@ HUB_FORCE_PSD_COMPONENTS = ('total', 'contact_patch', 'free_belt', 'free_acousti
                             'circumferential')
 
 
-def hub_force_psd(transfer: Any, psd_m2_per_hz: np.ndarray) -> dict[str, np.ndarray]:
+def hub_force_psd(transfer: object, psd_m2_per_hz: ArrayLike) -> dict[str, NDArray[np.float64]]:
     """Return ``{component: |H_component|^2 psd}`` (N^2/Hz) for every :data:`HUB_FORCE_PSD_COMPONENTS`.
 
     Parameters
@@ -39,7 +38,7 @@ def hub_force_psd(transfer: Any, psd_m2_per_hz: np.ndarray) -> dict[str, np.ndar
         A result is not finite (the PSD is so large that ``|H|^2 S`` overflows).
     """
     s = np.asarray(psd_m2_per_hz, dtype=float)
-    out = {}
+    out: dict[str, NDArray[np.float64]] = {}
     for name in HUB_FORCE_PSD_COMPONENTS:
         h = np.asarray(getattr(transfer, name))
         with np.errstate(over='ignore', invalid='ignore'):
@@ -52,7 +51,8 @@ def hub_force_psd(transfer: Any, psd_m2_per_hz: np.ndarray) -> dict[str, np.ndar
     return out
 
 
-def level_db_re_1(values: np.ndarray) -> np.ndarray:
+def level_db_re_1(values: ArrayLike) -> NDArray[np.float64]:
     """Return ``10 log10(values / 1)`` (dB re 1 unit, e.g. 1 N^2/Hz); 0 gives -inf."""
     with np.errstate(divide='ignore'):
-        return 10.0 * np.log10(np.asarray(values, dtype=float))
+        level: NDArray[np.float64] = 10.0 * np.log10(np.asarray(values, dtype=float))
+    return level

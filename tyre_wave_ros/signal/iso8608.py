@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import SignalError
 
@@ -80,7 +81,7 @@ def _check_positive(name: str, value: float, maximum: float = math.inf) -> float
     return value
 
 
-def _check_frequencies(name: str, values: np.ndarray) -> np.ndarray:
+def _check_frequencies(name: str, values: ArrayLike) -> NDArray[np.float64]:
     x = np.asarray(values, dtype=float).reshape(-1)
     if x.size == 0:
         raise SignalError(f'{name} is empty; give at least one frequency > 0')
@@ -92,8 +93,8 @@ def _check_frequencies(name: str, values: np.ndarray) -> np.ndarray:
     return x
 
 
-def road_psd_spatial(spatial_frequency_cycles_per_m: np.ndarray, road_class: str | None = None, *,
-                     gd_n0_m3: float | None = None, waviness: float = ISO8608_WAVINESS) -> np.ndarray:
+def road_psd_spatial(spatial_frequency_cycles_per_m: ArrayLike, road_class: str | None = None, *,
+                     gd_n0_m3: float | None = None, waviness: float = ISO8608_WAVINESS) -> NDArray[np.float64]:
     """Return ISO 8608 ``G_d(n) = G_d(n_0) (n / n_0)**-w`` in m^3 (m^2 per cycle/m).
 
     Parameters
@@ -107,13 +108,16 @@ def road_psd_spatial(spatial_frequency_cycles_per_m: np.ndarray, road_class: str
     waviness
         ``w`` (default 2, the classification's value), in (0, 10].
     """
-    if (road_class is None) == (gd_n0_m3 is None):
+    if road_class is not None and gd_n0_m3 is None:
+        g0 = road_class_gd_n0(road_class)
+    elif road_class is None and gd_n0_m3 is not None:
+        g0 = _check_positive('gd_n0_m3', gd_n0_m3)
+    else:
         raise SignalError('give exactly one of road_class and gd_n0_m3')
-    g0 = road_class_gd_n0(road_class) if road_class is not None else _check_positive('gd_n0_m3', gd_n0_m3)
     w = _check_positive('waviness', waviness, 10.0)
     n = _check_frequencies('spatial_frequency_cycles_per_m', spatial_frequency_cycles_per_m)
     with np.errstate(over='ignore', under='ignore'):
-        out = g0 * (n / ISO8608_N0_CYCLES_PER_M) ** -w
+        out: NDArray[np.float64] = g0 * (n / ISO8608_N0_CYCLES_PER_M) ** -w
     if not np.isfinite(out).all():
         i = int(np.argmax(~np.isfinite(out)))
         raise SignalError(f'the road PSD overflows at spatial frequency {float(n[i])!r} cycles/m (waviness {w:g}); '
@@ -121,8 +125,8 @@ def road_psd_spatial(spatial_frequency_cycles_per_m: np.ndarray, road_class: str
     return out.reshape(np.shape(spatial_frequency_cycles_per_m))
 
 
-def road_psd_temporal(frequency_hz: np.ndarray, speed_m_per_s: float, road_class: str | None = None, *,
-                      gd_n0_m3: float | None = None, waviness: float = ISO8608_WAVINESS) -> np.ndarray:
+def road_psd_temporal(frequency_hz: ArrayLike, speed_m_per_s: float, road_class: str | None = None, *,
+                      gd_n0_m3: float | None = None, waviness: float = ISO8608_WAVINESS) -> NDArray[np.float64]:
     """Return the road displacement PSD at temporal frequency, ``G(f) = G_d(f / v) / v``, in m^2/Hz (one-sided).
 
     Parameters
@@ -137,5 +141,6 @@ def road_psd_temporal(frequency_hz: np.ndarray, speed_m_per_s: float, road_class
     v = _check_positive('speed_m_per_s', speed_m_per_s)
     f = _check_frequencies('frequency_hz', frequency_hz)
     with np.errstate(under='ignore'):
-        return road_psd_spatial(f / v, road_class, gd_n0_m3=gd_n0_m3, waviness=waviness).reshape(
+        psd: NDArray[np.float64] = road_psd_spatial(f / v, road_class, gd_n0_m3=gd_n0_m3, waviness=waviness).reshape(
             np.shape(frequency_hz)) / v
+    return psd

@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import SignalError
 
@@ -111,16 +112,17 @@ class WelchSettings:
         return self.segment_length + (int(self.averages) - 1) * self.step
 
 
-def window_values(name: str, length: int) -> np.ndarray:
+def window_values(name: str, length: int) -> NDArray[np.float64]:
     """Return the periodic window ``name`` of ``length`` samples (what scipy.signal.welch applies)."""
     if name not in WINDOWS:
         raise SignalError(f'window = {name!r} is not allowed; expected one of {", ".join(WINDOWS)}')
-    import scipy.signal  # here, not at import: scipy.signal takes a second or two to import
+    import scipy.signal  # here, not at import: scipy.signal is slow to import
 
-    return scipy.signal.get_window(name, int(length), fftbins=True)
+    window: NDArray[np.float64] = scipy.signal.get_window(name, int(length), fftbins=True)
+    return window
 
 
-def detrend(segment: np.ndarray, kind: str) -> np.ndarray:
+def detrend(segment: ArrayLike, kind: str) -> NDArray[np.float64]:
     """Return ``segment`` (last axis) with its mean (``constant``) or least-squares line (``linear``) removed."""
     if kind == 'none':
         return np.asarray(segment, dtype=float)
@@ -128,7 +130,8 @@ def detrend(segment: np.ndarray, kind: str) -> np.ndarray:
         raise SignalError(f'detrend = {kind!r} is not allowed; expected one of {", ".join(DETRENDS)}')
     import scipy.signal
 
-    return scipy.signal.detrend(np.asarray(segment, dtype=float), type=kind, axis=-1)
+    detrended: NDArray[np.float64] = scipy.signal.detrend(np.asarray(segment, dtype=float), type=kind, axis=-1)
+    return detrended
 
 
 def _check_rate(sample_rate_hz: float) -> float:
@@ -138,8 +141,8 @@ def _check_rate(sample_rate_hz: float) -> float:
     return fs
 
 
-def welch_psd(samples_m: np.ndarray, sample_rate_hz: float,
-              settings: WelchSettings | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+def welch_psd(samples_m: ArrayLike, sample_rate_hz: float,
+              settings: WelchSettings | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
     """Return ``(frequency_hz, psd_m2_per_hz, averages)``: the one-sided Welch PSD of a record.
 
     Parameters
@@ -172,6 +175,8 @@ def welch_psd(samples_m: np.ndarray, sample_rate_hz: float,
 
     averages = 1 + (x.size - n) // settings.step
     used = x[:n + (averages - 1) * settings.step]
+    f: NDArray[np.float64]
+    p: NDArray[np.float64]
     f, p = scipy.signal.welch(used, fs, window=window_values(settings.window, n), nperseg=n,
                               noverlap=settings.overlap_samples,
                               detrend=False if settings.detrend == 'none' else settings.detrend,
@@ -179,8 +184,8 @@ def welch_psd(samples_m: np.ndarray, sample_rate_hz: float,
     return f, p, int(averages)
 
 
-def amplitude_spectrum(segment_m: np.ndarray, sample_rate_hz: float, window: str = 'hann',
-                       detrend_kind: str = 'constant') -> tuple[np.ndarray, np.ndarray]:
+def amplitude_spectrum(segment_m: ArrayLike, sample_rate_hz: float, window: str = 'hann',
+                       detrend_kind: str = 'constant') -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
     """Return ``(frequency_hz, amplitude_m)``: the complex amplitude spectrum of one segment.
 
     ``amplitude_m[k] = c_k X_k / sum(w)`` (module docstring): a sine of
@@ -194,6 +199,7 @@ def amplitude_spectrum(segment_m: np.ndarray, sample_rate_hz: float, window: str
     if n < 2:
         raise SignalError(f'a segment needs at least 2 samples, got {n}')
     w = window_values(window, n)
-    spectrum = np.fft.rfft(w * x) / w.sum()
+    spectrum: NDArray[np.complex128] = np.fft.rfft(w * x) / w.sum()
     spectrum[1:(n + 1) // 2] *= 2.0            # every bin but DC and (for even n) Nyquist
-    return np.fft.rfftfreq(n, 1.0 / fs), spectrum
+    # rfftfreq of a float spacing is float64; numpy's stub says floating, and asarray (no copy) says float64.
+    return np.asarray(np.fft.rfftfreq(n, 1.0 / fs), dtype=np.float64), spectrum

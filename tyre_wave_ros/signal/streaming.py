@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import SignalError
 from .spectral import WelchSettings, amplitude_spectrum, welch_psd
@@ -56,10 +57,10 @@ class Estimate:
 
     stamp_ns: int
     sample_rate_hz: float
-    frequency_hz: np.ndarray
-    psd_m2_per_hz: np.ndarray
+    frequency_hz: NDArray[np.float64]
+    psd_m2_per_hz: NDArray[np.float64]
     averages: int
-    amplitude_m: np.ndarray
+    amplitude_m: NDArray[np.complex128]
 
 
 @dataclass(frozen=True)
@@ -128,7 +129,7 @@ class StreamingEstimator:
         self._reset()
 
     # -- input --
-    def check_chunk(self, sample_rate_hz: float, samples_m: np.ndarray) -> tuple[float, np.ndarray]:
+    def check_chunk(self, sample_rate_hz: float, samples_m: ArrayLike) -> tuple[float, NDArray[np.float64]]:
         """Return ``(rate, samples)`` validated; raise :class:`ChunkError` naming the field otherwise."""
         fs = float(sample_rate_hz)
         if not (math.isfinite(fs) and 0 < fs <= MAX_SAMPLE_RATE_HZ):
@@ -147,7 +148,7 @@ class StreamingEstimator:
                              f'within +-{MAX_ABS_DISPLACEMENT_M:g} m')
         return fs, x
 
-    def push(self, stamp_ns: int, sample_rate_hz: float, samples_m: np.ndarray) -> PushResult:
+    def push(self, stamp_ns: int, sample_rate_hz: float, samples_m: ArrayLike) -> PushResult:
         """Add one chunk (``stamp_ns``: time of its first sample); return the estimates it completes.
 
         Raises
@@ -156,7 +157,8 @@ class StreamingEstimator:
             The chunk is refused (the buffer is unchanged).
         """
         fs, x = self.check_chunk(sample_rate_hz, samples_m)
-        restart = kind = None
+        restart: str | None = None
+        kind: str | None = None
         if self._rate is not None:
             if fs != self._rate:
                 restart, kind = (f'sample_rate_hz changed from {self._rate:g} to {fs:g} Hz; buffer restarted',
@@ -175,7 +177,7 @@ class StreamingEstimator:
             self._run_start_ns = int(stamp_ns)
             self._filled = 0
         self._prev_stamp_ns, self._prev_samples = int(stamp_ns), x.size
-        estimates = []
+        estimates: list[Estimate] = []
         i = 0
         while i < x.size:
             take = min(x.size - i, self._next_at - self._filled)
@@ -187,7 +189,7 @@ class StreamingEstimator:
                 self._next_at += self.hop
         return PushResult(estimates, restart, kind)
 
-    def _write(self, values: np.ndarray) -> None:
+    def _write(self, values: NDArray[np.float64]) -> None:
         c = self.capacity
         if values.size >= c:
             values = values[-c:]
@@ -205,15 +207,17 @@ class StreamingEstimator:
             self._buffer[c:c + rest] = values[first:]
         self._pos = (p + m) % c
 
-    def latest(self) -> np.ndarray:
+    def latest(self) -> NDArray[np.float64]:
         """Return the newest ``capacity`` samples, oldest first (a view; valid once the buffer is full)."""
         return self._buffer[self._pos:self._pos + self.capacity]
 
     def _estimate(self) -> Estimate:
+        rate_hz = self._rate
+        assert rate_hz is not None, 'an estimate needs a run'   # push sets the rate before writing a sample
         s = self.settings
         record = self.latest()
-        f, psd, averages = welch_psd(record, self._rate, s)
-        _, amplitude = amplitude_spectrum(record[-s.segment_length:], self._rate, s.window, s.detrend)
+        f, psd, averages = welch_psd(record, rate_hz, s)
+        _, amplitude = amplitude_spectrum(record[-s.segment_length:], rate_hz, s.window, s.detrend)
         newest_start = self._filled - s.segment_length
-        stamp = self._run_start_ns + int(round(newest_start * 1e9 / self._rate))
-        return Estimate(stamp, self._rate, f, psd, averages, amplitude)
+        stamp = self._run_start_ns + int(round(newest_start * 1e9 / rate_hz))
+        return Estimate(stamp, rate_hz, f, psd, averages, amplitude)
