@@ -19,9 +19,10 @@ import numpy as np
 import pytest
 
 from tyre_wave_ros.bag import batch as batch_module
-from tyre_wave_ros.bag.io import _write_all, displacement_message, hub_force_message
+from tyre_wave_ros.bag.messages import displacement_message, hub_force_message
 from tyre_wave_ros.bag.typestore import DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, typestore
 from tyre_wave_ros.bag.validate import validate_bag
+from tyre_wave_ros.bag.writer import write_all as _write_all
 from tyre_wave_ros.model.parameters import default_tyre
 
 INPUT = '/contact_patch/displacement_spectrum'
@@ -134,8 +135,10 @@ def test_batched_path_equals_the_per_message_path(tmp_path, monkeypatch, storage
 
 def test_predictions_equal_the_library_exactly(tmp_path):
     """The batch path's force is the library's hub_force_spectrum of the same transfer, bit for bit."""
-    from tyre_wave_ros.bag.io import Bag, decode_displacement
-    from tyre_wave_ros.bag.validate import PredictionEncoder, Validator
+    from tyre_wave_ros.bag.messages import decode_displacement
+    from tyre_wave_ros.bag.outputs import PredictionEncoder
+    from tyre_wave_ros.bag.prediction import Validator
+    from tyre_wave_ros.bag.reader import Bag
     from tyre_wave_ros.model.hubforce import hub_force_spectrum
 
     bag = _write(tmp_path / 'bag', 'mcap')
@@ -167,8 +170,9 @@ def test_predictions_equal_the_library_exactly(tmp_path):
 
 def test_reused_buffer_forgets_the_circumferential_rows_of_another_tyre(tmp_path):
     """A predictor whose buffer held non-zero circumferential rows writes zeros there for a tyre without them."""
-    from tyre_wave_ros.bag.io import Bag
-    from tyre_wave_ros.bag.validate import PredictionEncoder, Validator
+    from tyre_wave_ros.bag.outputs import PredictionEncoder
+    from tyre_wave_ros.bag.prediction import Validator
+    from tyre_wave_ros.bag.reader import Bag
 
     bag = _write(tmp_path / 'bag', 'mcap')
     encoder = PredictionEncoder(typestore())
@@ -208,7 +212,7 @@ def test_writev_resumes_short_writes(tmp_path, monkeypatch):
 def test_an_mcap_file_truncated_while_read_is_an_error_not_a_crash(tmp_path):
     """The memory-mapped reader checks the file's size before each chunk (a shorter file would raise SIGBUS)."""
     from tyre_wave_ros.bag import BagError
-    from tyre_wave_ros.bag.io import Bag
+    from tyre_wave_ros.bag.reader import Bag
 
     bag = _write(tmp_path / 'bag', 'mcap')
     mcap = next(bag.glob('*.mcap'))

@@ -15,7 +15,7 @@ import pytest
 
 from helpers.bag import cli, make_bag, read_topic, write_bag
 from tyre_wave_ros.bag.cdr import SpectrumLayout
-from tyre_wave_ros.bag.io import displacement_message, hub_force_message
+from tyre_wave_ros.bag.messages import displacement_message, hub_force_message
 from tyre_wave_ros.bag.typestore import DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, typestore
 from tyre_wave_ros.ros.conversions import HUB_FORCE_FIELDS
 
@@ -141,7 +141,7 @@ def test_write_bag_helper_still_round_trips(tmp_path):
 
 @pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
 def test_bags_of_this_package_take_the_fast_path(tmp_path, storage):
-    from tyre_wave_ros.bag.io import Bag
+    from tyre_wave_ros.bag.reader import Bag
 
     bag = make_bag(tmp_path / 'b', storage, messages=2, bins=8)
     with Bag(bag) as b:
@@ -170,7 +170,8 @@ def test_fast_decoder_reads_unequal_lengths_one_by_one_like_rosbags():
 
 def test_fast_path_keeps_the_librarys_frequency_rule(tmp_path):
     """0 Hz is allowed (the static limit), 1e7 Hz and 1e-9 Hz are not: the same rule as the node's."""
-    from tyre_wave_ros.bag.io import Bag, decode_displacement
+    from tyre_wave_ros.bag.messages import decode_displacement
+    from tyre_wave_ros.bag.reader import Bag
     from tyre_wave_ros.ros.conversions import SpectrumError
 
     store = typestore()
@@ -193,7 +194,7 @@ def test_batched_mcap_writes_read_back_by_rosbags_own_reader(tmp_path):
     """write_many's chunks (about 1 MB, written straight into the file) mixed with single writes read back exactly."""
     from rosbags.rosbag2 import Reader, StoragePlugin
 
-    from tyre_wave_ros.bag.io import BagWriter
+    from tyre_wave_ros.bag.writer import BagWriter
 
     store = typestore()
     rng = np.random.default_rng(0)

@@ -11,7 +11,8 @@ import pytest
 
 from helpers.bag import read_topic, stamp
 from tyre_wave_ros.bag import BagError
-from tyre_wave_ros.bag.io import Bag, atomic_bag_writer, displacement_message
+from tyre_wave_ros.bag.messages import displacement_message
+from tyre_wave_ros.bag.reader import Bag
 from tyre_wave_ros.bag.typestore import (
     DISPLACEMENT_SPECTRUM,
     HUB_FORCE_SPECTRUM,
@@ -20,6 +21,7 @@ from tyre_wave_ros.bag.typestore import (
     msg_dir_candidates,
     typestore,
 )
+from tyre_wave_ros.bag.writer import atomic_bag_writer
 
 CHECKOUT_MSG = Path(__file__).resolve().parents[2] / 'tyre_wave_interfaces' / 'msg'
 
@@ -122,7 +124,7 @@ def test_message_lists_are_messages_in_lists(tmp_path, monkeypatch, storage, ord
     Where chunks overlap in record time (here written newest first after an older second half), the merge
     of ``messages`` is needed and the lists are its messages, 256 at a time.
     """
-    from tyre_wave_ros.bag import io as bag_io
+    from tyre_wave_ros.bag import reader as bag_io
 
     n = 1200                                                 # about 5 MB: several MCAP chunks
     times = [1_000 + 10 * i for i in range(n)]

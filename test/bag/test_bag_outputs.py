@@ -102,7 +102,7 @@ def test_full_disk_while_writing_the_report_changes_nothing(tmp_path, monkeypatc
 
 
 def test_full_disk_while_writing_the_sqlite_bag_leaves_nothing(tmp_path, monkeypatch, capsys):
-    from tyre_wave_ros.bag.io import BagWriter
+    from tyre_wave_ros.bag.writer import BagWriter
 
     bag = make_bag(tmp_path / 'bag', 'sqlite3', messages=6, bins=64)
 

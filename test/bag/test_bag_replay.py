@@ -135,7 +135,7 @@ def test_replay_detects_duplicate_answers(tmp_path, ros_domain_id):
 def test_replay_skips_a_bad_message_and_converts_float64_multiarray(tmp_path, start_node):
     from rosbags.rosbag2 import Writer
 
-    from tyre_wave_ros.bag.io import displacement_message
+    from tyre_wave_ros.bag.messages import displacement_message
     from tyre_wave_ros.bag.typestore import DISPLACEMENT_SPECTRUM, FLOAT64_MULTI_ARRAY, typestore
 
     store = typestore()

@@ -188,7 +188,7 @@ def test_pairing_by_stamp_and_frame_in_any_record_order(tmp_path):
     """Measurements recorded before their inputs still pair; unmatched ones on either side are counted."""
     from rosbags.rosbag2 import Writer
 
-    from tyre_wave_ros.bag.io import displacement_message, hub_force_message
+    from tyre_wave_ros.bag.messages import displacement_message, hub_force_message
     from tyre_wave_ros.bag.typestore import DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, typestore
     from tyre_wave_ros.model.hubforce import hub_force_spectrum
 
@@ -227,7 +227,9 @@ def test_message_cells_are_the_per_value_format():
     """messages.csv's six level cells, formatted in one call when finite, equal :func:`_fmt` value by value."""
     import math
 
-    from tyre_wave_ros.bag.validate import MessageRow, _cells, _fmt
+    from tyre_wave_ros.bag.report import format_value as _fmt
+    from tyre_wave_ros.bag.report import level_cells as _cells
+    from tyre_wave_ros.bag.results import MessageRow
 
     rng = np.random.default_rng(3)
     specials = [math.nan, math.inf, -math.inf, -0.0, 0.0, 1e308, -1e308, 5e-5, -5e-5, 123456.78905, None]
@@ -244,7 +246,9 @@ def test_messages_csv_is_what_csv_writer_writes():
     import io
     import math
 
-    from tyre_wave_ros.bag.validate import MESSAGES_CSV_HEADER, MessageRow, _fmt, messages_csv
+    from tyre_wave_ros.bag.report import MESSAGES_CSV_HEADER, messages_csv
+    from tyre_wave_ros.bag.report import format_value as _fmt
+    from tyre_wave_ros.bag.results import MessageRow
 
     rng = np.random.default_rng(8)
     names = ['wheel', '', 'front left', 'a,b', 'say "hi"', 'line\nbreak', 'cr\rhere', ' spaced ', 'é/ü', '"', ',']

@@ -79,8 +79,8 @@ def test_only_the_window_stays_cached(disk_dir: Path) -> None:
 
 
 def _write_bag(path: Path, messages: int) -> Path:
-    from tyre_wave_ros.bag.io import BagWriter
     from tyre_wave_ros.bag.typestore import HUB_FORCE_SPECTRUM, typestore
+    from tyre_wave_ros.bag.writer import BagWriter
 
     data = [np.full(100_000 // 8, i, dtype=np.float64).tobytes() for i in range(messages)]
     path.parent.mkdir(parents=True)
@@ -114,8 +114,8 @@ def test_bag_writer_drops_behind_and_writes_the_same_bytes(disk_dir: Path, monke
 
 
 def test_abort_stops_the_thread(tmp_path: Path) -> None:
-    from tyre_wave_ros.bag.io import BagWriter
     from tyre_wave_ros.bag.typestore import HUB_FORCE_SPECTRUM, typestore
+    from tyre_wave_ros.bag.writer import BagWriter
 
     writer = BagWriter(tmp_path / 'aborted', version=9, storage_plugin=_mcap())
     writer.open()

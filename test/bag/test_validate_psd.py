@@ -17,7 +17,7 @@ STAMP0 = 1_767_225_600 * 10**9
 def _write_bag(path, messages):
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from tyre_wave_ros.bag.io import _header
+    from tyre_wave_ros.bag.messages import header_message as _header
     from tyre_wave_ros.bag.typestore import DISPLACEMENT_PSD, HUB_FORCE_PSD, typestore
 
     store = typestore()

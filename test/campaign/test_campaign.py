@@ -28,9 +28,9 @@ from helpers.bag import cli, make_bag, one_line_error, run_cli, write_bag
 from helpers.paths import DEFAULT_CONFIG, REPO
 from tyre_wave_ros.bag.errors import BagError
 from tyre_wave_ros.bag.typestore import typestore
-from tyre_wave_ros.bag.validate import third_octave_bands
 from tyre_wave_ros.campaign.bags import BAND_COLUMNS, ROW_FILE, BagJob, find_bags
 from tyre_wave_ros.model.parameters import default_tyre, load_tyre_yaml
+from tyre_wave_ros.signal.bands import third_octave_bands
 
 BIN = Path(sys.executable).parent
 GOOD = ('speed_60/run1', 'speed_60/run2', 'speed_80/run1', 'speed_80/run2')

@@ -187,7 +187,7 @@ def test_estimate_csv_meets_the_issue_checks(tmp_path, capsys):
 def _samples_bag(path, pieces):
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from tyre_wave_ros.bag.io import _header
+    from tyre_wave_ros.bag.messages import header_message as _header
     from tyre_wave_ros.bag.typestore import DISPLACEMENT_SAMPLES, typestore
 
     store = typestore()

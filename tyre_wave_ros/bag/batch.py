@@ -35,12 +35,12 @@ import numpy as np
 from ..model.quantities import MAX_FREQUENCY_HZ, MIN_FREQUENCY_HZ
 from ..ros.conversions import HUB_FORCE_FIELDS
 from .cdr import SpectrumLayout
-from .io import Spectrum
+from .messages import Spectrum
 
 __all__ = ['BATCH_MESSAGES', 'BatchPredictor', 'Measured', 'Predicted']
 
-#: Displacement messages predicted together (3.4 MB of serialized 1024-bin predictions; 16, 32 and 64 measured:
-#: 32 and 16 were 5-10 % faster end to end than 64, whose buffer no longer stays in the L2 cache between batches).
+#: Displacement messages predicted together (3.4 MB of serialized 1024-bin predictions; larger batches were
+#: slower end to end, their buffer no longer staying in the CPU caches between batches).
 BATCH_MESSAGES = 32
 #: Components of ``total_n`` in the order :func:`~tyre_wave_ros.model.hubforce.hub_force_spectrum` adds them.
 _PARTS = ('contact_patch', 'free_belt', 'free_acoustic', 'forced_acoustic', 'circumferential')
@@ -72,7 +72,7 @@ class Measured(NamedTuple):
 
 
 def _gather(blocks: list[np.ndarray], row: int) -> np.ndarray:
-    """Return row ``row`` of each ``(k, n)`` block as one ``(m, n)`` array (one copy; ``np.stack`` is 2x slower)."""
+    """Return row ``row`` of each ``(k, n)`` block as one ``(m, n)`` array (one copy; faster than ``np.stack``)."""
     return np.concatenate([b[row] for b in blocks]).reshape(len(blocks), -1)
 
 
@@ -285,7 +285,7 @@ class BatchPredictor:
             vs[:, out_re[0]] = total.real
             vs[:, out_im[0]] = total.imag
             energy = energy_all[lo:hi]
-            np.multiply(total.real, total.real, out=energy)      # as validate._energy: re**2 + im**2
+            np.multiply(total.real, total.real, out=energy)      # as prediction._energy: re**2 + im**2
             energy += total.imag * total.imag
         total = total_all
         header = arena.header
@@ -298,8 +298,8 @@ class BatchPredictor:
     def measured(self, items: list[tuple[int, int, int, Any]], layout: SpectrumLayout | None) -> dict[int, Measured]:
         """Return ``{position: Measured}`` of the measured ``HubForceSpectrum`` messages of ``items`` done here.
 
-        As :func:`~tyre_wave_ros.bag.io.decode_measured_total`, but with only
-        ``|total_n|**2`` (computed as ``validate._energy`` does from the same
+        As :func:`~tyre_wave_ros.bag.messages.decode_measured_total`, but with only
+        ``|total_n|**2`` (computed as ``prediction._energy`` does from the same
         real and imaginary parts: the same bits) and ``spectrum.values`` None,
         for every message whose arrays all have the batch's first length and
         whose total is finite and below 1e150 N; the others are left to it.

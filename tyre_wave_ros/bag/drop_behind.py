@@ -6,12 +6,10 @@ and it is written once and not read again by the tool that writes it.  Left to
 itself, the kernel keeps every byte of it in the page cache, so the cache grows
 by the whole output.  Each new page cache page is memory the kernel must find:
 on a machine whose memory is full it evicts something else (the recording
-being read, the user's other files); on the virtual machine this project is
-measured on, whose kernel hands free memory back to the host (``virtio_balloon``
-free page reporting), it is memory that the host must fault in again, and
-touching it the first time cost 18.6 us per 4 kB page against 1.5 us for
-memory freed a moment before (15 December 2026, 2 GB touched twice in one
-process).
+being read, the user's other files); on a virtual machine whose kernel hands
+free memory back to the host (``virtio_balloon`` free page reporting), it is
+memory that the host must fault in again, and the first touch of such a page
+is far slower than reusing memory freed a moment before.
 
 :class:`DropBehind` keeps the output's share of the cache near
 :data:`WINDOW_BYTES`: the chunks written are gathered into steps of
@@ -20,21 +18,17 @@ process).
 back to the disk (dirty pages are not dropped), and then, for everything that
 lies more than :data:`WINDOW_BYTES` behind, waits until it is written back
 and drops it.  The freed pages are what the next chunks are written into.
-The thread runs on the other core (``posix_fadvise`` and ``sync_file_range``
+The thread can run on another core (``posix_fadvise`` and ``sync_file_range``
 release the GIL), so the writing thread adds two numbers a chunk and queues
 them once a step.  At most about ``WINDOW_BYTES + STEP_BYTES`` (48 MiB) of
-an output stays cached.
-Measured with ``bench/bench_drop_behind.py`` (validate with its outputs kept
-and deleted, and of a 20 000-spectrum MCAP bag, 2.1 GB of predictions, fresh
-processes alternating): see docs/bags.md, "Fifth round" and "Sixth round".
+an output stays cached.  ``bench/bench_drop_behind.py`` measures the effect
+(validate with its outputs kept and deleted); see docs/bags.md.
 
-The steps: advice after every 1 MB chunk (as first written) cost validate
-10-15 % of its rate against no advice at all, 16 MiB steps 3-4 % at most
-(15 December 2026, MCAP bags of 2000 and 3000 spectra, ``/tmp``, outputs
-deleted, fresh processes alternating; docs/bags.md, "Sixth round").  The
-likely reason: each advice wakes the helper, which takes the GIL from the
-writer and, in ``ext4_writepages``, the inode's block-allocation lock that
-the writer's next ``writev`` needs.
+The steps: advice after every 1 MB chunk (as first written) slowed validate
+down clearly against no advice at all, steps of :data:`STEP_BYTES` only a
+little.  The likely reason: each advice wakes the helper, which takes the GIL
+from the writer and, in ``ext4_writepages``, the inode's block-allocation
+lock that the writer's next ``writev`` needs.
 
 Nothing here changes what is written: the advice only concerns which pages
 stay cached, and the wait for the write-back (``sync_file_range(2)``, Linux)

@@ -33,8 +33,10 @@ from ..signal.errors import SignalError
 from ..signal.spectral import WelchSettings, welch_psd
 from ..signal.streaming import ChunkError, Estimate, StreamingEstimator
 from .errors import BagError
-from .io import Bag, _header, atomic_bag_writer, displacement_message, stamp_ns
+from .messages import displacement_message, header_message, stamp_ns
+from .reader import Bag
 from .typestore import DISPLACEMENT_PSD, DISPLACEMENT_SAMPLES, DISPLACEMENT_SPECTRUM, typestore
+from .writer import atomic_bag_writer
 
 __all__ = ['DEFAULT_SAMPLES_TOPIC', 'EstimateResult', 'estimate_file', 'read_samples_csv']
 
@@ -237,7 +239,7 @@ def _write_estimate(writer: Any, store: Any, psd_conn: Any, spec_conn: Any, fram
                     window: str) -> None:
     if not (np.isfinite(e.psd_m2_per_hz).all() and np.isfinite(e.amplitude_m.view(float)).all()):
         return  # never written, as the node never publishes it
-    psd = store.types[DISPLACEMENT_PSD](header=_header(store, e.stamp_ns, frame),
+    psd = store.types[DISPLACEMENT_PSD](header=header_message(store, e.stamp_ns, frame),
                                         frequencies_hz=np.ascontiguousarray(e.frequency_hz, dtype=float),
                                         psd_m2_per_hz=np.ascontiguousarray(e.psd_m2_per_hz, dtype=float),
                                         averages=int(e.averages), window=window)

@@ -46,8 +46,9 @@ from ..model.hubforce import hub_force_spectrum, hub_force_transfer
 from ..model.parameters import TyreParameters
 from ..signal.iso8608 import ISO8608_CLASS_GD_N0_M3, road_psd_temporal
 from .errors import BagError
-from .io import atomic_bag_writer, displacement_message, hub_force_message
+from .messages import displacement_message, hub_force_message
 from .typestore import DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, typestore
+from .writer import atomic_bag_writer
 
 __all__ = [
     'DISPLACEMENT_TOPIC',

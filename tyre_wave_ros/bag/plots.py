@@ -1,4 +1,4 @@
-"""PNG plots of a validation (matplotlib, Agg back end): drawing only, the numbers come from :mod:`.validate`."""
+"""PNG plots of a validation (matplotlib, Agg back end): drawing only, the numbers come from :mod:`.results`."""
 
 from __future__ import annotations
 

@@ -32,9 +32,11 @@ from typing import Any
 from ..core.errors import TyreWaveError
 from ..ros.conversions import SpectrumError
 from .errors import BagError
-from .io import DISPLACEMENT_TYPES, Bag, atomic_bag_writer, decode_displacement, displacement_message, stamp_ns
+from .messages import DISPLACEMENT_TYPES, decode_displacement, displacement_message, stamp_ns
 from .progress import Progress
+from .reader import Bag
 from .typestore import DISPLACEMENT_SPECTRUM, FLOAT64_MULTI_ARRAY, HUB_FORCE_SPECTRUM, typestore
+from .writer import atomic_bag_writer
 
 __all__ = ['INPUT_TOPIC', 'OUTPUT_TOPIC', 'ReplayFailed', 'load_replay_messages', 'replay_bag']
 

@@ -1,4 +1,4 @@
-"""The rosbags typestore of this project: ROS 2 Jazzy plus the ``tyre_wave_interfaces`` messages.
+"""The rosbags typestore of this project (ROS 2 Jazzy plus the ``tyre_wave_interfaces`` messages) and type registration.
 
 The message definitions are read from the ``.msg`` files, found in this order:
 
@@ -11,6 +11,12 @@ The message definitions are read from the ``.msg`` files, found in this order:
 The first folder holding every file wins.  The typestore is pinned to
 ``Stores.ROS2_JAZZY`` (``Stores.LATEST`` is a later distribution); the type
 hash rosbags computes then equals the one rosidl generates.
+
+Registration of the definitions stored in a bag goes through
+:func:`types_from_msg` and :func:`register_types`, which parse and generate
+each set of definitions once per process (a campaign worker reads the same
+definitions from every bag), and a writer takes each type's definition and
+hash from :func:`shared_definition`.
 """
 
 from __future__ import annotations
@@ -20,8 +26,9 @@ import os
 import sys
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from .errors import BagError
@@ -37,6 +44,9 @@ __all__ = [
     'MESSAGE_FILES',
     'find_msg_dir',
     'msg_dir_candidates',
+    'register_types',
+    'shared_definition',
+    'types_from_msg',
     'typestore',
 ]
 
@@ -103,3 +113,54 @@ def typestore() -> Typestore:
     store = get_typestore(Stores.ROS2_JAZZY)
     register_messages(store, find_msg_dir())
     return store
+
+
+@functools.lru_cache(maxsize=64)
+def shared_definition(msgtype: str) -> tuple[str, str]:
+    """Return ``(message definition, RIHS01 hash)`` of ``msgtype`` in the shared typestore, as rosbags' writer.
+
+    Computed once per type and process (rosbags' writer would compute both again for every connection).
+    """
+    store = typestore()
+    return store.generate_msgdef(msgtype, ros_version=2)[0], store.hash_rihs01(msgtype)
+
+
+@functools.lru_cache(maxsize=64)
+def types_from_msg(text: str, msgtype: str) -> dict[str, Any]:
+    """Return rosbags' ``get_types_from_msg(text, msgtype)``, remembered (the result is only read).
+
+    rosbags' parser is slow beside reading a few messages, and a campaign worker parses the same
+    definitions again for every bag.
+    """
+    return get_types_from_msg(text, msgtype)
+
+
+#: rosbags' generated classes of a set of definitions (by its repr): ``(fielddefs, classes)``.
+_GENERATED: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
+
+
+def register_types(store: Typestore, types: dict[str, Any]) -> None:
+    """``store.register(types)``, generating each set of definitions' classes once per process.
+
+    ``Typestore.register`` writes and runs the Python source of every type it is given, each time, and a
+    campaign worker registers the same definitions for every bag it validates.  Here a scratch store does
+    that once per set of definitions, and its fields and classes go into ``store`` under ``register``'s own
+    rule: a type already there must have the same fields (names compared in lower case), else
+    :class:`rosbags.typesys.TypesysError`.
+    """
+    key = repr(sorted(types.items()))
+    hit = _GENERATED.get(key)
+    if hit is None:
+        scratch = get_typestore(Stores.EMPTY)
+        scratch.register(types)
+        hit = (dict(scratch.fielddefs), dict(scratch.types))
+        if len(_GENERATED) < 64:
+            _GENERATED[key] = hit
+    fielddefs, classes = hit
+    for name, (_, fields) in fielddefs.items():
+        have = store.fielddefs.get(name)
+        if have and [(f[0].lower(), f[1]) for f in have[1]] != [(f[0].lower(), f[1]) for f in fields]:
+            raise TypesysError(f'Type {name!r} is already present with different definition.')
+    for name in fielddefs.keys() - store.fielddefs.keys():
+        store.fielddefs[name] = fielddefs[name]
+        store.types[name] = classes[name]

@@ -1,8 +1,9 @@
 """``tyre-wave validate`` for PSDs: predict a HubForcePsd for every DisplacementPsd, compare with measured PSDs.
 
 The PSD counterpart of :mod:`.validate`, reusing its machinery (the
-:class:`~.validate.Validator` with its cached transfer per grid, band
-bookkeeping, pairing by stamp and frame id, and the report writer): the
+:class:`~.prediction.Validator` with its cached transfer per grid, band
+bookkeeping, :class:`~.pairing.Pairing` by stamp and frame id, and the report
+writer :func:`~.report.write_report`): the
 energy of bin ``k`` is ``S_FF,k df_k`` (N^2) instead of ``|F_k|^2``, with
 ``df_k`` half the distance to each neighbour
 (:func:`~tyre_wave_ros.signal.bands.bin_widths_hz`), so the level of a
@@ -31,20 +32,17 @@ from ..signal.bands import bin_widths_hz
 from ..signal.errors import SignalError
 from ..signal.force_psd import hub_force_psd, level_db_re_1
 from .errors import BagError
-from .io import Bag, Spectrum, _header, atomic_bag_writer, stamp_ns
+from .messages import Spectrum, header_message, stamp_ns
+from .outputs import PREDICTIONS_BAG, check_outputs
+from .pairing import Pairing
+from .prediction import Validator
 from .progress import Progress
+from .reader import Bag, bag_storage
+from .report import write_report
+from .results import MessageRow, ValidationResult
 from .typestore import DISPLACEMENT_PSD, HUB_FORCE_PSD, typestore
-from .validate import (
-    PREDICTIONS_BAG,
-    MessageRow,
-    ValidationResult,
-    Validator,
-    _bag_storage,
-    _Pairing,
-    check_outputs,
-    skipper,
-    write_report,
-)
+from .validate import skipper
+from .writer import atomic_bag_writer
 
 __all__ = ['PSD_PREDICTED_TOPIC', 'is_psd_topic', 'validate_psd_bag']
 
@@ -93,12 +91,12 @@ def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | 
         meas_topic = bag.topic(measured_topic, (HUB_FORCE_PSD,)) if measured_topic else None
         result = ValidationResult(str(bag_path), psd_topic.name, meas_topic.name if meas_topic else None,
                                   tyre.name, validator.bands)
-        storage = storage or _bag_storage(bag_path)
+        storage = storage or bag_storage(bag_path)
         predictions = out_dir / PREDICTIONS_BAG
         if predictions.exists() and not overwrite:
             raise BagError(f'bag {predictions}: exists already; use --overwrite or another --out folder')
         bar = Progress('validate', psd_topic.count, progress)
-        pairing = _Pairing(validator, result, skip, 'PSD')
+        pairing = Pairing(validator, result, skip, 'PSD')
         done = 0
 
         with atomic_bag_writer(predictions, storage, overwrite=overwrite) as writer:
@@ -124,7 +122,7 @@ def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | 
                         continue
                     stamp, frame = stamp_ns(msg.header.stamp), str(msg.header.frame_id)
                     out = store.types[HUB_FORCE_PSD](
-                        header=_header(store, stamp, frame), frequencies_hz=np.ascontiguousarray(f),
+                        header=header_message(store, stamp, frame), frequencies_hz=np.ascontiguousarray(f),
                         total_level_db=np.ascontiguousarray(level_db_re_1(forces['total'])),
                         **{field: np.ascontiguousarray(forces[c]) for field, c in HUB_FORCE_PSD_FIELDS})
                     writer.write(conn, timestamp, store.serialize_cdr(out, HUB_FORCE_PSD))
@@ -150,15 +148,10 @@ def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | 
                                  _amplitude(f, meas))
                     pairing.measurement(timestamp, m)
             pairing.finish()
-            if not any(r.status != 'skipped' for r in result.rows):
-                raise BagError(f'bag {bag_path}: topic {psd_topic.name}: no usable message '
-                               f'({len(result.rows)} read, all skipped)')
+            result.require_usable()
         bar.close(done)
-    validator.flush()
+    validator.fill_result(result)
     result.predictions_bag = str(predictions)
-    result.band_pred = validator.band_pred
-    result.band_meas = validator.band_meas
-    result.grids = validator._grids
     write_report(result, out_dir, plots=plots)
     _relabel_report(out_dir)
     return result

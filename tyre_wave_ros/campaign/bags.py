@@ -39,9 +39,10 @@ import numpy as np
 
 from ..bag.errors import BagError
 from ..bag.progress import Progress
-from ..bag.validate import DEFAULT_INPUT_TOPIC, third_octave_bands
+from ..bag.validate import DEFAULT_INPUT_TOPIC
 from ..model.parameters import TyreParameters
 from ..process.shutdown_signals import Terminated
+from ..signal.bands import third_octave_bands
 
 __all__ = ['BagJob', 'CampaignResult', 'find_bags', 'run_bag', 'run_campaign', 'write_campaign_report']
 
