@@ -8,10 +8,9 @@ PY     := $(VENV)/bin/python
 CONFIG ?= config/default_tyre.yaml
 PYTEST_ARGS ?=
 # pytest-xdist workers for make test, each with its own ROS domain: two per CPU, since the tests spend much of
-# their time waiting for subprocesses, DDS discovery and timeouts (on 2 CPUs: 237 s with 2 workers, 206 s with 4;
-# on 15 Dec, with the suite CPU-bound, 146 s with 3 and 144 s with 4).
+# their time waiting for subprocesses, DDS discovery and timeouts.
 # --no-loadscope-reorder: modules go out in the conftest's order (longest first); xdist's default sorts them by
-# number of tests, which sent the one-test colcon build (30-40 s) last and made it the tail of the run.
+# number of tests, which would send the one-test colcon build, one of the longest, last: the tail of the run.
 TEST_JOBS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 1) * 2 )))
 
 .PHONY: setup run test test-fast lint bench figures clean help
@@ -44,6 +43,7 @@ lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 
+# Benchmarks, not tests (bench/README.md): every bench/bench_*.py in turn, the soak included.
 bench: setup
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 

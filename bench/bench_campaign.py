@@ -53,8 +53,7 @@ def main() -> None:
     parser.add_argument('--plots', action='store_true', help='with the per-bag PNG plots (default: without)')
     parser.add_argument('--dir', default=None,
                         help='folder for the bags and outputs (default: the system temp folder; /dev/shm keeps the '
-                             'disk out: on 15 Dec the serial baseline took 1.39 s in /tmp, on the disk, and 0.92 s '
-                             'there)')
+                             'disk out)')
     args = parser.parse_args()
     tyre = default_tyre()
     timing = _timed_tasks()

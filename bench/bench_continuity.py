@@ -1,8 +1,8 @@
-"""Continuity of every transfer function on a 0.05 Hz sweep of 0.5 Hz - 3 kHz (issue 11, point 1; not a test).
+"""Continuity of every transfer function on a 0.05 Hz sweep of 0.5 Hz - 3 kHz (not a test).
 
 The full sweep (60 000 frequencies x 4 tyres, about 6 s per tyre here) is too slow for the test suite,
 which sweeps the k_x rule itself at 0.05 Hz and the transfers on fine local grids
-(test/test_belt_continuity.py). This script applies the same jump criterion to the whole sweep: the
+(test/model/test_belt_continuity.py). This script applies the same jump criterion to the whole sweep: the
 third difference beyond twice that of the neighbours four points away, relative to the local modulus
 (limit 1e-4).
 
@@ -19,7 +19,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / 'test'))
+sys.path.insert(0, str(REPO / 'test' / 'model'))
 
 from test_belt_continuity import HUB, MOBILITY, TYRES, jump_excess  # noqa: E402
 

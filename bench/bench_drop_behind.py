@@ -125,6 +125,4 @@ def main() -> None:
 
 
 if __name__ == '__main__':
-    import vm_speed  # bench/vm_speed.py (this script's folder is on sys.path)
-
-    vm_speed.run(main, keep_freed_memory=False)
+    main()

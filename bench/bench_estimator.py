@@ -100,7 +100,7 @@ def bench_node(wheels: int, rate_hz: float, seconds: float, chunk: int, speed: f
     from std_msgs.msg import Header
 
     from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSamples
-    from tyre_wave_ros.ros.estimator_node import estimator_qos
+    from tyre_wave_ros.ros.qos import estimator_qos
 
     log = Path(tempfile.mkstemp(prefix='bench_estimator_', suffix='.log')[1])
     exe = BIN / 'spectrum_estimator_node'

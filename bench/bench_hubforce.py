@@ -1,8 +1,7 @@
 """Benchmark (not a test): hub-force transfer, all components, cold and warm cache; new vs landed side-wall.
 
-Targets: cold <= 100 ms at 2048 frequencies and warm <= 1 ms (issue 4); cold exact transfer at
-1024 frequencies (0-3 kHz) <= 25 ms on a quiet machine (issue 11, point 5; 52 ms with the landed
-side-wall).  Run:
+Targets (quiet machine): cold <= 100 ms at 2048 frequencies and warm <= 1 ms; cold exact transfer at
+1024 frequencies (0-3 kHz) <= 25 ms and at least 2x faster than with the landed side-wall.  Run:
 ``python bench/bench_hubforce.py [--config config/default_tyre.yaml] [--repeat 7] [--rounds 15]``.
 Cold = a fresh :class:`HubForceCache` per call (the full model: side-wall
 stiffness for the belt and the hub, belt wavenumbers, free-belt waves,
@@ -118,6 +117,8 @@ def main() -> None:
 
 
 if __name__ == '__main__':
-    import vm_speed  # bench/vm_speed.py (this script's folder is on sys.path)
+    from tyre_wave_ros.process import allocator
 
-    vm_speed.run(main)
+    allocator.keep_freed_memory()     # as the node and the CLI do (TYRE_WAVE_KEEP_FREED_MEMORY=0: glibc's default)
+    print(allocator.describe())
+    main()

@@ -18,8 +18,10 @@ with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` before rclpy starts, so it
 neither sees nor disturbs other ROS processes on the machine.
 
 Usage: ``.venv/bin/python bench/bench_node.py [--quick] [--json FILE]``.
-Targets (issue 5): p50 <= 5 ms and p99 <= 20 ms at 1024 frequencies;
->= 500 spectra/s lossless.
+Targets (quiet machine): p50 <= 5 ms and p99 <= 20 ms at 1024 frequencies; a new 1024-grid with
+p50 <= 1 ms, p99 <= 5 ms and at most 2x the repeated grid (the floor of the same run: a cached
+answer, i.e. rclpy and DDS alone); >= 500 spectra/s lossless.  ``--service-only`` runs just the
+1024-frequency service series.
 """
 
 from __future__ import annotations
@@ -164,7 +166,7 @@ def bench_throughput(client: Client, node_pid: int, rates: list[float], seconds:
 
     from tyre_wave_interfaces.msg import DisplacementSpectrum, HubForceSpectrum
     from tyre_wave_ros.ros.conversions import fill_displacement
-    from tyre_wave_ros.ros.tyre_node import spectrum_qos
+    from tyre_wave_ros.ros.qos import spectrum_qos
 
     qos = spectrum_qos(1000)
     received: list[tuple[int, float]] = []
@@ -339,7 +341,7 @@ def main() -> int:
     cold, warm = svc[1024, 'cold'], svc[1024, 'warm']
     ratio = cold['p50_ms'] / warm['p50_ms']
     ok = cold['p50_ms'] <= 1.0 and cold['p99_ms'] <= 5.0 and ratio <= 2.0
-    print(f'1024 frequencies, new grid (issue 11): p50 {cold["p50_ms"]:.2f} ms, p99 {cold["p99_ms"]:.2f} ms, '
+    print(f'1024 frequencies, new grid: p50 {cold["p50_ms"]:.2f} ms, p99 {cold["p99_ms"]:.2f} ms, '
           f'{ratio:.2f} x the repeated grid (target p50 <= 1, p99 <= 5, <= 2 x: {"met" if ok else "NOT met"})')
     if args.json:
         Path(args.json).write_text(json.dumps({'quantity': quantity, 'service': service, 'throughput': throughput,
@@ -348,6 +350,4 @@ def main() -> int:
 
 
 if __name__ == '__main__':
-    import vm_speed  # bench/vm_speed.py (this script's folder is on sys.path)
-
-    sys.exit(vm_speed.run(main, keep_freed_memory=False))     # the node, another process, configures itself
+    sys.exit(main())

@@ -8,15 +8,16 @@ Three implementations of the same numbers run in one process:
 
 * ``new``: :func:`~tyre_wave_ros.model.sidewall.sidewall_stiffness_matrices` (roots once, closed-form
   3x3 block (Schur) solves, guarded LAPACK only where the block guard cannot certify);
-* ``landed``: :mod:`tyre_wave_ros.model._sidewall_reference` (the implementation before issue 11
-  point 5: one guarded LAPACK 6x6 solve per frequency);
+* ``landed``: :mod:`tyre_wave_ros.model._sidewall_reference` (the previous implementation, kept for
+  tests and benchmarks: roots per call, one guarded LAPACK 6x6 solve per frequency);
 * ``loop``: for each frequency, ``np.roots`` on Eq. (2), root selection, the 6x6 boundary matrix of
   Eq. (23) built entry by entry and ``np.linalg.solve``.
 
 ``new`` and ``landed`` are timed alternately (so load changes on a shared machine hit both), the
 ratio is the median of the per-round ratios.  The same is done for the width-fluctuation average
 (nine arc lengths, Section 3.3) with a belt wavenumber, which is what the full tyre evaluates.
-Not a test: no assertion on timing.  Target (issue 11): <= 2 us per frequency, quiet machine.
+Not a test: no assertion on timing.  The printed target (<= 2 us per frequency) is for a quiet
+machine; the ratio against ``landed`` is what compares across machines.
 """
 
 from __future__ import annotations
@@ -168,6 +169,8 @@ def main() -> None:
 
 
 if __name__ == '__main__':
-    import vm_speed  # bench/vm_speed.py (this script's folder is on sys.path)
+    from tyre_wave_ros.process import allocator
 
-    vm_speed.run(main)
+    allocator.keep_freed_memory()     # as the node and the CLI do (TYRE_WAVE_KEEP_FREED_MEMORY=0: glibc's default)
+    print(allocator.describe())
+    main()

@@ -60,7 +60,7 @@ def soak(client: Client, node_pid: int, count: int, rate: float, flip_s: float) 
     from tyre_wave_interfaces.msg import DisplacementSpectrum, HubForceSpectrum
     from tyre_wave_interfaces.srv import GetDynamicStiffness
     from tyre_wave_ros.ros.conversions import fill_displacement
-    from tyre_wave_ros.ros.tyre_node import spectrum_qos
+    from tyre_wave_ros.ros.qos import spectrum_qos
 
     node, executor = client.node, client.executor
     qos = spectrum_qos(1000)

@@ -8,7 +8,7 @@ bound held; and the time to evaluate a new 1024-frequency grid, surrogate agains
 same process (ratio).
 
 Usage: ``.venv/bin/python bench/bench_surrogate.py [--quick] [--random N] [--json FILE]``.
-Targets (issue 11): max relative error <= 1e-6, the bound holds everywhere, build <= 2 s.
+Targets: max relative error <= 1e-6, the bound holds everywhere, build <= 2 s.
 """
 
 from __future__ import annotations
@@ -107,7 +107,7 @@ def main() -> int:
     parser.add_argument('--json', help='write the results to this file')
     args = parser.parse_args()
     rows = [run(name, t, 2000 if args.quick else 20000) for name, t in tyres(args.random).items()]
-    print(f'{platform.node()}: python {platform.python_version()}; machine shared: timings as measured')
+    print(f'{platform.node()}: python {platform.python_version()}; timings vary with the load of the machine')
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
     return 0

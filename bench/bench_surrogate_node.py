@@ -1,4 +1,4 @@
-"""Benchmark of the node's background surrogate build (issue 11, point 3; not a test).
+"""Benchmark of the node's background surrogate build (not a test).
 
 Against the real ``tyre_wave_node`` in a subprocess (own ROS domain, LOCALHOST):
 
@@ -52,7 +52,7 @@ def main() -> int:
 
         from tyre_wave_interfaces.msg import DisplacementSpectrum, HubForceSpectrum
         from tyre_wave_interfaces.srv import GetDynamicStiffness
-        from tyre_wave_ros.ros.tyre_node import spectrum_qos
+        from tyre_wave_ros.ros.qos import spectrum_qos
 
         log = Path(tempfile.mkstemp(prefix='tyre_wave_bench_sur_', suffix='.log')[1])
         t_start = time.perf_counter()

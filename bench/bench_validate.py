@@ -35,8 +35,8 @@ predict-only rate of the same run is given.  Each rate is given per second of
 wall-clock time and per second of this process's CPU time (``process_time``):
 on a shared machine the wall-clock rate falls with the other jobs' load, the
 CPU-time rate much less (it is what one otherwise idle core would give, apart
-from the contention for memory bandwidth and caches).  Targets: >= 20 000 spectra/s for
-stage 1 (issue 6), >= 8 000 spectra/s end to end (issue 13).
+from the contention for memory bandwidth and caches).  Targets (quiet machine): >= 20 000
+spectra/s for stage 1, >= 8 000 spectra/s end to end.
 """
 
 from __future__ import annotations
@@ -52,9 +52,13 @@ from pathlib import Path
 from tyre_wave_ros.bag import drop_behind
 from tyre_wave_ros.bag.batch import BATCH_MESSAGES, BatchPredictor
 from tyre_wave_ros.bag.example import ExampleSettings, write_example_bag
-from tyre_wave_ros.bag.io import Bag, decode_displacement, decode_measured_total
+from tyre_wave_ros.bag.messages import decode_displacement, decode_measured_total
+from tyre_wave_ros.bag.outputs import PredictionEncoder
+from tyre_wave_ros.bag.prediction import Validator
+from tyre_wave_ros.bag.reader import Bag
+from tyre_wave_ros.bag.results import MessageRow
 from tyre_wave_ros.bag.typestore import DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, typestore
-from tyre_wave_ros.bag.validate import MessageRow, PredictionEncoder, Validator, validate_bag
+from tyre_wave_ros.bag.validate import validate_bag
 from tyre_wave_ros.model.parameters import default_tyre
 
 TARGET_CORE = 20_000
@@ -154,8 +158,8 @@ def main() -> None:
                         validate_bag(path, tyre, out, plots=plots, warn=print)
                         label = f'4 end to end, {name}, {"with" if plots else "no"} plots'
                         record(label, n, time.perf_counter() - t0)
-                        # Not kept: twelve predictions bags of 300 MB would each take memory this VM
-                        # has never touched, and its first touch costs the guest's kernel (sys time) far more.
+                        # Not kept: a dozen predictions bags of 300 MB would make the later runs pay the
+                        # first touch of fresh memory (bench_drop_behind.py measures kept outputs).
                         shutil.rmtree(out)
                 out = Path(tmp) / f'out_small_{run}'
                 t0 = time.perf_counter()
@@ -196,6 +200,8 @@ def main() -> None:
 
 
 if __name__ == '__main__':
-    import vm_speed  # bench/vm_speed.py (this script's folder is on sys.path)
+    from tyre_wave_ros.process import allocator
 
-    vm_speed.run(main)
+    allocator.keep_freed_memory()     # as the node and the CLI do (TYRE_WAVE_KEEP_FREED_MEMORY=0: glibc's default)
+    print(allocator.describe())
+    main()

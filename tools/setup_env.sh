@@ -62,7 +62,7 @@ current() {
 touch_stamp() { mkdir -p "$stamps"; touch "$stamps/$1"; }
 
 # --- 2. the virtual environment ------------------------------------------------
-# Without pip: ensurepip alone takes 4 s, and pip, setuptools and wheel are pinned in requirements.txt.
+# Without pip: ensurepip would take seconds, and pip, setuptools and wheel are pinned in requirements.txt.
 if [ ! -x "$py" ]; then
   say "creating $venv with $base_python"
   "$base_python" -m venv --without-pip "$venv"
@@ -70,7 +70,7 @@ if [ ! -x "$py" ]; then
 fi
 
 # The installer: uv (pinned here; kept in .venv/.setup, not in the venv's site-packages) installs the
-# pinned wheels in parallel: 21 s with pip -> 2-3 s on a 2-core machine, from nothing. It is fetched
+# pinned wheels in parallel, several times faster than pip from nothing. It is fetched
 # with the base interpreter's pip. Where that is not possible, or with SETUP_INSTALLER=pip, pip does
 # the same work (bootstrapped from the venv's own ensurepip, offline); so it does when uv fails to install.
 UV_REQUIREMENT=uv==0.13.15
@@ -123,9 +123,9 @@ if ! current requirements requirements.txt; then
       || die "requirements.txt is not a complete, consistent set of pins: $("$py" -m pip check 2>&1 | head -n 3 | tr '\n' ' ')"
   fi
   # Byte-compile in the background on every CPU while the interfaces build (pip would do it one file at a
-  # time; and with PYTHONDONTWRITEBYTECODE=1, as on these machines, nothing would ever be cached otherwise).
+  # time; and with PYTHONDONTWRITEBYTECODE=1 set, nothing would ever be cached otherwise).
   site_packages=$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
-  # The wheels' own test suites and pip (a quarter of the 5 900 modules, 7 of 27 CPU-s) are left out: nothing
+  # The wheels' own test suites and pip (about a quarter of the modules and of the work) are left out: nothing
   # here imports them on a hot path.
   "$py" -m compileall -q -j 0 -x '/(tests|pip)/' "$site_packages" "$root/tyre_wave_ros" >/dev/null 2>&1 &
   compile_pid=$!
@@ -145,8 +145,8 @@ if ! current cmake-paths "$stamps/requirements"; then
 fi
 
 # --- 4b. make test only: the test modules as pytest rewrites them, in the background ----
-# With PYTHONDONTWRITEBYTECODE=1, as on these machines, each of make test's xdist workers would rewrite
-# the asserts of every test module again when it collects (4-6 CPU-s a worker, four workers). pytest
+# With PYTHONDONTWRITEBYTECODE=1 set, each of make test's xdist workers would rewrite the asserts of
+# every test module again when it collects (seconds of CPU a worker). pytest
 # writes a rewritten module's cached .pyc before it runs the module, so this can go on while the
 # interfaces build, even where a test module cannot be imported yet.
 if [ "${SETUP_TEST_BYTECODE:-}" = 1 ] && [ -d test ] && ! current test-bytecode test/*.py test/*/*.py "$stamps/requirements"; then
@@ -156,7 +156,7 @@ fi
 
 # --- 5. the interface package, built with CMake into the venv ----------------------
 # Only the C type supports and the Python bindings (TYRE_WAVE_INTERFACES_C_ONLY): rclpy uses nothing else,
-# and the C++ ones were half of the build (34 -> 18 CPU-s, 25 -> 15 s here). colcon builds them all.
+# and the C++ ones were about half of the build. colcon builds them all.
 iface_inputs=(tyre_wave_interfaces/CMakeLists.txt tyre_wave_interfaces/package.xml
               tyre_wave_interfaces/msg/*.msg tyre_wave_interfaces/srv/*.srv)
 if ! current interfaces "${iface_inputs[@]}" "$stamps/cmake-paths"; then
