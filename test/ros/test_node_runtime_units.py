@@ -76,7 +76,7 @@ def test_spectrum_total_is_the_exact_sum_and_circumferential_only_when_included(
 def test_a_non_finite_model_value_is_a_refusal_naming_the_frequency(monkeypatch):
     pytest.importorskip('rclpy')
     from tyre_wave_ros.model import quantities
-    from tyre_wave_ros.ros import tyre_node as node
+    from tyre_wave_ros.ros.evaluation import evaluate_checked
     from tyre_wave_ros.ros.runtime import Refused
 
     def evaluate(name, tyre, f, max_count=None):
@@ -84,7 +84,7 @@ def test_a_non_finite_model_value_is_a_refusal_naming_the_frequency(monkeypatch)
 
     monkeypatch.setattr(quantities, 'evaluate', evaluate)
     f = np.array([10.0, 100.0, 200.0])
-    refused = node._evaluate_checked('any', default_tyre(), f)
+    refused = evaluate_checked('any', default_tyre(), f)
     assert isinstance(refused, Refused) and 'frequencies_hz[2] = 200.0 Hz' in refused.reason
-    values, unit = node._evaluate_checked('any', default_tyre(), f[:2])
+    values, unit = evaluate_checked('any', default_tyre(), f[:2])
     assert unit == 'N/m' and np.isfinite(values).all()

@@ -39,9 +39,9 @@ def test_an_executor_cut_short_by_a_signal_prints_nothing(ros_domain_id):
     import sys
 
     code = ('import gc, rclpy\n'
-            'from tyre_wave_ros.ros.tyre_node import _MultiThreadedExecutor, _SingleThreadedExecutor\n'
+            'from tyre_wave_ros.ros.executors import QuietMultiThreadedExecutor, QuietSingleThreadedExecutor\n'
             'rclpy.init(); rclpy.shutdown()\n'
-            'for cls in (_SingleThreadedExecutor, _MultiThreadedExecutor):\n'
+            'for cls in (QuietSingleThreadedExecutor, QuietMultiThreadedExecutor):\n'
             '    try:\n'
             '        cls()\n'
             '    except Exception as exc:\n'

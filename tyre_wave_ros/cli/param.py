@@ -186,7 +186,7 @@ def _cmd_dump(args: argparse.Namespace) -> int:
 
 def _cmd_load(args: argparse.Namespace) -> int:
     from ..model.parameters import ParameterError
-    from ..ros.params_file import _key_matches, read_params_file
+    from ..ros.params_file import key_matches, read_params_file
 
     timeout = check_timeout(args.timeout)
     node_name = _node_name(args)
@@ -196,7 +196,7 @@ def _cmd_load(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     values: dict[str, Any] = {}
     for key, block in params.blocks.items():
-        if key in (NODE, f'/{NODE}', args.node, f'/{args.node}') or _key_matches(key, node_name):
+        if key in (NODE, f'/{NODE}', args.node, f'/{args.node}') or key_matches(key, node_name):
             values.update(block)
     if not values:
         raise CliError(f'{args.file} has no parameters for {node_name} (node keys: {", ".join(params.blocks)})')

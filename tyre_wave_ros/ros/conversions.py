@@ -52,7 +52,7 @@ def float_array(values: Any) -> np.ndarray:
     return np.asarray(values, dtype=float).reshape(-1)
 
 
-def to_field(values: np.ndarray) -> array.array:
+def to_field(values: np.ndarray) -> array.array[float]:
     """Return a float array as the ``array.array('d')`` rclpy stores in ``float64[]`` fields (fast path)."""
     out = array.array('d')
     out.frombytes(np.ascontiguousarray(values, dtype=float).tobytes())

@@ -42,106 +42,42 @@ from __future__ import annotations
 import sys
 import threading
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import rclpy
-import scipy.signal  # noqa: F401 - at start-up, not at the first estimate (it takes a second or two)
+import scipy.signal  # noqa: F401 - at start-up, not at the first estimate (the import is slow)
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
 from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSamples, DisplacementSpectrum
 
 from ..model.parameters import ParameterError
-from ..process.allocator import keep_freed_memory
-from ..process.shutdown_signals import ShutdownSignals
 from ..signal.errors import SignalError
-from ..signal.spectral import DETRENDS, MAX_BUFFER_SAMPLES, WINDOWS, WelchSettings
+from ..signal.spectral import WelchSettings
 from ..signal.streaming import ChunkError, Estimate, StreamingEstimator
 from .conversions import fill_displacement
-from .params_file import params_files, read_params_file
+from .diagnostics import DIAGNOSTICS_TOPIC, WARNING_THROTTLE_S, EstimatorCounters, build_status, publish_status
+from .params_file import check_bare_blocks, params_files
 from .psd_conversions import fill_displacement_psd, samples_from_msg
+from .qos import estimator_qos
+from .settings import ESTIMATOR_SETTINGS, EstimatorSetting, declare_setting
+from .startup import prepare_process, run_node
 
-__all__ = ['ESTIMATOR_NODE_NAME', 'ESTIMATOR_SETTINGS', 'SpectrumEstimatorNode', 'main']
+__all__ = ['ESTIMATOR_NODE_NAME', 'ESTIMATOR_SETTINGS', 'SpectrumEstimatorNode', 'build_estimator', 'estimator_qos',
+           'main']
 
 ESTIMATOR_NODE_NAME = 'spectrum_estimator_node'
 SAMPLES_TOPIC = 'contact_patch/displacement_samples'
 PSD_TOPIC = 'contact_patch/displacement_psd'
 SPECTRUM_TOPIC = 'contact_patch/displacement_spectrum'
-DIAGNOSTICS_TOPIC = '/diagnostics'
-WARNING_THROTTLE_S = 5.0
 #: Streams (frame ids) kept at once; chunks of further frame ids are refused.
 MAX_STREAMS = 64
-
-
-@dataclass(frozen=True)
-class EstimatorSetting:
-    """One parameter of the estimator: default, description, inclusive range or choices, read-only flag."""
-
-    default: int | float | str
-    description: str
-    minimum: int | float | None = None
-    maximum: int | float | None = None
-    choices: tuple[str, ...] = ()
-    read_only: bool = False
-
-    def descriptor(self, name: str) -> ParameterDescriptor:
-        """Return the ROS descriptor of this setting (range or choices, read-only flag)."""
-        d = ParameterDescriptor(name=name, description=self.description, read_only=self.read_only)
-        if isinstance(self.default, float):
-            d.floating_point_range = [FloatingPointRange(from_value=float(self.minimum),
-                                                         to_value=float(self.maximum), step=0.0)]
-        elif isinstance(self.default, int):
-            d.integer_range = [IntegerRange(from_value=int(self.minimum), to_value=int(self.maximum), step=1)]
-        if self.choices:
-            d.additional_constraints = 'one of: ' + ', '.join(self.choices)
-        return d
-
-    def allowed(self) -> str:
-        """Return the allowed values as text."""
-        if self.choices:
-            return 'one of ' + ', '.join(self.choices)
-        kind = 'a number' if isinstance(self.default, float) else 'a whole number'
-        return f'{kind} in [{self.minimum}, {self.maximum}]'
-
-
-#: The estimator's parameters.
-ESTIMATOR_SETTINGS: dict[str, EstimatorSetting] = {
-    'segment_length': EstimatorSetting(
-        4096, 'Samples per Welch segment, N; the bin spacing is sample_rate_hz / N [samples].', 8, MAX_BUFFER_SAMPLES),
-    'overlap': EstimatorSetting(0.5, 'Fraction of a segment shared with the next one [-].', 0.0, 0.95),
-    'averages': EstimatorSetting(8, 'Segments averaged in each PSD estimate [-].', 1, 65536),
-    'hop': EstimatorSetting(2048, 'Samples between two estimates [samples].', 1, 1 << 24),
-    'window': EstimatorSetting('hann', 'Window applied to each segment (scipy.signal.get_window, periodic).',
-                               choices=WINDOWS),
-    'detrend': EstimatorSetting('constant', 'Detrending of each segment: remove the mean, a line, or nothing.',
-                                choices=DETRENDS),
-    'gap_tolerance_samples': EstimatorSetting(
-        0.5, 'Largest mismatch between a chunk stamp and the expected one still taken as continuous '
-             '[sample periods]; more restarts the buffer.', 0.01, 1e6),
-    'max_chunk_samples': EstimatorSetting(1 << 20, 'Longest chunk accepted [samples].', 1, 1 << 26),
-    'qos_depth': EstimatorSetting(
-        1000, 'History depth (KEEP_LAST, RELIABLE, VOLATILE) of the sample, PSD and spectrum topics. Read-only.',
-        1, 100_000, read_only=True),
-    'diagnostics_period_s': EstimatorSetting(
-        1.0, 'Seconds between two DiagnosticArray messages on /diagnostics [s]. Read-only.', 0.05, 3600.0,
-        read_only=True),
-}
-
 _WELCH_FIELDS = ('segment_length', 'overlap', 'averages', 'window', 'detrend')
-
-
-def estimator_qos(depth: int) -> QoSProfile:
-    """Return the QoS of the estimator's topics: reliable, volatile, keep the last ``depth`` messages."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
 
 
 def build_estimator(values: dict[str, Any]) -> StreamingEstimator:
@@ -150,27 +86,6 @@ def build_estimator(values: dict[str, Any]) -> StreamingEstimator:
     return StreamingEstimator(settings, hop=int(values['hop']),
                               gap_tolerance_samples=float(values['gap_tolerance_samples']),
                               max_chunk_samples=int(values['max_chunk_samples']))
-
-
-@dataclass
-class _Counters:
-    chunks_received: int = 0
-    chunks_rejected: int = 0
-    samples_accepted: int = 0
-    restarts_gap: int = 0
-    restarts_rate_change: int = 0
-    restarts_parameters: int = 0
-    estimates_published: int = 0
-    estimates_suppressed: int = 0
-    parameter_updates: int = 0
-    parameter_updates_rejected: int = 0
-    last_warning: str = ''
-    reported: int = 0
-    streams: dict[str, str] = field(default_factory=dict)
-
-    @property
-    def troubles(self) -> int:
-        return self.chunks_rejected + self.restarts_gap + self.restarts_rate_change + self.estimates_suppressed
 
 
 def _to_time(stamp_ns: int) -> Time:
@@ -184,7 +99,8 @@ class SpectrumEstimatorNode(Node):
     def __init__(self, params_paths: Sequence[str] = (), **kwargs: Any) -> None:
         """Declare and check the parameters; create the topics and diagnostics.
 
-        ``params_paths``: the ``--params-file`` paths of the command line, checked by :func:`check_bare_blocks`.
+        ``params_paths``: the ``--params-file`` paths of the command line, checked by
+        :func:`~tyre_wave_ros.ros.params_file.check_bare_blocks`.
 
         Raises
         ------
@@ -194,9 +110,9 @@ class SpectrumEstimatorNode(Node):
             whose block cannot reach this node; the message names it.
         """
         super().__init__(ESTIMATOR_NODE_NAME, **kwargs)
-        check_bare_blocks(params_paths, self.get_namespace(), self.get_fully_qualified_name())
+        check_bare_blocks(params_paths, ESTIMATOR_NODE_NAME, self.get_namespace(), self.get_fully_qualified_name())
         self._lock = threading.Lock()
-        self._counters = _Counters()
+        self._counters = EstimatorCounters()
         unknown = sorted(set(self._parameter_overrides) - set(ESTIMATOR_SETTINGS) - {'use_sim_time'})
         if unknown:
             raise ParameterError(f'unknown parameter(s) {", ".join(map(repr, unknown))} for {ESTIMATOR_NODE_NAME}; '
@@ -234,16 +150,9 @@ class SpectrumEstimatorNode(Node):
 
     # -- parameters --
     def _declare(self, name: str, setting: EstimatorSetting) -> None:
-        override = self._parameter_overrides.get(name)
-        if override is not None and isinstance(setting.default, float) and override.type_ == Parameter.Type.INTEGER:
-            self._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(override.value))
-        try:
-            self.declare_parameter(name, setting.default, setting.descriptor(name))
-        except (rclpy.exceptions.InvalidParameterTypeException,
-                rclpy.exceptions.InvalidParameterValueException) as exc:
-            value = override.value if override is not None else setting.default
-            raise ParameterError(f'parameter {name!r}: value {value!r} is not allowed; expected {setting.allowed()} '
-                                 f'({type(exc).__name__})') from None
+        def refusal(value: Any, reason: str) -> str:
+            return f'parameter {name!r}: value {value!r} is not allowed; expected {setting.allowed()} ({reason})'
+        declare_setting(self, self._parameter_overrides, name, setting.default, setting.descriptor(name), refusal)
         if setting.choices and self.get_parameter(name).value not in setting.choices:
             raise ParameterError(f'parameter {name!r}: value {self.get_parameter(name).value!r} is not allowed; '
                                  f'expected {setting.allowed()}')
@@ -275,8 +184,7 @@ class SpectrumEstimatorNode(Node):
                 reason = str(exc)
         if reason:
             with self._lock:
-                self._counters.parameter_updates_rejected += 1
-                self._counters.last_warning = f'parameter update rejected: {reason}'
+                self._counters.reject_update(reason)
             return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
@@ -339,7 +247,7 @@ class SpectrumEstimatorNode(Node):
         if not (np.isfinite(e.psd_m2_per_hz).all() and np.isfinite(e.amplitude_m.view(float)).all()):
             with self._lock:
                 self._counters.estimates_suppressed += 1
-                self._counters.last_warning = f'frame {frame!r}: estimate not finite; not published'
+                self._counters.last_problem = f'frame {frame!r}: estimate not finite; not published'
             return
         header = Header(stamp=_to_time(e.stamp_ns), frame_id=frame)
         s = self._prototype.settings
@@ -357,7 +265,7 @@ class SpectrumEstimatorNode(Node):
         with self._lock:
             if rejected:
                 self._counters.chunks_rejected += 1
-            self._counters.last_warning = f'{where}: {text}'
+            self._counters.last_problem = f'{where}: {text}'
         line = f'{self._qualified(SAMPLES_TOPIC)}: {where}: {text} (further warnings throttled; counts on /diagnostics)'
         # two call sites, so that refused chunks and restarts are throttled separately
         if rejected:
@@ -370,93 +278,29 @@ class SpectrumEstimatorNode(Node):
         """Return the estimator's current DiagnosticStatus (counts, settings, last warning)."""
         with self._lock:
             c = self._counters
-            new = c.troubles - c.reported
-            c.reported = c.troubles
-            values = {
-                'namespace': self.get_namespace(),
-                'settings': self._summary(self._prototype),
-                'chunks_received': c.chunks_received,
-                'chunks_rejected': c.chunks_rejected,
-                'samples_accepted': c.samples_accepted,
-                'restarts_gap': c.restarts_gap,
-                'restarts_rate_change': c.restarts_rate_change,
-                'restarts_parameters': c.restarts_parameters,
-                'estimates_published': c.estimates_published,
-                'estimates_suppressed': c.estimates_suppressed,
-                'parameter_updates': c.parameter_updates,
-                'parameter_updates_rejected': c.parameter_updates_rejected,
-                'streams': ', '.join(f'{k or "(no frame id)"}: {v}' for k, v in sorted(c.streams.items())),
-                'last_warning': c.last_warning,
-            }
-            last = c.last_warning
-        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: spectrum estimator', hardware_id='')
-        if new:
-            status.level = DiagnosticStatus.WARN
-            status.message = f'{new} refused chunk(s), restart(s) or suppressed estimate(s) since the last report; ' \
-                             f'last: {last}'
-        else:
-            status.level = DiagnosticStatus.OK
-            status.message = 'estimating'
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        return status
+            new = c.new_problems()
+            values = {'namespace': self.get_namespace(), 'settings': self._summary(self._prototype), **c.values()}
+            last = c.last_problem
+        warning = (f'{new} refused chunk(s), restart(s) or suppressed estimate(s) since the last report; last: {last}'
+                   if new else '')
+        return build_status(f'{self.get_fully_qualified_name()}: spectrum estimator', '', values, warning,
+                            'estimating')
 
     def _publish_diagnostics(self) -> None:
-        try:
-            array = DiagnosticArray(status=[self.diagnostic_status()])
-            array.header.stamp = self.get_clock().now().to_msg()
-            self._diagnostics.publish(array)
-        except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
-            self.get_logger().error(f'diagnostics failed: {exc!r}', throttle_duration_sec=WARNING_THROTTLE_S)
-
-
-def check_bare_blocks(paths: Sequence[str], namespace: str, fully_qualified_name: str) -> None:
-    """Refuse a params file whose block is keyed with the bare node name while the node runs in a namespace.
-
-    rcl applies ``spectrum_estimator_node:`` only to ``/spectrum_estimator_node``: in a wheel's namespace the
-    file was silently ignored and the estimator ran on its defaults.
-
-    Raises
-    ------
-    ParameterError
-        Naming the file, the key and the keys that would reach this node.
-    """
-    if namespace in ('', '/'):
-        return
-    for path in paths:
-        for key in read_params_file(path).blocks:
-            if key in (ESTIMATOR_NODE_NAME, f'/{ESTIMATOR_NODE_NAME}'):
-                raise ParameterError(
-                    f'{path}: the block {key!r} applies only to /{ESTIMATOR_NODE_NAME}, not to this node '
-                    f'{fully_qualified_name}, so none of its parameters would be used; key it '
-                    f'"/**/{ESTIMATOR_NODE_NAME}:" (any namespace) or "{fully_qualified_name}:"')
+        publish_status(self, self._diagnostics, self.diagnostic_status)
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the estimator until SIGINT or SIGTERM; exit 0 on a clean shutdown, 2 on a bad parameter."""
-    signals = ShutdownSignals().install()      # as tyre_wave_node's (see shutdown_signals)
-    keep_freed_memory()                        # as tyre_wave_node (allocator.py)
-    node = None
-    try:
-        argv = list(sys.argv if args is None else args)
+    signals = prepare_process()
+    argv = list(sys.argv if args is None else args)
+
+    def start() -> SpectrumEstimatorNode:
         rclpy.init(args=argv)
         signals.initialised()
-        node = SpectrumEstimatorNode(params_paths=params_files(argv))
-        rclpy.spin(node)
-    except ParameterError as exc:
-        print(f'{ESTIMATOR_NODE_NAME}: error: {exc}', file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if not signals.signalled.is_set():
-            raise
-        # Cut short by the signal (the node created on a context the signal has shut down): a shutdown.
-    finally:
-        signals.ignore()        # a second Ctrl-C must interrupt neither the clean-up nor the interpreter's exit
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        return SpectrumEstimatorNode(params_paths=params_files(argv))
+
+    return run_node(ESTIMATOR_NODE_NAME, signals, start)
 
 
 if __name__ == '__main__':

@@ -1,8 +1,8 @@
 """Console entry point of ``tyre_wave_node``: Ctrl-C or SIGTERM while the node's modules load exits quietly.
 
 Importing :mod:`tyre_wave_ros.ros.tyre_node` (rclpy, numpy, scipy, the model) takes
-about a second on a busy machine; a signal in that time would otherwise end
-in a ``KeyboardInterrupt`` traceback.  Everything else is
+a noticeable time; a signal in that time would otherwise end in a
+``KeyboardInterrupt`` traceback.  Everything else is
 :func:`tyre_wave_ros.ros.tyre_node.main`.
 """
 

@@ -15,6 +15,9 @@ and column where that applies, and what is allowed:
 * a file none of whose blocks reaches this node, or whose blocks for it set
   nothing (:func:`check_reaches_node`, called once the node knows its name).
 
+For ``spectrum_estimator_node``, :func:`check_bare_blocks` refuses a file
+keyed by the bare node name while the node runs in a namespace.
+
 Each file is read and parsed once (PyYAML's C parser where available).  rcl
 then parses the file (or its re-keyed copy) itself, as it always does.
 
@@ -37,8 +40,8 @@ from ..core.safe_files import yaml_loader
 from ..model.parameters import MAX_PARAMETER_FILE_BYTES, NODE_NAME, ParameterError
 
 __all__ = ['MAX_FILE_BYTES', 'MAX_PARAMETERS', 'MAX_STRING_CHARS', 'CommandLine', 'ParamsFile', 'blocks_for_node',
-           'check_reaches_node', 'non_ros_arguments', 'parameter_source', 'params_files', 'prepare_command_line',
-           'read_params_file', 'usage', 'value_text']
+           'check_bare_blocks', 'check_reaches_node', 'files_defining', 'key_matches', 'non_ros_arguments',
+           'parameter_source', 'params_files', 'prepare_command_line', 'read_params_file', 'usage', 'value_text']
 
 #: Largest params file read, bytes (a full tyre with comments is about 3 kB; ``ros2 param dump`` about 2 kB):
 #: the library's bound, so that every CLI command and the node accept the same files.
@@ -254,7 +257,7 @@ def read_params_file(path: str) -> ParamsFile:
     return ParamsFile(path=path, blocks=blocks, text=text, rcl_path=path)
 
 
-def _key_matches(key: str, fully_qualified_name: str) -> bool:
+def key_matches(key: str, fully_qualified_name: str) -> bool:
     """Whether a params-file node key (``/**``, ``/ns/*``, ``tyre_wave_node``, ...) applies to the node, as rcl does."""
     key = key if key.startswith('/') else '/' + key
     # '/**' is any number (also none) of name tokens, '*' exactly one token.
@@ -316,7 +319,7 @@ def blocks_for_node(files: Sequence[ParamsFile], fully_qualified_name: str) -> l
     for params in files:
         for key, values in params.blocks.items():
             bare = key in (NODE_NAME, f'/{NODE_NAME}') and params.rcl_path != params.path
-            if bare or _key_matches(key, fully_qualified_name):
+            if bare or key_matches(key, fully_qualified_name):
                 out.append((params.path, values))
     return out
 
@@ -346,6 +349,29 @@ def check_reaches_node(files: Sequence[ParamsFile], fully_qualified_name: str) -
         if not any(values for _, values in mine):
             raise ParameterError(f'params file {params.path} sets nothing for {fully_qualified_name} (its '
                                  "'ros__parameters' are empty); give at least one parameter")
+
+
+def check_bare_blocks(paths: Sequence[str], node_name: str, namespace: str, fully_qualified_name: str) -> None:
+    """Refuse a params file whose block is keyed with the bare node name while the node runs in a namespace.
+
+    rcl applies a block ``spectrum_estimator_node:`` only to ``/spectrum_estimator_node``: in a wheel's
+    namespace the file was silently ignored and the node ran on its defaults.  (``tyre_wave_node`` re-keys
+    such a file instead, see :func:`prepare_command_line`.)
+
+    Raises
+    ------
+    ParameterError
+        Naming the file, the key and the keys that would reach this node.
+    """
+    if namespace in ('', '/'):
+        return
+    for path in paths:
+        for key in read_params_file(path).blocks:
+            if key in (node_name, f'/{node_name}'):
+                raise ParameterError(
+                    f'{path}: the block {key!r} applies only to /{node_name}, not to this node '
+                    f'{fully_qualified_name}, so none of its parameters would be used; key it '
+                    f'"/**/{node_name}:" (any namespace) or "{fully_qualified_name}:"')
 
 
 def files_defining(files: Sequence[ParamsFile], fully_qualified_name: str, name: str) -> list[str]:

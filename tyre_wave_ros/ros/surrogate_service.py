@@ -1,4 +1,4 @@
-"""Background builds of the certified surrogate for the node (issue 11, point 3).
+"""Background builds of the certified surrogate for the node.
 
 :class:`SurrogateService` owns one worker thread.  :meth:`~SurrogateService.rebuild`
 asks for the surrogate of a tyre and returns at once; the worker builds it
@@ -130,7 +130,7 @@ class SurrogateService:
         """Wait until no exact work for :data:`BUILD_QUIET_S` (at most :data:`BUILD_START_MAX_S`); False if superseded.
 
         Both run in one process: an exact answer computed beside a chunk of the build shares the GIL with it
-        and took 90-190 ms instead of 20-30 (first request after a parameter change, quiet machine).
+        and takes several times as long (the first request after a parameter change, typically).
         """
         while True:
             with self._lock:
@@ -156,8 +156,8 @@ class SurrogateService:
     def foreground(self) -> Iterator[None]:
         """Mark exact work the node is doing now: a running build pauses at its next chunk of samples.
 
-        Both run in one process and share the GIL, so an exact answer computed during a build took up to
-        167 ms instead of about 30 (quiet machine, new 1024-frequency grids).
+        Both run in one process and share the GIL, so an exact answer computed during a build would take
+        several times as long.
         """
         with self._lock:
             self._foreground += 1

@@ -1,0 +1,151 @@
+"""Another ``tyre_wave_node`` with the same fully qualified name: found at start-up and while running.
+
+Two nodes with one name both answer every request and every spectrum, so the
+second one usually means a forgotten namespace.  Each node names itself on
+``/diagnostics`` by an *instance* text ``<start time ns>:<host>:<pid>``.  At
+start-up :meth:`DuplicateNames.wait` looks at the ROS graph for up to
+``duplicate_check_s``; if it lists a twin, only a twin heard on
+``/diagnostics`` counts (the graph can still list a node that has just
+stopped), and the node that started later refuses to run unless
+``allow_duplicate_name`` is true.  While running, :meth:`DuplicateNames.refresh`
+counts them for the diagnostics and warns when the count changes.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from ..model.parameters import ParameterError
+from .diagnostics import DIAGNOSTICS_TOPIC
+from .qos import NO_SUBSCRIPTION_EVENTS
+
+__all__ = ['DuplicateNames', 'instance_text', 'started_key']
+
+
+def instance_text() -> str:
+    """Return this process's instance text ``<start time ns>:<host>:<pid>`` (who started first, if two meet)."""
+    return f'{time.time_ns()}:{socket.gethostname()}:{os.getpid()}'
+
+
+def started_key(instance: str) -> tuple[int, str, int] | None:
+    """Return the sort key (start time ns, host, pid) of a node instance text ``ns:host:pid``, None if malformed."""
+    try:
+        started, host, pid = instance.split(':')
+        return int(started), host, int(pid)
+    except ValueError:
+        return None
+
+
+class DuplicateNames:
+    """Count the nodes with ``node``'s fully qualified name; refuse to be the later of two unless allowed.
+
+    Parameters
+    ----------
+    node
+        The node; its ``allow_duplicate_name``, ``duplicate_check_s`` and
+        ``diagnostics_period_s`` parameters are declared (all read-only).
+    instance
+        The node's instance text (:func:`instance_text`, taken when its construction began).
+    status_name
+        The name of the node's DiagnosticStatus, by which a twin is recognised.
+    """
+
+    def __init__(self, node: Node, instance: str, status_name: str) -> None:
+        self._node = node
+        self.instance = instance
+        self._status_name = status_name
+        self._allow = bool(node.get_parameter('allow_duplicate_name').value)
+        self._period_s = float(node.get_parameter('diagnostics_period_s').value)
+        self._twins: dict[str, float] = {}   # instance -> monotonic time last seen on /diagnostics
+        #: Nodes with this name at the last count (this one included).
+        self.count = 1
+        self._watch = node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 10,
+                                               event_callbacks=NO_SUBSCRIPTION_EVENTS)
+
+    def wait(self, started: float) -> int:
+        """Return how many nodes with this name exist, after up to ``duplicate_check_s`` of discovery since ``started``.
+
+        Raises
+        ------
+        ParameterError
+            Another node has this name and ``allow_duplicate_name`` is false.
+        """
+        node = self._node
+        wait_s = float(node.get_parameter('duplicate_check_s').value)
+        count = self.nodes_with_the_name()
+        while count < 2 and time.monotonic() - started < wait_s:
+            time.sleep(0.05)
+            count = self.nodes_with_the_name()
+        if count > 1 and not self._allow:
+            # The graph can still list a node that has just stopped: only a node heard on /diagnostics counts.
+            # _on_diagnostics raises if it started before this one.
+            executor = SingleThreadedExecutor(context=node.context)
+            executor.add_node(node)
+            try:
+                deadline = time.monotonic() + wait_s + 2.0
+                while not self._twins and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.05)
+            finally:
+                executor.remove_node(node)
+                executor.shutdown()
+            count = self.nodes_with_the_name() if self._twins else 1
+        self.count = count
+        return count
+
+    def nodes_with_the_name(self) -> int:
+        """Return how many nodes (this one included) have the node's fully qualified name.
+
+        The larger of what the ROS graph lists and what /diagnostics showed
+        in the last three diagnostics periods (discovery may lag behind).
+        """
+        node = self._node
+        me = (node.get_name(), node.get_namespace())
+        listed = sum(1 for entry in node.get_node_names_and_namespaces() if tuple(entry) == me)
+        recent = time.monotonic() - 3 * self._period_s - 1.0
+        return max(listed, 1 + sum(1 for seen in self._twins.values() if seen > recent))
+
+    def refresh(self) -> int:
+        """Count the nodes with the name again for the diagnostics; warn when there are several, newly."""
+        count = self.nodes_with_the_name()
+        if count > 1 and count != self.count:
+            self._node.get_logger().warning(self._text(count))
+        self.count = count
+        return count
+
+    def text(self) -> str:
+        """Return the warning about the nodes with the name at the last count."""
+        return self._text(self.count)
+
+    def _text(self, count: int) -> str:
+        return (f'{count} nodes named {self._node.get_fully_qualified_name()} are running; each answers every '
+                'request and spectrum (start them in different namespaces)')
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """Notice another node with this name by its diagnostics; the later one stops unless duplicates are allowed.
+
+        Raises
+        ------
+        ParameterError
+            (out of the executor, so that main exits with code 2) this node
+            started after the other and ``allow_duplicate_name`` is false.
+        """
+        for status in msg.status:
+            if status.name != self._status_name:
+                continue
+            other = next((kv.value for kv in status.values if kv.key == 'instance'), '')
+            theirs, mine = started_key(other), started_key(self.instance)
+            if other == self.instance or theirs is None:
+                continue
+            self._twins[other] = time.monotonic()
+            if not self._allow and mine is not None and theirs < mine:
+                pid, host = other.split(':')[2], other.split(':')[1]
+                raise ParameterError(f'another node named {self._node.get_fully_qualified_name()} (pid {pid} on '
+                                     f'{host}) is already running, so both would answer every request and '
+                                     'spectrum; start this one in its own namespace (-r __ns:=/front_left), stop the '
+                                     'other, or give -p allow_duplicate_name:=true')
