@@ -104,11 +104,11 @@ NODE_SETTINGS: dict[str, NodeSetting] = {
         False, 'Start even if another node with this fully qualified name is running (both then answer every '
                'request and spectrum). Read-only.', read_only=True),
     'executor_threads': NodeSetting(
-        1, 'Executor threads. 1 (default): one SingleThreadedExecutor, the fastest for spectra (>= 1000/s '
-           'lossless here); a long exact service request then holds spectra until it is answered. 2-8: a '
-           'MultiThreadedExecutor with the service, the spectra and the parameter services in separate callback '
-           'groups, so a long request blocks neither, at a measured cost of spectrum throughput (about 170/s here, '
-           'docs/node.md). Read-only.', 1, 8, read_only=True),
+        1, 'Executor threads. 1 (default): one SingleThreadedExecutor, the fastest for spectra; a long exact '
+           'service request then holds spectra until it is answered. 2-8: a MultiThreadedExecutor with the '
+           'service, the spectra and the parameter services in separate callback groups, so a long request '
+           'blocks neither, at a large cost of spectrum throughput (docs/node.md). Read-only.', 1, 8,
+        read_only=True),
     'duplicate_check_s': NodeSetting(
         1.0, 'Seconds to look for another node with this fully qualified name before serving [s]; 0 checks only '
              'what discovery has seen so far. Read-only.', 0.0, 60.0, read_only=True),
