@@ -8,8 +8,8 @@ stiffness for the belt and the hub, belt wavenumbers, free-belt waves,
 acoustics); warm = a repeated ``get`` on the same tyre and grid, plus the
 component-wise multiplication by a displacement spectrum.
 
-A/B: the same cold call with the landed side-wall path (:mod:`tyre_wave_ros.model._sidewall_reference`
-substituted for ``belt._sidewall_pair``), alternating with the new one round by round, so that the
+A/B: the same cold call with the landed side-wall path (:mod:`helpers.sidewall_reference`
+substituted for ``belt.foundation.sidewall_pair``), alternating with the new one round by round, so that the
 load of a shared machine hits both; the ratio is the median of the per-round ratios, and the
 largest relative difference of every component is printed.
 """
@@ -18,15 +18,20 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
-from tyre_wave_ros.model import _sidewall_reference, belt, load_tyre_yaml
-from tyre_wave_ros.model.belt import belt_foundation
-from tyre_wave_ros.model.hubforce import HubForceCache, HubForceTransfer, hub_force_spectrum, hub_force_transfer
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))     # the test helpers: the reference
+
+from helpers import sidewall_reference  # noqa: E402
+from tyre_wave_ros.model import load_tyre_yaml  # noqa: E402
+from tyre_wave_ros.model.belt import belt_foundation, foundation  # noqa: E402
+from tyre_wave_ros.model.evaluation import HubForceCache  # noqa: E402
+from tyre_wave_ros.model.hubforce import HubForceTransfer, hub_force_spectrum, hub_force_transfer  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -42,12 +47,12 @@ def _time(fn, repeat: int) -> list[float]:
 
 def _landed_transfer(tyre, f) -> HubForceTransfer:
     """Return the hub-force transfer with the landed side-wall path (roots per call, LAPACK per length)."""
-    new = belt._sidewall_pair
-    belt._sidewall_pair = _sidewall_reference.sidewall_pair_reference
+    new = foundation.sidewall_pair
+    foundation.sidewall_pair = sidewall_reference.sidewall_pair_reference
     try:
         return hub_force_transfer(tyre, f)
     finally:
-        belt._sidewall_pair = new
+        foundation.sidewall_pair = new
 
 
 def ab_exact(tyre, n: int, rounds: int) -> None:

@@ -8,7 +8,7 @@ Three implementations of the same numbers run in one process:
 
 * ``new``: :func:`~tyre_wave_ros.model.sidewall.sidewall_stiffness_matrices` (roots once, closed-form
   3x3 block (Schur) solves, guarded LAPACK only where the block guard cannot certify);
-* ``landed``: :mod:`tyre_wave_ros.model._sidewall_reference` (the previous implementation, kept for
+* ``landed``: :mod:`helpers.sidewall_reference` (the previous implementation, kept for
   tests and benchmarks: roots per call, one guarded LAPACK 6x6 solve per frequency);
 * ``loop``: for each frequency, ``np.roots`` on Eq. (2), root selection, the 6x6 boundary matrix of
   Eq. (23) built entry by entry and ``np.linalg.solve``.
@@ -29,8 +29,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))     # the test helpers: the reference
 
-from tyre_wave_ros.model import _sidewall_reference as landed  # noqa: E402
+from helpers import sidewall_reference as landed  # noqa: E402
 from tyre_wave_ros.model import load_tyre_yaml  # noqa: E402
 from tyre_wave_ros.model.averaging import width_averaged_stiffness  # noqa: E402
 from tyre_wave_ros.model.sidewall import sidewall_moduli, sidewall_stiffness_matrices  # noqa: E402

@@ -460,7 +460,7 @@ def test_settings_identify_tyre_and_topics():
 def test_bags_of_one_worker_share_the_transfer_function(campaign_dir, tmp_path):
     """validate_bag uses a cache it is given (an empty one too): one transfer for all bags of one grid."""
     from tyre_wave_ros.bag.validate import validate_bag
-    from tyre_wave_ros.model.hubforce import HubForceCache
+    from tyre_wave_ros.model.evaluation import HubForceCache
 
     cache = HubForceCache()
     for rel, name in zip(GOOD[:2], NAMES[:2], strict=True):

@@ -210,10 +210,10 @@ def test_cubic_solver_against_numpy_roots():
     rng = np.random.default_rng(7)
     coeffs = rng.normal(size=(200, 4)) + 1j * rng.normal(size=(200, 4))
     coeffs[:, 0] *= 10 ** rng.uniform(-6, 6, 200)
-    mine = bm._cubic_roots(coeffs)
+    mine = bm.cubic_roots(coeffs)
     for row, roots in zip(coeffs, mine, strict=True):
         assert _match(roots, np.roots(row)) < 1e-10
-    special = bm._cubic_roots(np.array([[1, -3, 3, -1], [1, -4, 5, -2]], dtype=complex))
+    special = bm.cubic_roots(np.array([[1, -3, 3, -1], [1, -4, 5, -2]], dtype=complex))
     np.testing.assert_allclose(special[0], 1.0, atol=1e-12)
     assert _match(special[1], np.array([2.0, 1.0, 1.0])) < 1e-7
 

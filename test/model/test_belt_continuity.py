@@ -1,4 +1,4 @@
-"""Continuity of the dominant belt wavenumber k_x and of every transfer function (issue 11, point 1).
+"""Continuity of the dominant belt wavenumber k_x and of every transfer function.
 
 The jump criterion (:func:`jump_excess`): on a uniform grid the third difference
 ``H[i+1] - 3 H[i] + 3 H[i-1] - H[i-2]`` is the step ``H[i+1] - H[i]`` minus its
@@ -62,7 +62,7 @@ def _kx_on_plain_foundation(tyre, f):
     sw = tyre.sidewall
     ring = bm.ring_properties(tyre.belt, sw)
     b = tyre.belt.width_m
-    plain = bm._sidewall_pair(sw, f, 'plain', np.zeros_like(f))
+    plain = bm.sidewall_pair(sw, f, 'plain', np.zeros_like(f))
     return bm.dominant_belt_wavenumber(ring, f, 2 * plain[0] / b, 2 * plain[2] / b)
 
 

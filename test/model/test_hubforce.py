@@ -13,6 +13,7 @@ from helpers.paths import DEFAULT_CONFIG
 from tyre_wave_ros.model import belt as bm
 from tyre_wave_ros.model import hubforce as hf
 from tyre_wave_ros.model import load_tyre_yaml, quantities, sidewall
+from tyre_wave_ros.model.evaluation import HubForceCache
 
 TYRE = load_tyre_yaml(DEFAULT_CONFIG)
 F = np.arange(1.0, 1001.0, 1.0)
@@ -116,7 +117,7 @@ def test_total_is_sum_of_included_components():
 
 
 def test_cache_and_spectrum():
-    cache = hf.HubForceCache(maxsize=2)
+    cache = HubForceCache(maxsize=2)
     f = np.linspace(0.0, 500.0, 64)
     first = cache.get(TYRE, f)
     assert cache.get(TYRE, f.copy()) is first and cache.hits == 1

@@ -1,6 +1,6 @@
-"""The side-wall fast path (roots once, 3x3 block solves) against the landed implementation (issue 11, point 5).
+"""The side-wall fast path (roots once, 3x3 block solves) against the landed implementation.
 
-The reference is :mod:`tyre_wave_ros.model._sidewall_reference`: roots of Eq. (2) recomputed by every
+The reference is :mod:`helpers.sidewall_reference`: roots of Eq. (2) recomputed by every
 call and one guarded LAPACK 6x6 solve per frequency and arc length.  Both solve the same equations;
 they differ by rounding only, which is bounded by about ``eps / rcond`` of the boundary matrix.  Over
 0.5 Hz - 3 kHz the estimated reciprocal condition number stays above 2e-4 for these tyres (smallest at
@@ -13,11 +13,14 @@ import numpy as np
 import pytest
 from scipy.signal import argrelmin
 
+from helpers import sidewall_reference as ref
 from helpers.paths import DEFAULT_CONFIG, TABLE1_CONFIG
-from tyre_wave_ros.model import _sidewall_reference as ref
 from tyre_wave_ros.model import belt, load_tyre_yaml, quantities, sidewall, sidewall_quantities, tyre_quantities
 from tyre_wave_ros.model.averaging import sidewall_stiffness, vertical_sidewall_stiffness, width_averaged_stiffness
-from tyre_wave_ros.model.hubforce import HubForceCache
+from tyre_wave_ros.model.belt import foundation as belt_foundation_module
+from tyre_wave_ros.model.evaluation import HubForceCache
+from tyre_wave_ros.model.sidewall import blocks as sidewall_blocks
+from tyre_wave_ros.model.sidewall import wave_solution
 from tyre_wave_ros.model.strip import belt_wavenumber_modified_stiffness
 
 RTOL = 1e-12
@@ -38,7 +41,7 @@ def _grid(sw) -> np.ndarray:
     """
     f = np.geomspace(0.5, 3000.0, 2500)
     m = sidewall.sidewall_moduli(sw)
-    _, _, rcond = sidewall._wave_stiffness(m, f, 2 * np.pi * f, sidewall.sidewall_wavenumbers(sw, f), warn=False)
+    _, _, rcond = wave_solution.wave_stiffness(m, f, 2 * np.pi * f, sidewall.sidewall_wavenumbers(sw, f), warn=False)
     fine = [np.linspace(f[i - 1], f[i + 1], 41) for i in argrelmin(rcond)[0]]
     assert len(fine) >= 3                           # the grid really visits near-singular frequencies
     return np.concatenate([[0.0, 1e-3], f, *fine])
@@ -107,7 +110,7 @@ def test_every_quantity_equals_reference(case, monkeypatch):
         return {name: quantities.evaluate(name, tyre, f)[0] for name in names}
 
     new = evaluate()
-    monkeypatch.setattr(belt, '_sidewall_pair', ref.sidewall_pair_reference)
+    monkeypatch.setattr(belt_foundation_module, 'sidewall_pair', ref.sidewall_pair_reference)
     monkeypatch.setattr(sidewall_quantities, 'sidewall_stiffness_matrices', ref.sidewall_stiffness_matrices_reference)
     old = evaluate()
     for name in names:
@@ -124,15 +127,16 @@ def test_block_path_is_taken_and_guard_falls_back():
     sw = TYRES['table1'].sidewall
     f = np.geomspace(0.5, 3000.0, 400)
     m = sidewall.sidewall_moduli(sw)
-    blocks = sidewall._wave_blocks(m, 2 * np.pi * f, sidewall.sidewall_wavenumbers(sw, f))
-    _, _, rcond, ok = sidewall._block_stiffness(blocks, sw.length_m)
+    blocks = sidewall_blocks.wave_blocks(m, 2 * np.pi * f, sidewall.sidewall_wavenumbers(sw, f))
+    _, _, rcond, ok = sidewall_blocks.block_stiffness(blocks, sw.length_m)
     assert ok.all()
-    _, _, rcond_lapack = sidewall._wave_stiffness(m, f, 2 * np.pi * f, sidewall.sidewall_wavenumbers(sw, f), warn=False)
+    _, _, rcond_lapack = wave_solution.wave_stiffness(m, f, 2 * np.pi * f, sidewall.sidewall_wavenumbers(sw, f),
+                                                      warn=False)
     np.testing.assert_allclose(rcond, rcond_lapack, rtol=1e-6)   # the same estimate, so the same decisions
     k = sidewall.sidewall_wavenumbers(sw, np.array([100.0]))
     k[:, 1] = k[:, 0] * (1 + 1e-9)
-    blocks = sidewall._wave_blocks(m, np.array([2 * np.pi * 100.0]), k)
-    assert not sidewall._block_stiffness(blocks, sw.length_m)[3].any()
+    blocks = sidewall_blocks.wave_blocks(m, np.array([2 * np.pi * 100.0]), k)
+    assert not sidewall_blocks.block_stiffness(blocks, sw.length_m)[3].any()
     with pytest.warns(sidewall.SidewallConditioningWarning, match='ill-conditioned at 100 Hz'):
         sidewall.sidewall_stiffness_matrices(sw, [100.0], wavenumbers=k)
 

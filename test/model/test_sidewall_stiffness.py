@@ -294,12 +294,12 @@ def test_nearly_coincident_roots_warn(table1):
 
 def test_long_grids_in_chunks_equal_one_pass():
     """A grid longer than CHUNK_FREQUENCIES is evaluated in chunks; the result must not depend on it."""
-    from tyre_wave_ros.model import sidewall as sidewall_module
+    from tyre_wave_ros.model.sidewall import stiffness as sidewall_module
 
     sw = load_tyre_yaml(TABLE1_CONFIG).sidewall
     f = np.concatenate([[0.0], np.geomspace(0.1, 1e4, 2500)])
     chunked = sidewall_module.sidewall_stiffness_matrices(sw, f)
-    single = sidewall_module._stiffness_matrices(sw, f, None, None, None)
+    single = sidewall_module.sidewall_stiffness_matrices_unchunked(sw, f, None, None, None)
     assert f.size > sidewall_module.CHUNK_FREQUENCIES
     np.testing.assert_array_equal(chunked.frequency_hz, f)
     np.testing.assert_allclose(chunked.input_n_per_m2, single.input_n_per_m2, rtol=1e-13, atol=0)

@@ -1,4 +1,4 @@
-"""The certified Chebyshev-panel surrogate (model/surrogate.py, issue 11 point 2).
+"""The certified Chebyshev-panel surrogate (model/surrogate.py).
 
 The certificate is checked against the exact model at random frequencies the
 build never saw, for the default tyre and for random tyres within the parameter
@@ -177,7 +177,8 @@ def test_surrogate_parameters_are_validated():
 
 
 def test_hub_force_cache_auto_builds_only_when_it_pays():
-    from tyre_wave_ros.model.hubforce import HubForceCache, hub_force_transfer
+    from tyre_wave_ros.model.evaluation import HubForceCache
+    from tyre_wave_ros.model.hubforce import hub_force_transfer
 
     tyre = default_tyre().replace(pressure_pa=2.2e5)
     cache = HubForceCache(method='auto')
@@ -212,7 +213,8 @@ def test_cli_method_surrogate_json_and_error(capsys):
 @pytest.mark.slow
 def test_hub_force_cache_auto_builds_once_new_grids_pay_for_it():
     # validate's cache: exact for the first 20 000 new frequencies of a tyre, then the surrogate.
-    from tyre_wave_ros.model.hubforce import HubForceCache, hub_force_transfer
+    from tyre_wave_ros.model.evaluation import HubForceCache
+    from tyre_wave_ros.model.hubforce import hub_force_transfer
 
     tyre = default_tyre().replace(pressure_pa=2.3e5)
     cache = HubForceCache(method='auto')

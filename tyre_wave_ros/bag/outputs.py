@@ -24,8 +24,9 @@ import numpy as np
 from ..ros.conversions import HUB_FORCE_FIELDS
 from .cdr import SpectrumLayout
 from .errors import BagError
+from .grid import Grid
 from .messages import Spectrum, hub_force_message
-from .prediction import BATCH, Grid
+from .prediction import BATCH
 from .typestore import HUB_FORCE_SPECTRUM
 from .writer import BagWriter
 

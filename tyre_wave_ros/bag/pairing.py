@@ -14,8 +14,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .grid import Grid
 from .messages import Spectrum
-from .prediction import Grid, Validator
+from .prediction import Validator
 from .results import MessageRow, ValidationResult
 
 __all__ = ['PAIR_WINDOW_NS', 'Pairing']

@@ -16,7 +16,7 @@ from ..signal.bands import ThirdOctaveBands
 from .errors import BagError
 
 if TYPE_CHECKING:
-    from .prediction import Grid
+    from .grid import Grid
 
 __all__ = ['MessageRow', 'ValidationResult', 'level_db', 'level_diff_db']
 

@@ -1,7 +1,7 @@
 """``tyre-wave validate``: predict the hub force of every displacement spectrum in a bag, compare with measurements.
 
 No ROS graph: rosbags reads and writes the bags, the model library predicts
-(:class:`~tyre_wave_ros.model.hubforce.HubForceCache`, so the transfer
+(:class:`~tyre_wave_ros.model.evaluation.HubForceCache`, so the transfer
 function is computed once per frequency grid).  This module never imports
 rclpy.  It is the orchestration: :func:`validate_bag` reads the bag
 (:mod:`.reader`), predicts (:mod:`.batch` for whole batches, :mod:`.prediction`
@@ -43,15 +43,16 @@ from typing import Any
 from rosbags.typesys.store import Typestore
 
 from ..core.errors import short_reason
-from ..model.hubforce import HubForceCache
+from ..model.evaluation import HubForceCache
 from ..model.parameters import TyreParameters
 from ..ros.conversions import SpectrumError
 from .batch import BATCH_MESSAGES, BatchPredictor
 from .errors import BagError
+from .grid import Grid
 from .messages import DISPLACEMENT_TYPES, Spectrum, decode_displacement, decode_measured_total
 from .outputs import PREDICTIONS_BAG, Predictions, Staging, check_outputs
 from .pairing import Pairing
-from .prediction import Grid, Validator
+from .prediction import Validator
 from .progress import Progress
 from .reader import Bag, BagTopic
 from .report import write_report

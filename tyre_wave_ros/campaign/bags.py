@@ -188,7 +188,7 @@ _WORKER_CACHE: list[Any] = []
 def _worker_cache() -> Any:
     """Return this process's HubForceCache: the bags of a campaign share one grid, so one transfer per worker."""
     if not _WORKER_CACHE:
-        from ..model.hubforce import HubForceCache
+        from ..model.evaluation import HubForceCache
 
         _WORKER_CACHE.append(HubForceCache(maxsize=8))
     return _WORKER_CACHE[0]

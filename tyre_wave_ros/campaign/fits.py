@@ -50,7 +50,7 @@ def dask_mapper(client: Any, quiet: bool) -> Callable[[Callable, list[FitTask]],
 
 def run_multistart_on_dask(tyre: TyreParameters, measurements: Sequence[Measurement], names: Sequence[str], *,
                            starts: int, seed: int, bounds: Mapping[str, tuple[float, float]] | None,
-                           phase_weight: float, max_evaluations: int | None, workers: int | None,
+                           phase_weight: float, max_evaluations: int, workers: int | None,
                            scheduler: str | None, quiet: bool = False) -> MultiStartResult:
     """Run :func:`~tyre_wave_ros.model.multistart.run_multistart` with its fits as Dask tasks; return its result.
 

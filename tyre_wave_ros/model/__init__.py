@@ -1,14 +1,24 @@
-"""The ROS-free numpy/scipy model of Pinnington's wave model of a tyre.
+"""The wave model of a pneumatic tyre (Pinnington 2006): pure numpy/scipy, no ROS.
 
-No module below this package imports ROS.  Importing the package registers
-every model quantity with :mod:`tyre_wave_ros.model.quantities`.
+What it holds: the tyre parameter schema and sets (:mod:`.parameters`,
+:mod:`.parameter_specs`), the wave equation of Eq. (2) (:mod:`.wave_equation`),
+the side-wall (:mod:`.sidewall`, Section 2), the edge-excited strip and the
+width average (:mod:`.strip`, :mod:`.averaging`, Section 3), the belt ring on
+its side-wall foundation (:mod:`.belt`, Part 1 as reconstructed), the cavity
+(:mod:`.cavity`, Appendix A), the hub force (:mod:`.hubforce`, Section 4), the
+certified surrogate (:mod:`.surrogate`), the named quantities and their
+evaluation (:mod:`.quantities`, :mod:`.evaluation`) and the fits to
+measurements (:mod:`.fitting`, :mod:`.multistart`).
+
+What it may import: the standard library, numpy, scipy, PyYAML (writing
+parameter files), threadpoolctl (the surrogate's BLAS limit) and
+:mod:`tyre_wave_ros.core`; never ROS (rclpy, message packages), Dask,
+rosbags, matplotlib, nor :mod:`tyre_wave_ros.bag`, :mod:`tyre_wave_ros.signal`
+or any package above this one.  Importing :mod:`.quantities` registers every
+model quantity.
 """
 
-from . import (
-    sidewall_quantities,  # noqa: F401,E402  (registers the side-wall quantities)
-    tyre_quantities,  # noqa: F401,E402  (registers the hub-force and belt quantities)
-)
-from .parameters import (  # noqa: F401
+from .parameters import (
     NODE_NAME,
     PARAMETER_SPECS,
     BeltParameters,
@@ -22,4 +32,21 @@ from .parameters import (  # noqa: F401
     default_tyre,
     load_tyre_yaml,
 )
-from .quantities import QuantityError, evaluate  # noqa: F401
+from .quantities import QuantityError, evaluate
+
+__all__ = [
+    'NODE_NAME',
+    'PARAMETER_SPECS',
+    'BeltParameters',
+    'CavityParameters',
+    'ContactParameters',
+    'CouplingParameters',
+    'ParameterError',
+    'ParameterSpec',
+    'QuantityError',
+    'SidewallParameters',
+    'TyreParameters',
+    'default_tyre',
+    'evaluate',
+    'load_tyre_yaml',
+]

@@ -15,7 +15,9 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from .array_types import ComplexArray, FloatArray
 from .parameters import SIDEWALL_STIFFNESS_MODELS, SidewallParameters
 from .sidewall import SidewallStiffness, sidewall_stiffness_lengths, sidewall_stiffness_matrices
 from .strip import belt_wavenumber_modified_stiffness, belt_wavenumber_modified_stiffness_lengths
@@ -24,7 +26,7 @@ __all__ = ['gauss_hermite_lengths', 'sidewall_stiffness', 'vertical_sidewall_sti
            'width_averaged_stiffness']
 
 
-def gauss_hermite_lengths(length_m: float, relative_std: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
+def gauss_hermite_lengths(length_m: float, relative_std: float, samples: int) -> tuple[FloatArray, FloatArray]:
     """Return the lengths (m) and weights (sum 1) of the Gauss-Hermite width average.
 
     ``samples`` nodes of ``N(length_m, (relative_std length_m)^2)``; one node or
@@ -39,7 +41,7 @@ def gauss_hermite_lengths(length_m: float, relative_std: float, samples: int) ->
 
 
 @functools.lru_cache(maxsize=16)
-def _hermegauss(samples: int) -> tuple[np.ndarray, np.ndarray]:
+def _hermegauss(samples: int) -> tuple[FloatArray, FloatArray]:
     """Gauss-Hermite (probabilists') nodes and weights, computed once per ``samples`` (read-only)."""
     x, w = np.polynomial.hermite_e.hermegauss(samples)
     x.setflags(write=False)
@@ -47,9 +49,10 @@ def _hermegauss(samples: int) -> tuple[np.ndarray, np.ndarray]:
     return x, w
 
 
-def width_averaged_stiffness(sw: SidewallParameters, frequency_hz, belt_wavenumber_per_m=None,
-                             samples: int | None = None, relative_std: float | None = None,
-                             free_wavenumbers=None) -> SidewallStiffness:
+def width_averaged_stiffness(sw: SidewallParameters, frequency_hz: ArrayLike,
+                             belt_wavenumber_per_m: ArrayLike | None = None, samples: int | None = None,
+                             relative_std: float | None = None,
+                             free_wavenumbers: ArrayLike | None = None) -> SidewallStiffness:
     """Return the side-wall stiffness averaged over the width fluctuation (Section 3.3, Fig. 12).
 
     Parameters
@@ -81,8 +84,9 @@ def width_averaged_stiffness(sw: SidewallParameters, frequency_hz, belt_wavenumb
     return SidewallStiffness(f, np.sum(w * k_in, axis=0), np.sum(w * k_tr, axis=0))
 
 
-def sidewall_stiffness(sw: SidewallParameters, frequency_hz, model: str = 'plain',
-                       belt_wavenumber_per_m=None, free_wavenumbers=None) -> SidewallStiffness:
+def sidewall_stiffness(sw: SidewallParameters, frequency_hz: ArrayLike, model: str = 'plain',
+                       belt_wavenumber_per_m: ArrayLike | None = None,
+                       free_wavenumbers: ArrayLike | None = None) -> SidewallStiffness:
     """Return the side-wall stiffness of the chosen coupling model (schema ``coupling.*``).
 
     Parameters
@@ -105,14 +109,16 @@ def sidewall_stiffness(sw: SidewallParameters, frequency_hz, model: str = 'plain
     _check_model(model, belt_wavenumber_per_m)
     if model == 'plain':
         return sidewall_stiffness_matrices(sw, frequency_hz, free_wavenumbers=free_wavenumbers)
+    assert belt_wavenumber_per_m is not None                                # _check_model: not plain
     if model == 'belt_wavenumber':
         return belt_wavenumber_modified_stiffness(sw, frequency_hz, belt_wavenumber_per_m,
                                                   free_wavenumbers=free_wavenumbers)
     return width_averaged_stiffness(sw, frequency_hz, belt_wavenumber_per_m, free_wavenumbers=free_wavenumbers)
 
 
-def vertical_sidewall_stiffness(sw: SidewallParameters, frequency_hz, model: str = 'plain',
-                                belt_wavenumber_per_m=None, free_wavenumbers=None) -> tuple[np.ndarray, np.ndarray]:
+def vertical_sidewall_stiffness(sw: SidewallParameters, frequency_hz: ArrayLike, model: str = 'plain',
+                                belt_wavenumber_per_m: ArrayLike | None = None,
+                                free_wavenumbers: ArrayLike | None = None) -> tuple[ComplexArray, ComplexArray]:
     """Return the vertical input and transfer stiffness ``[:, 0, 0]`` of :func:`sidewall_stiffness`, N/m^2.
 
     The same numbers (same operations on the vertical column), without computing the horizontal
@@ -134,6 +140,7 @@ def vertical_sidewall_stiffness(sw: SidewallParameters, frequency_hz, model: str
     if model == 'plain':
         k_in, k_tr = sidewall_stiffness_lengths(sw, f, lengths, free_wavenumbers=free_wavenumbers, vertical_only=True)
     else:
+        assert belt_wavenumber_per_m is not None                            # _check_model: not plain
         k_in, k_tr = belt_wavenumber_modified_stiffness_lengths(sw, f, belt_wavenumber_per_m, lengths,
                                                                 free_wavenumbers, vertical_only=True)
     k_in, k_tr = k_in[:, :, 0, 0], k_tr[:, :, 0, 0]
@@ -143,7 +150,7 @@ def vertical_sidewall_stiffness(sw: SidewallParameters, frequency_hz, model: str
     return np.sum(w * k_in, axis=0), np.sum(w * k_tr, axis=0)
 
 
-def _check_model(model: str, belt_wavenumber_per_m) -> None:
+def _check_model(model: str, belt_wavenumber_per_m: ArrayLike | None) -> None:
     if model not in SIDEWALL_STIFFNESS_MODELS:
         raise ValueError(f'side-wall stiffness model {model!r} is not known; use one of '
                          + ', '.join(repr(m) for m in SIDEWALL_STIFFNESS_MODELS))

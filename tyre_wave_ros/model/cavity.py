@@ -31,7 +31,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from .array_types import ComplexArray, FloatArray
 from .parameters import TyreParameters
 
 __all__ = [
@@ -49,7 +51,7 @@ __all__ = [
 GAS_CONSTANT_AIR_J_PER_KG_K = 287.05
 
 
-def cross_section_area(sidewall_length_m: float, half_angle_rad, belt_width_m: float):
+def cross_section_area(sidewall_length_m: float, half_angle_rad: ArrayLike, belt_width_m: float) -> FloatArray | float:
     """Cavity cross-section A = A_1 + A_2, m^2 (A.1-A.3).
 
     ``A_1 = a_s**2 (2 phi_s - sin 2 phi_s)`` (two circular segments of the
@@ -60,7 +62,8 @@ def cross_section_area(sidewall_length_m: float, half_angle_rad, belt_width_m: f
     phi = np.asarray(half_angle_rad, dtype=float)
     a_s = sidewall_length_m / (2.0 * phi)                                # A.2a
     w_s = sidewall_length_m * np.sin(phi) / phi                          # A.2b
-    return a_s ** 2 * (2.0 * phi - np.sin(2.0 * phi)) + w_s * belt_width_m   # A.1 + A.3
+    area: FloatArray | float = a_s ** 2 * (2.0 * phi - np.sin(2.0 * phi)) + w_s * belt_width_m   # A.1 + A.3
+    return area
 
 
 def cross_section_area_derivative(sidewall_length_m: float, half_angle_rad: float, belt_width_m: float) -> float:
@@ -105,11 +108,12 @@ class CavityAir:
     sound_speed_m_per_s: float
     acoustic_radius_m: float
 
-    def wavenumber(self, frequency_hz) -> np.ndarray:
+    def wavenumber(self, frequency_hz: ArrayLike) -> ComplexArray:
         """Acoustic wavenumber ``k_a = omega sqrt(rho / (gamma P (1 + i eta_a)))``, 1/m, ``Im k_a <= 0`` (A.9)."""
         omega = 2.0 * np.pi * np.asarray(frequency_hz, dtype=float)
         # A.9 corrected: k_a = omega / c_0, c_0**2 = gamma P / rho (printed inverted)
-        return omega * np.sqrt(self.density_kg_per_m3 / self.bulk_modulus_pa)
+        k_a: ComplexArray = omega * np.sqrt(self.density_kg_per_m3 / self.bulk_modulus_pa)
+        return k_a
 
 
 def cavity_air(tyre: TyreParameters) -> CavityAir:
@@ -122,7 +126,7 @@ def cavity_air(tyre: TyreParameters) -> CavityAir:
     return CavityAir(bulk, rho, float(np.sqrt(cav.adiabatic_index * p / rho)), tyre.acoustic_radius_m)
 
 
-def free_acoustic_hub_force(tyre: TyreParameters, frequency_hz) -> np.ndarray:
+def free_acoustic_hub_force(tyre: TyreParameters, frequency_hz: ArrayLike) -> ComplexArray:
     """Hub force of the free acoustic wave per contact-patch displacement, N/m, shape (n,) (A.19).
 
     ``F_a / w_0 = -l_ct b (dA/(A dw)) gamma P (k_a a_a)**2 / (1 - (k_a a_a)**2)``: the
@@ -134,11 +138,13 @@ def free_acoustic_hub_force(tyre: TyreParameters, frequency_hz) -> np.ndarray:
     """
     air = cavity_air(tyre)
     kappa = air.wavenumber(frequency_hz) * air.acoustic_radius_m          # A.18-A.19: k_a a -> k_a a_a
-    return (-tyre.contact.length_m * tyre.belt.width_m * fractional_area_derivative(tyre)
-            * air.bulk_modulus_pa * kappa ** 2 / (1.0 - kappa ** 2))     # A.19
+    force: ComplexArray = (-tyre.contact.length_m * tyre.belt.width_m * fractional_area_derivative(tyre)
+                           * air.bulk_modulus_pa * kappa ** 2 / (1.0 - kappa ** 2))     # A.19
+    return force
 
 
-def forced_acoustic_stiffness(tyre: TyreParameters, frequency_hz, belt_wavenumber_per_m: np.ndarray) -> np.ndarray:
+def forced_acoustic_stiffness(tyre: TyreParameters, frequency_hz: ArrayLike,
+                              belt_wavenumber_per_m: ArrayLike) -> ComplexArray:
     """Air stiffness per length of belt K_a (N/m^2) for belt waves of wavenumber k_p (A.20-A.23).
 
     A belt wave ``w_p exp(-i k_p c)`` forces ``u_a`` through A.8:
@@ -160,5 +166,6 @@ def forced_acoustic_stiffness(tyre: TyreParameters, frequency_hz, belt_wavenumbe
     k_a = air.wavenumber(frequency_hz)[..., None]
     k_p = np.asarray(belt_wavenumber_per_m)
     # omega**2 rho = gamma P (1 + i eta_a) k_a**2 exactly, which keeps the loss consistent.
-    return (air.bulk_modulus_pa * k_a ** 2 * tyre.belt.width_m * fractional_area_derivative(tyre)
-            / (k_a ** 2 - k_p ** 2))                                     # A.23
+    stiffness: ComplexArray = (air.bulk_modulus_pa * k_a ** 2 * tyre.belt.width_m * fractional_area_derivative(tyre)
+                               / (k_a ** 2 - k_p ** 2))                                     # A.23
+    return stiffness

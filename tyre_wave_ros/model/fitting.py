@@ -21,13 +21,15 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
 from ..core.errors import TyreWaveError
 from . import quantities
+from .array_types import BoolArray, ComplexArray, FloatArray
 from .parameters import ParameterError, TyreParameters, spec_by_name
 
-__all__ = ['FitError', 'FitResult', 'Measurement', 'fit_tyre', 'level_error_db']
+__all__ = ['FitError', 'FitResult', 'Measurement', 'fit_tyre', 'level_error_db', 'parameter_scales']
 
 #: Residual given to every point when a trial tyre is invalid (dB).
 _INVALID_RESIDUAL_DB = 1.0e3
@@ -57,8 +59,8 @@ class Measurement:
     """
 
     quantity: str
-    frequency_hz: np.ndarray
-    values: np.ndarray
+    frequency_hz: FloatArray
+    values: ComplexArray
     weight: float = 1.0
     label: str = ''
 
@@ -96,12 +98,33 @@ class FitResult:
     per_measurement_rms_db: dict[str, float] = field(default_factory=dict)
 
 
-def level_error_db(model: np.ndarray, measured: np.ndarray) -> np.ndarray:
+def level_error_db(model: ArrayLike, measured: ArrayLike) -> FloatArray:
     """Return the level difference ``20 log10(|model| / |measured|)`` in dB, element-wise."""
-    return 20.0 * np.log10(np.abs(model) / np.abs(measured))
+    level: FloatArray = 20.0 * np.log10(np.abs(model) / np.abs(measured))
+    return level
 
 
-def _scales(names: Sequence[str], tyre: TyreParameters, bounds: Mapping[str, tuple[float, float]] | None):
+def parameter_scales(names: Sequence[str], tyre: TyreParameters,
+                     bounds: Mapping[str, tuple[float, float]] | None
+                     ) -> tuple[BoolArray, FloatArray, FloatArray, FloatArray]:
+    """Return the fit's scale and bounds of each parameter in ``names``, and the start point on that scale.
+
+    A parameter whose lower bound is > 0 is fitted on a logarithmic scale, any other on a linear one.
+    Bounds are the schema's allowed range, narrowed by ``bounds`` (``{name: (low, high)}``).
+
+    Returns
+    -------
+    (log_scale, low, high, start):
+        Arrays of ``len(names)``: True where logarithmic; the bounds and the tyre's own value, each on
+        the parameter's scale (``log`` of the value where logarithmic).
+
+    Raises
+    ------
+    FitError
+        A parameter that is not a float, or the tyre's value outside the bounds.
+    ParameterError
+        An unknown parameter name.
+    """
     flat = tyre.to_flat()
     log_scale, lo, hi, x0 = [], [], [], []
     for name in names:
@@ -111,6 +134,7 @@ def _scales(names: Sequence[str], tyre: TyreParameters, bounds: Mapping[str, tup
         b_lo, b_hi = (bounds or {}).get(name, (spec.minimum, spec.maximum))
         b_lo = spec.minimum if b_lo is None else max(b_lo, spec.minimum if spec.minimum is not None else b_lo)
         b_hi = spec.maximum if b_hi is None else min(b_hi, spec.maximum if spec.maximum is not None else b_hi)
+        assert b_lo is not None and b_hi is not None                 # every float spec has both bounds
         value = float(flat[name])
         if not (b_lo <= value <= b_hi):
             raise FitError(f'parameter {name!r}: start value {value:g} lies outside the bounds [{b_lo:g}, {b_hi:g}]')
@@ -163,18 +187,18 @@ def fit_tyre(tyre: TyreParameters, measurements: Sequence[Measurement], paramete
     if len(set(parameter_names)) != len(parameter_names):
         raise FitError(f'parameter names repeat: {list(parameter_names)}')
     try:
-        log_scale, lo, hi, x0 = _scales(parameter_names, tyre, bounds)
+        log_scale, lo, hi, x0 = parameter_scales(parameter_names, tyre, bounds)
     except ParameterError as exc:
         raise FitError(str(exc)) from None
     weights = np.concatenate([np.full(m.frequency_hz.size, np.sqrt(m.weight)) for m in measurements])
     n_points = weights.size * (2 if phase_weight > 0 else 1)
     count = [0]
 
-    def trial(x: np.ndarray) -> TyreParameters:
+    def trial(x: FloatArray) -> TyreParameters:
         values = np.where(log_scale, np.exp(x), x)
         return tyre.replace(**{n.replace('.', '__'): float(v) for n, v in zip(parameter_names, values, strict=True)})
 
-    def residuals(x: np.ndarray) -> np.ndarray:
+    def residuals(x: FloatArray) -> FloatArray:
         count[0] += 1
         try:
             t = trial(x)
@@ -193,7 +217,8 @@ def fit_tyre(tyre: TyreParameters, measurements: Sequence[Measurement], paramete
             r = np.full(n_points, _INVALID_RESIDUAL_DB)
         if progress is not None:
             progress(count[0], float(np.sqrt(np.mean(r ** 2))))
-        return r
+        residual: FloatArray = r
+        return residual
 
     r0 = residuals(x0)
     solution = least_squares(residuals, x0, bounds=(lo, hi), x_scale='jac', max_nfev=max_evaluations,

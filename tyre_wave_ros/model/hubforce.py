@@ -45,14 +45,14 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import belt as beltmod
 from . import cavity
-from .cache import LruCache
+from .array_types import ComplexArray, FloatArray
 from .parameters import TyreParameters
 
 __all__ = [
-    'HubForceCache',
     'HubForceSpectrum',
     'HubForceTransfer',
     'free_belt_integrals',
@@ -72,13 +72,13 @@ class HubForceTransfer:
     size can be reported).
     """
 
-    frequency_hz: np.ndarray
-    contact_patch: np.ndarray
-    free_belt: np.ndarray
-    free_acoustic: np.ndarray
-    forced_acoustic: np.ndarray
-    circumferential: np.ndarray
-    total: np.ndarray
+    frequency_hz: FloatArray
+    contact_patch: ComplexArray
+    free_belt: ComplexArray
+    free_acoustic: ComplexArray
+    forced_acoustic: ComplexArray
+    circumferential: ComplexArray
+    total: ComplexArray
     includes_circumferential: bool = False
 
 
@@ -93,29 +93,30 @@ class HubForceSpectrum:
     summed in that order, so a consumer of the message can rely on that sum.
     """
 
-    frequency_hz: np.ndarray
-    contact_patch: np.ndarray
-    free_belt: np.ndarray
-    free_acoustic: np.ndarray
-    forced_acoustic: np.ndarray
-    circumferential: np.ndarray
-    total: np.ndarray
+    frequency_hz: FloatArray
+    contact_patch: ComplexArray
+    free_belt: ComplexArray
+    free_acoustic: ComplexArray
+    forced_acoustic: ComplexArray
+    circumferential: ComplexArray
+    total: ComplexArray
 
 
-def integral_eq53(kappa: np.ndarray, theta_ct: float) -> np.ndarray:
+def integral_eq53(kappa: ArrayLike, theta_ct: float) -> ComplexArray:
     """Eq. (53) as printed: ``I_p = -(alpha (sin + i kappa cos) + (sin - i kappa cos)) / (1 - kappa**2)``.
 
     ``kappa = k_p a``; ``alpha = exp(-i kappa 2 (pi - theta_ct))`` (Eq. 51 with
     ``l_b = 2 a (pi - theta_ct)``); sin and cos of theta_ct.  Equals
     ``int_{theta_ct}^{2 pi - theta_ct} exp(-i kappa (theta - theta_ct)) cos(theta) d theta``.
     """
-    kappa = np.asarray(kappa, dtype=complex)
-    alpha = np.exp(-1j * kappa * 2.0 * (np.pi - theta_ct))
+    z = np.asarray(kappa, dtype=complex)
+    alpha = np.exp(-1j * z * 2.0 * (np.pi - theta_ct))
     s, c = np.sin(theta_ct), np.cos(theta_ct)
-    return -(alpha * (s + 1j * kappa * c) + (s - 1j * kappa * c)) / (1.0 - kappa ** 2)   # Eq. (53)
+    i_p: ComplexArray = -(alpha * (s + 1j * z * c) + (s - 1j * z * c)) / (1.0 - z ** 2)   # Eq. (53)
+    return i_p
 
 
-def free_belt_integrals(kappa: np.ndarray, theta_ct: float) -> tuple[np.ndarray, np.ndarray]:
+def free_belt_integrals(kappa: ArrayLike, theta_ct: float) -> tuple[ComplexArray, ComplexArray]:
     """Cos- and sin-weighted integrals of a forward wave over the free belt.
 
     ``I = int exp(-i kappa (theta - theta_ct)) cos(theta) d theta`` (Eq. 53) and
@@ -135,7 +136,7 @@ def free_belt_integrals(kappa: np.ndarray, theta_ct: float) -> tuple[np.ndarray,
     return i_cos, j_sin
 
 
-def _components(tyre: TyreParameters, f: np.ndarray,
+def _components(tyre: TyreParameters, f: FloatArray,
                 found: beltmod.BeltFoundation | None = None) -> HubForceTransfer:
     fe = np.maximum(f, beltmod.STATIC_FREQUENCY_HZ)
     a = tyre.belt.radius_m
@@ -166,7 +167,7 @@ def _components(tyre: TyreParameters, f: np.ndarray,
                             bool(tyre.coupling.include_circumferential_term))
 
 
-def hub_force_transfer(tyre: TyreParameters, frequency_hz, chunk_size: int | None = None,
+def hub_force_transfer(tyre: TyreParameters, frequency_hz: ArrayLike, chunk_size: int | None = None,
                        foundation: beltmod.BeltFoundation | None = None) -> HubForceTransfer:
     """Hub force per contact-patch displacement of ``tyre`` at ``frequency_hz`` (Hz, >= 0), N/m.
 
@@ -189,7 +190,7 @@ def hub_force_transfer(tyre: TyreParameters, frequency_hz, chunk_size: int | Non
     return HubForceTransfer(**arrays, includes_circumferential=parts[0].includes_circumferential)
 
 
-def hub_force_spectrum(transfer: HubForceTransfer, displacement_m) -> HubForceSpectrum:
+def hub_force_spectrum(transfer: HubForceTransfer, displacement_m: ArrayLike) -> HubForceSpectrum:
     """Hub force spectra (N) for the contact-patch displacement spectrum ``displacement_m`` (m, shape (n,))."""
     x = np.asarray(displacement_m)
     if x.shape != transfer.frequency_hz.shape:
@@ -200,65 +201,3 @@ def hub_force_spectrum(transfer: HubForceTransfer, displacement_m) -> HubForceSp
     total = contact + belt + free_ac + forced + circ        # the exact sum the message documents
     return HubForceSpectrum(frequency_hz=transfer.frequency_hz, contact_patch=contact, free_belt=belt,
                             free_acoustic=free_ac, forced_acoustic=forced, circumferential=circ, total=total)
-
-
-class HubForceCache(LruCache):
-    """A bounded LRU cache of :func:`hub_force_transfer`, keyed by the (frozen) tyre and the frequency grid.
-
-    Parameters
-    ----------
-    maxsize : int
-        Number of (tyre, grid) entries kept; the least recently used is dropped.
-    chunk_size : int or None
-        Passed to :func:`hub_force_transfer` (bounded working memory on long grids).
-    method : str
-        ``'exact'``, or ``'auto'``: use the certified surrogate (:mod:`.surrogate`) where it covers
-        the grid; it is built (hub force and mobilities, about 1 s) once the new grids of a tyre
-        have reached :data:`.surrogate.AUTO_BUILD_MIN_FREQUENCIES` frequencies in all (the exact work
-        a build costs), unless ``tyre.surrogate.enabled`` is false.
-    """
-
-    def __init__(self, maxsize: int = 16, chunk_size: int | None = None, method: str = 'exact') -> None:
-        if method not in ('exact', 'auto'):
-            raise ValueError(f"method must be 'exact' or 'auto', not {method!r}")
-        super().__init__(maxsize)
-        self.chunk_size = chunk_size
-        self.method = method
-        self._new_grids: dict[TyreParameters, int] = {}
-
-    @staticmethod
-    def grid(frequency_hz) -> np.ndarray:
-        """Return ``frequency_hz`` as the contiguous 1-D float array the cache keys on."""
-        return np.ascontiguousarray(np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1))
-
-    @staticmethod
-    def key(tyre: TyreParameters, f: np.ndarray) -> tuple:
-        """Return the cache key of ``tyre`` on the grid ``f`` (from :meth:`grid`)."""
-        return (tyre, f.shape, f.tobytes())
-
-    def compute(self, tyre: TyreParameters, f: np.ndarray, surrogate=None) -> HubForceTransfer:
-        """Compute the transfer of ``tyre`` on ``f`` with read-only arrays (not stored; see :meth:`get`).
-
-        ``surrogate``: a :class:`.surrogate.TyreSurrogate` of ``tyre`` to use where it covers ``f``.
-        """
-        value = self._surrogate_transfer(tyre, f, surrogate) or hub_force_transfer(tyre, f, self.chunk_size)
-        for fl in fields(value):
-            if fl.name != 'includes_circumferential':
-                getattr(value, fl.name).setflags(write=False)   # shared between callers: read-only
-        return value
-
-    def get(self, tyre: TyreParameters, frequency_hz, surrogate=None) -> HubForceTransfer:
-        """Return the transfer of ``tyre`` on ``frequency_hz``, computing it only on the first request."""
-        f = self.grid(frequency_hz)
-        return super().get(self.key(tyre, f), lambda: self.compute(tyre, f, surrogate))
-
-    def _surrogate_transfer(self, tyre: TyreParameters, f: np.ndarray, surrogate) -> HubForceTransfer | None:
-        if surrogate is None and self.method == 'auto':
-            from . import surrogate as sg  # the surrogate samples this module: import late
-            surrogate = sg.lookup(tyre)
-            seen = self._new_grids[tyre] = self._new_grids.get(tyre, 0) + f.size
-            if (surrogate is None or 'tyre' not in surrogate.families) and seen >= sg.AUTO_BUILD_MIN_FREQUENCIES:
-                surrogate = sg.auto_build(tyre, 'hub_force_per_displacement', force=True)
-        if surrogate is None or surrogate.tyre != tyre or not tyre.surrogate.enabled:
-            return None
-        return surrogate.hub_force_transfer(f)

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import qmc
 
-from .fitting import FitError, FitResult, Measurement, _scales, fit_tyre
+from .fitting import FitError, FitResult, Measurement, fit_tyre, parameter_scales
 from .parameters import ParameterError, TyreParameters
 from .quantities import QuantityError
 
@@ -50,7 +50,7 @@ def start_points(tyre: TyreParameters, names: Sequence[str], count: int, seed: i
     if count < 1:
         raise FitError(f'the number of starts must be >= 1, got {count}')
     try:
-        log_scale, lo, hi, _ = _scales(names, tyre, bounds)
+        log_scale, lo, hi, _ = parameter_scales(names, tyre, bounds)
     except ParameterError as exc:
         raise FitError(str(exc)) from None
     flat = tyre.to_flat()
@@ -129,18 +129,18 @@ def summarise(outcomes: Iterable[StartOutcome], names: Sequence[str],
         No start could be fitted.
     """
     outcomes = tuple(sorted(outcomes, key=lambda o: o.index))
-    fitted = [o for o in outcomes if o.result is not None and np.isfinite(o.result.rms_level_error_db)]
+    fitted = [(o, o.result) for o in outcomes if o.result is not None and np.isfinite(o.result.rms_level_error_db)]
     if not fitted:
         reasons = '; '.join(sorted({o.error for o in outcomes if o.error}))
         raise FitError(f'no start could be fitted ({reasons or "no finite result"})')
-    best = min(fitted, key=lambda o: (o.result.rms_level_error_db, o.index))
-    best_rms = best.result.rms_level_error_db
+    best, best_result = min(fitted, key=lambda pair: (pair[1].rms_level_error_db, pair[0].index))
+    best_rms = best_result.rms_level_error_db
     tol = max(tolerance_db, 0.01 * best_rms)
-    at_best = tuple(o.index for o in fitted if o.result.rms_level_error_db <= best_rms + tol)
+    at_best = tuple(o.index for o, result in fitted if result.rms_level_error_db <= best_rms + tol)
     spread: dict[str, dict[str, float]] = {}
     for name in names:
-        values = np.array([o.result.fitted[name] for o in fitted if o.index in at_best])
-        b = best.result.fitted[name]
+        values = np.array([result.fitted[name] for o, result in fitted if o.index in at_best])
+        b = best_result.fitted[name]
         width = float(values.max() - values.min())
         spread[name] = {'best': b, 'min': float(values.min()), 'max': float(values.max()),
                         'relative': width / abs(b) if b else (0.0 if width == 0 else float('inf'))}

@@ -1,10 +1,15 @@
 """Named model quantities shared by the ``tyre-wave stiffness`` CLI and the ROS service.
 
-A quantity is a complex function of frequency for a given tyre, with a unit.
-Model modules register theirs with :func:`register`; front ends look them up
-with :func:`evaluate` and list them with :func:`names`.  The names are part of
-the public contract (the ``quantity`` field of ``GetDynamicStiffness``): never
-rename one.
+A quantity is a complex function of frequency for a given tyre, with a unit
+(:class:`~.quantity_types.Quantity`).  The model's quantities are declared in
+:mod:`.sidewall_quantities` and :mod:`.tyre_quantities` (each a ``QUANTITIES``
+table) and registered here, once, when this module is imported; :func:`register`
+adds others.  Front ends look them up with :func:`evaluate` and list them with
+:func:`names`.  The names are part of the public contract (the ``quantity``
+field of ``GetDynamicStiffness``): never rename one.
+
+Evaluation is exact, or by the certified surrogate (:mod:`.surrogate`) where
+one covers the request (:func:`evaluate_detailed`).
 """
 
 from __future__ import annotations
@@ -13,9 +18,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..core.errors import TyreWaveError, short_reason
+from . import sidewall_quantities, tyre_quantities
+from . import surrogate as sg
+from .array_types import BoolArray, ComplexArray, FloatArray
 from .parameters import TyreParameters
+from .quantity_types import Quantity, QuantityFunction
 
 __all__ = ['FREQUENCY_RANGE_TEXT', 'MAX_FREQUENCY_HZ', 'METHODS', 'MIN_FREQUENCY_HZ', 'Evaluation', 'Quantity',
            'QuantityError', 'QuantityEvaluationError', 'evaluate', 'evaluate_detailed', 'frequency_allowed', 'get',
@@ -25,26 +35,12 @@ __all__ = ['FREQUENCY_RANGE_TEXT', 'MAX_FREQUENCY_HZ', 'METHODS', 'MIN_FREQUENCY
 #: request), or ``auto``: the surrogate where one is built and covers the request, else exact.
 METHODS = ('exact', 'surrogate', 'auto')
 
-#: Signature of a quantity: (tyre, frequency_hz of shape (n,)) -> complex array of shape (n,).
-QuantityFunction = Callable[[TyreParameters, np.ndarray], np.ndarray]
-
-
 class QuantityError(TyreWaveError, ValueError):
     """An unknown quantity name or bad frequencies."""
 
 
 class QuantityEvaluationError(QuantityError):
     """The model has no finite answer for a valid request (the message says where and why)."""
-
-
-@dataclass(frozen=True)
-class Quantity:
-    """A named complex function of frequency."""
-
-    name: str
-    unit: str
-    description: str
-    function: QuantityFunction
 
 
 _REGISTRY: dict[str, Quantity] = {}
@@ -60,20 +56,19 @@ def register(name: str, unit: str, description: str) -> Callable[[QuantityFuncti
     return decorate
 
 
-def _load_all() -> None:
-    # Importing the model package imports every module that registers quantities.
-    from .. import model  # noqa: F401
+#: The model's quantities, from the modules that declare them (registered below, once).
+MODEL_QUANTITIES: tuple[Quantity, ...] = sidewall_quantities.QUANTITIES + tyre_quantities.QUANTITIES
+for _quantity in MODEL_QUANTITIES:
+    register(_quantity.name, _quantity.unit, _quantity.description)(_quantity.function)
 
 
 def names() -> list[str]:
     """Return the known quantity names, sorted."""
-    _load_all()
     return sorted(_REGISTRY)
 
 
 def get(name: str) -> Quantity:
     """Return quantity ``name`` or raise :class:`QuantityError` listing the known ones."""
-    _load_all()
     try:
         return _REGISTRY[name]
     except KeyError:
@@ -112,17 +107,18 @@ FREQUENCY_RANGE_TEXT = (f'0 Hz (the static limit) or a finite frequency from {MI
                         f'{MAX_FREQUENCY_HZ:g} Hz')
 
 
-def frequency_allowed(frequency_hz: np.ndarray) -> np.ndarray:
+def frequency_allowed(frequency_hz: ArrayLike) -> BoolArray:
     """Return a boolean mask, True where ``frequency_hz`` is 0 or in [MIN_FREQUENCY_HZ, MAX_FREQUENCY_HZ].
 
     NaN and infinities are False.
     """
     f = np.asarray(frequency_hz, dtype=float)
-    return (f == 0.0) | ((f >= MIN_FREQUENCY_HZ) & (f <= MAX_FREQUENCY_HZ))
+    allowed: BoolArray = (f == 0.0) | ((f >= MIN_FREQUENCY_HZ) & (f <= MAX_FREQUENCY_HZ))
+    return allowed
 
 
 def validate_frequencies(frequency_hz: object, max_count: int | None = None,
-                         field: str = 'frequencies_hz') -> np.ndarray:
+                         field: str = 'frequencies_hz') -> FloatArray:
     """Return ``frequency_hz`` as a 1-D float array, or raise :class:`QuantityError`.
 
     This is the one frequency rule of the library, the CLI, the node and the bag
@@ -159,7 +155,7 @@ def validate_frequencies(frequency_hz: object, max_count: int | None = None,
     return f
 
 
-def _evaluate_exact(quantity: Quantity, tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
+def _evaluate_exact(quantity: Quantity, tyre: TyreParameters, f: FloatArray) -> ComplexArray:
     """Evaluate the exact model with the finiteness checks of :func:`evaluate`."""
     name = quantity.name
     # Floating-point exceptions inside the model are not reported as numpy warnings: either
@@ -197,14 +193,14 @@ class Evaluation:
         Certified relative error bound of the surrogate values, None when exact.
     """
 
-    values: np.ndarray
+    values: ComplexArray
     unit: str
     method: str
     error_bound: float | None = None
 
 
 def evaluate_detailed(name: str, tyre: TyreParameters, frequency_hz: object, max_count: int | None = None,
-                      method: str = 'exact', surrogate: object | None = None) -> Evaluation:
+                      method: str = 'exact', surrogate: sg.TyreSurrogate | None = None) -> Evaluation:
     """Evaluate quantity ``name`` for ``tyre`` at ``frequency_hz`` by ``method`` (see :data:`METHODS`).
 
     ``surrogate`` is a :class:`.surrogate.TyreSurrogate` of this tyre to use; without it, ``auto`` uses
@@ -218,26 +214,27 @@ def evaluate_detailed(name: str, tyre: TyreParameters, frequency_hz: object, max
     quantity = get(name)
     f = validate_frequencies(frequency_hz, max_count)
     if method != 'exact':
-        from . import surrogate as sg  # above the exact modules, below this registry's callers
         model = surrogate if surrogate is not None else sg.lookup(tyre)
         if method == 'auto' and not tyre.surrogate.enabled:
             model = None
         family = sg.family_of(name)
-        if method == 'surrogate' and family is None:
-            raise QuantityError(f'quantity {name!r} has no surrogate; use method exact or auto')
-        if method == 'surrogate' and (model is None or model.tyre != tyre or family[0] not in model.families):
-            try:
-                with sg.single_blas_thread(), np.errstate(all='ignore'):
-                    model = sg.build_surrogate(tyre, families=(family[0],))
-            except (ValueError, ArithmeticError) as exc:   # the exact model failed at a sample
-                raise QuantityEvaluationError(f'{name}: the surrogate cannot be built for this tyre: '
-                                              f'{short_reason(exc)}') from None
-            sg.store(model)
+        if method == 'surrogate':
+            if family is None:
+                raise QuantityError(f'quantity {name!r} has no surrogate; use method exact or auto')
+            if model is None or model.tyre != tyre or family[0] not in model.families:
+                try:
+                    with sg.single_blas_thread(), np.errstate(all='ignore'):
+                        model = sg.build_surrogate(tyre, families=(family[0],))
+                except (ValueError, ArithmeticError) as exc:   # the exact model failed at a sample
+                    raise QuantityEvaluationError(f'{name}: the surrogate cannot be built for this tyre: '
+                                                  f'{short_reason(exc)}') from None
+                sg.store(model)
         hit = model.try_evaluate(name, f) if model is not None and model.tyre == tyre else None
         if hit is not None:
             values, bound = hit
             return Evaluation(np.asarray(values, dtype=complex).reshape(f.shape), quantity.unit, 'surrogate', bound)
         if method == 'surrogate':
+            assert family is not None and model is not None      # method 'surrogate' has both (above)
             idx = model.families[family[0]].panels(f)
             i = int(np.argmax(idx < 0))
             raise QuantityError(f'the surrogate of {name!r} does not cover frequencies_hz[{i}] = {float(f[i]):g} Hz '
@@ -247,7 +244,7 @@ def evaluate_detailed(name: str, tyre: TyreParameters, frequency_hz: object, max
 
 
 def evaluate(name: str, tyre: TyreParameters, frequency_hz: object,
-             max_count: int | None = None, method: str = 'exact') -> tuple[np.ndarray, str]:
+             max_count: int | None = None, method: str = 'exact') -> tuple[ComplexArray, str]:
     """Evaluate quantity ``name`` for ``tyre`` at ``frequency_hz`` (``method``: :func:`evaluate_detailed`).
 
     Returns

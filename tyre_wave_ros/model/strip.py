@@ -24,7 +24,9 @@ Typos of the transcription (Eq. 38a is used directly, as the paper advises)
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from .array_types import ComplexArray, FloatArray
 from .parameters import BeltParameters, SidewallParameters
 from .sidewall import SidewallStiffness, sidewall_stiffness_lengths, sidewall_wavenumbers
 from .wave_equation import select_positive_going, solve_wavenumbers
@@ -40,7 +42,7 @@ __all__ = [
 ]
 
 
-def modified_wavenumber(k_free, k_x):
+def modified_wavenumber(k_free: ArrayLike, k_x: ArrayLike) -> ComplexArray:
     """Return the wavenumber normal to the edge, Eq. (38a): ``sqrt(k_free^2 - k_x^2)``.
 
     Parameters
@@ -55,12 +57,13 @@ def modified_wavenumber(k_free, k_x):
     ndarray, complex
         The root towards the hub: ``Im < 0``, or ``Re > 0`` if lossless.
     """
-    k_free = np.asarray(k_free, dtype=complex)
-    k_x = np.asarray(k_x, dtype=float)
-    return select_positive_going(np.sqrt(k_free * k_free - k_x * k_x))       # Eq. (38a)
+    k = np.asarray(k_free, dtype=complex)
+    kx = np.asarray(k_x, dtype=float)
+    return select_positive_going(np.sqrt(k * k - kx * kx))                   # Eq. (38a)
 
 
-def strip_shear_stiffness(k_y, shear_stiffness, width_m):
+def strip_shear_stiffness(k_y: ArrayLike, shear_stiffness: complex,
+                          width_m: float) -> tuple[ComplexArray, ComplexArray]:
     """Return the input and transfer stiffness of the strip fixed at ``y = l_y``, Eq. (48a,b).
 
     ``K_0 = i k_y S (1 + a^2)/(1 - a^2) = S k_y cot(k_y l_y)`` and
@@ -84,8 +87,7 @@ def strip_shear_stiffness(k_y, shear_stiffness, width_m):
         Complex arrays of the shape of ``k_y``, force per unit length of edge per unit
         displacement, N/m^2.  ``K_T`` is the force on the fixed edge in the direction of ``U_0``.
     """
-    k_y = np.asarray(k_y, dtype=complex)
-    x = k_y * width_m
+    x = np.asarray(k_y, dtype=complex) * width_m
     small = np.abs(x) < 1e-3
     xs = np.where(small, 1.0, x)
     alpha = np.exp(-1j * xs)                                                  # Eq. (37c)
@@ -95,10 +97,12 @@ def strip_shear_stiffness(k_y, shear_stiffness, width_m):
     k0 = np.where(small, 1 - x * x / 3.0, k0)
     kt = np.where(small, 1 + x * x / 6.0, kt)
     scale = shear_stiffness / width_m
-    return scale * k0, scale * kt
+    k_input: ComplexArray = scale * k0
+    k_transfer: ComplexArray = scale * kt
+    return k_input, k_transfer
 
 
-def free_shear_wavenumber(sw: SidewallParameters, frequency_hz) -> np.ndarray:
+def free_shear_wavenumber(sw: SidewallParameters, frequency_hz: ArrayLike) -> ComplexArray:
     """Return the side-wall's free in-plane shear wavenumber ``omega sqrt(mu_s / (S_s (1 + i eta)))``, 1/m.
 
     The shear loss factor is ``sw.loss_factor_shear``.  Shape ``(n_freq,)``, ``Im <= 0``.
@@ -108,8 +112,8 @@ def free_shear_wavenumber(sw: SidewallParameters, frequency_hz) -> np.ndarray:
     return select_positive_going(omega * np.sqrt(sw.mass_per_area_kg_per_m2 / s))
 
 
-def sidewall_circumferential_stiffness(sw: SidewallParameters, frequency_hz,
-                                       belt_wavenumber_per_m=0.0) -> tuple[np.ndarray, np.ndarray]:
+def sidewall_circumferential_stiffness(sw: SidewallParameters, frequency_hz: ArrayLike,
+                                       belt_wavenumber_per_m: ArrayLike = 0.0) -> tuple[ComplexArray, ComplexArray]:
     """Return the circumferential (shear) input and transfer stiffness of a side-wall, N/m^2.
 
     Model (Section 3.1-3.2, used as ``K_c`` of the belt): the side-wall is a
@@ -136,8 +140,9 @@ def sidewall_circumferential_stiffness(sw: SidewallParameters, frequency_hz,
     return strip_shear_stiffness(ky, s, sw.length_m)
 
 
-def belt_wavenumber_modified_stiffness(sw: SidewallParameters, frequency_hz, belt_wavenumber_per_m,
-                                       length_m: float | None = None, free_wavenumbers=None) -> SidewallStiffness:
+def belt_wavenumber_modified_stiffness(sw: SidewallParameters, frequency_hz: ArrayLike,
+                                       belt_wavenumber_per_m: ArrayLike, length_m: float | None = None,
+                                       free_wavenumbers: ArrayLike | None = None) -> SidewallStiffness:
     """Return the side-wall stiffness with all three roots modified by the belt wavenumber (Section 3.3).
 
     Each root ``k_p`` of Eq. (2) is replaced by ``sqrt(k_p^2 - k_x^2)`` (Eq. 38a) and the
@@ -161,9 +166,10 @@ def belt_wavenumber_modified_stiffness(sw: SidewallParameters, frequency_hz, bel
     return SidewallStiffness(f, k_in[0], k_tr[0])
 
 
-def belt_wavenumber_modified_stiffness_lengths(sw: SidewallParameters, frequency_hz, belt_wavenumber_per_m,
-                                               lengths_m, free_wavenumbers=None,
-                                               vertical_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def belt_wavenumber_modified_stiffness_lengths(sw: SidewallParameters, frequency_hz: ArrayLike,
+                                               belt_wavenumber_per_m: ArrayLike, lengths_m: ArrayLike,
+                                               free_wavenumbers: ArrayLike | None = None,
+                                               vertical_only: bool = False) -> tuple[ComplexArray, ComplexArray]:
     """:func:`belt_wavenumber_modified_stiffness` for several arc lengths at once, each ``(n_len, n_freq, 2, 2)``.
 
     The roots of Eq. (2) and their modification by ``k_x`` (Eq. 38a) do not depend on the arc
@@ -182,7 +188,7 @@ def belt_wavenumber_modified_stiffness_lengths(sw: SidewallParameters, frequency
                                       vertical_only=vertical_only)
 
 
-def dominant_belt_wavenumber(belt: BeltParameters, pressure_pa: float, frequency_hz) -> np.ndarray:
+def dominant_belt_wavenumber(belt: BeltParameters, pressure_pa: float, frequency_hz: ArrayLike) -> FloatArray:
     """Return a provisional dominant travelling transverse belt wavenumber, 1/m, shape ``(n_freq,)``.
 
     Eq. (2) with the belt's Table 3 constants and radius, without foundation:
@@ -201,4 +207,5 @@ def dominant_belt_wavenumber(belt: BeltParameters, pressure_pa: float, frequency
                           belt.axial_stiffness_circumferential_n_per_m * (1 + 1j * belt.loss_factor_axial),
                           belt.bending_stiffness_circumferential_n_m * eb, belt.mass_per_area_kg_per_m2,
                           belt.rotational_inertia_kg, omega)
-    return np.abs(k[:, 0].real)
+    k_x: FloatArray = np.abs(k[:, 0].real)
+    return k_x

@@ -1,4 +1,4 @@
-"""Certified piecewise-Chebyshev surrogates of the model quantities (issue 11, point 2).
+"""Certified piecewise-Chebyshev surrogates of the model quantities.
 
 A surrogate replaces the exact model on ``0 <= f <= surrogate.max_frequency_hz``
 by Chebyshev panels: on each panel ``[a, b]`` every quantity of a *family* (the
@@ -35,6 +35,9 @@ band gets an uncertified panel there and is served exactly.
 This module knows nothing of threads: :func:`build_surrogate` is a plain,
 deterministic function of the tyre (the node decides when and where to run
 it, with one BLAS thread: :func:`single_blas_thread`).
+
+One concept in one module: the families, their certified panels, their
+evaluation and the store of built surrogates that method ``auto`` looks up.
 """
 
 from __future__ import annotations
@@ -42,14 +45,17 @@ from __future__ import annotations
 import contextlib
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..core.errors import TyreWaveError
 from . import belt as beltmod
 from . import hubforce
+from .array_types import BoolArray, ComplexArray, FloatArray, IntArray
 from .parameters import TyreParameters
 from .sidewall import sidewall_stiffness_matrices, sidewall_wavenumbers
 from .strip import sidewall_circumferential_stiffness
@@ -73,7 +79,7 @@ __all__ = [
 
 #: Polynomial degree on each panel (n + 1 = 17 interpolation nodes).
 DEGREE = 16
-#: Safety factor on the coefficient tail (the tail was found within a factor 2 of the true error).
+#: Safety factor on the coefficient tail (the tail is an estimate of the error, within a small factor).
 SAFETY = 8.0
 #: Indices j of the check points ``theta = pi (j + 1/2) / n`` (between nodes j and j + 1).
 CHECK_POINTS = (0, DEGREE // 4, DEGREE // 2, DEGREE - 1)
@@ -110,14 +116,14 @@ class Family:
 
     name: str
     quantities: tuple[str, ...]
-    exact: Callable[[TyreParameters, np.ndarray], np.ndarray]
+    exact: Callable[[TyreParameters, FloatArray], ComplexArray]
     zeros: tuple[tuple[int, bool], ...]
 
 
 _HUB_FIELDS = ('total', 'contact_patch', 'free_belt', 'free_acoustic', 'forced_acoustic', 'circumferential')
 
 
-def _tyre(tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
+def _tyre(tyre: TyreParameters, f: FloatArray) -> ComplexArray:
     """Hub force and line mobilities from one side-wall foundation (the bulk of the work)."""
     found = beltmod.belt_foundation(tyre, np.maximum(f, beltmod.STATIC_FREQUENCY_HZ))
     h = hubforce.hub_force_transfer(tyre, f, foundation=found)
@@ -126,14 +132,14 @@ def _tyre(tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
                     + [m.radial_input, m.radial_transfer_180deg, m.tangential_input], axis=-1)
 
 
-def _sidewall(tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
+def _sidewall(tyre: TyreParameters, f: FloatArray) -> ComplexArray:
     s = sidewall_stiffness_matrices(tyre.sidewall, f)
     k0, kt = sidewall_circumferential_stiffness(tyre.sidewall, f)
     return np.stack([s.vertical_input, s.vertical_transfer, s.horizontal_input, s.horizontal_transfer, k0, kt],
                     axis=-1)
 
 
-def _roots(tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
+def _roots(tyre: TyreParameters, f: FloatArray) -> ComplexArray:
     return np.asarray(sidewall_wavenumbers(tyre.sidewall, f), dtype=complex)
 
 
@@ -159,23 +165,25 @@ def family_of(quantity: str) -> tuple[str, int] | None:
     return _QUANTITY_FAMILY.get(quantity)
 
 
-def _scale(family: Family, f: np.ndarray) -> np.ndarray:
+def _scale(family: Family, f: ArrayLike) -> FloatArray:
     """``(2 pi phi)**p`` of every column, shape ``(n, q)`` (see :class:`Family`)."""
-    f = np.asarray(f, dtype=float)
-    floor = np.maximum(f, beltmod.STATIC_FREQUENCY_HZ)
-    cols = [(2.0 * np.pi * (floor if frozen else f)) ** p for p, frozen in family.zeros]
+    fa = np.asarray(f, dtype=float)
+    floor = np.maximum(fa, beltmod.STATIC_FREQUENCY_HZ)
+    cols = [(2.0 * np.pi * (floor if frozen else fa)) ** p for p, frozen in family.zeros]
     return np.stack(cols, axis=-1)
 
 
-def _from_smooth(zeros: tuple[tuple[int, bool], ...], f: np.ndarray, values: np.ndarray, column: int) -> np.ndarray:
+def _from_smooth(zeros: tuple[tuple[int, bool], ...], f: FloatArray, values: ComplexArray,
+                 column: int) -> ComplexArray:
     p, frozen = zeros[column]
     if p == 0:
         return values
     phi = np.maximum(f, beltmod.STATIC_FREQUENCY_HZ) if frozen else f
-    return values * (2.0 * np.pi * phi) ** p
+    out: ComplexArray = values * (2.0 * np.pi * phi) ** p
+    return out
 
 
-def _exact_smooth(family: Family, tyre: TyreParameters, f: np.ndarray) -> np.ndarray:
+def _exact_smooth(family: Family, tyre: TyreParameters, f: FloatArray) -> ComplexArray:
     """Return the family's exact values divided by their zero factors (:class:`Family`), shape ``(n, q)``."""
     values = np.array(family.exact(tyre, f), dtype=complex)
     if not any(p for p, _ in family.zeros):
@@ -192,11 +200,11 @@ def _exact_smooth(family: Family, tyre: TyreParameters, f: np.ndarray) -> np.nda
     return g
 
 
-def _lobatto(n: int) -> np.ndarray:
+def _lobatto(n: int) -> FloatArray:
     return np.cos(np.pi * np.arange(n + 1) / n)
 
 
-def _coefficient_matrix(n: int) -> np.ndarray:
+def _coefficient_matrix(n: int) -> FloatArray:
     """``c = M @ v``: Chebyshev coefficients of the interpolant of the values v at the Lobatto points."""
     j = np.arange(n + 1)
     m = np.cos(np.pi * np.outer(j, j) / n) * (2.0 / n)
@@ -207,7 +215,7 @@ def _coefficient_matrix(n: int) -> np.ndarray:
     return m
 
 
-def _chebyshev_rows(x: np.ndarray, n: int) -> np.ndarray:
+def _chebyshev_rows(x: FloatArray, n: int) -> FloatArray:
     """``T_k(x)`` for k = 0..n of a 1-D ``x``, shape ``(n + 1, x.size)`` (rows: contiguous writes)."""
     t = np.empty((n + 1, x.size))
     t[0] = 1.0
@@ -219,11 +227,11 @@ def _chebyshev_rows(x: np.ndarray, n: int) -> np.ndarray:
     return t
 
 
-def _clenshaw(c: np.ndarray, x: np.ndarray) -> np.ndarray:
+def _clenshaw(c: ComplexArray, x: FloatArray) -> ComplexArray:
     """``sum_k c[k] T_k(x)`` of complex ``c`` ``(n + 1, m)`` at real ``x`` ``(m,)``: Clenshaw's recurrence.
 
-    In place on contiguous rows: for one quantity at 1024 frequencies about 0.6x the time of Chebyshev
-    rows and a batched product (the values agree to rounding, test_surrogate.py).
+    In place on contiguous rows: for one quantity faster than Chebyshev rows and a batched product
+    (the values agree to rounding, test_surrogate.py).
     """
     two_x = (2.0 * x).astype(complex)             # complex once, not cast again in every step
     b1 = c[-1].copy()
@@ -234,7 +242,7 @@ def _clenshaw(c: np.ndarray, x: np.ndarray) -> np.ndarray:
         b -= b2
         b += c[k]
         b2, b1, b = b1, b, b2
-    out = b1 * x
+    out: ComplexArray = b1 * x
     out -= b2
     out += c[0]
     return out
@@ -271,16 +279,21 @@ class FamilySurrogate:
     """
 
     family: str
-    edges_hz: np.ndarray
-    coefficients: np.ndarray
-    bound: np.ndarray
-    certified: np.ndarray
+    edges_hz: FloatArray
+    coefficients: ComplexArray
+    bound: FloatArray
+    certified: BoolArray
     samples: int
     build_time_s: float
     zeros: tuple[tuple[int, bool], ...] = ()
     #: Per column tuple asked for (filled on first use): the coefficients, contiguous, as ``(K, p)`` for one
     #: column (gathered along the panels) or ``(p, K, q)`` for several, and the bounds as ``(p, q)``.
-    _layouts: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    _layouts: dict[tuple[int, ...], tuple[ComplexArray, FloatArray]] = field(
+        default_factory=dict, init=False, repr=False, compare=False)
+    #: Panel centres, inverse half-widths (set from ``edges_hz``) and whether every panel is certified.
+    _centres_hz: FloatArray = field(init=False, repr=False, compare=False)
+    _inverse_half_widths_per_hz: FloatArray = field(init=False, repr=False, compare=False)
+    _all_certified: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         edges = np.asarray(self.edges_hz, dtype=float)
@@ -295,7 +308,7 @@ class FamilySurrogate:
         """Upper end of the band, Hz."""
         return float(self.edges_hz[-1])
 
-    def panels(self, frequency_hz: np.ndarray) -> np.ndarray:
+    def panels(self, frequency_hz: ArrayLike) -> IntArray:
         """Panel index of each frequency; -1 outside the band or in an uncertified panel."""
         f = np.asarray(frequency_hz, dtype=float)
         last = self.certified.size - 1
@@ -307,7 +320,7 @@ class FamilySurrogate:
         ok = (f >= 0) & (f <= self.edges_hz[-1]) & self.certified[idx]
         return np.where(ok, idx, -1)
 
-    def evaluate(self, column: int, frequency_hz: np.ndarray) -> tuple[np.ndarray, float]:
+    def evaluate(self, column: int, frequency_hz: ArrayLike) -> tuple[ComplexArray, float]:
         """Values of quantity ``column`` and the largest bound of the panels used.
 
         Raises
@@ -318,8 +331,8 @@ class FamilySurrogate:
         values, bounds = self.evaluate_columns(frequency_hz, (column,))
         return values[:, 0], float(bounds[0])
 
-    def evaluate_columns(self, frequency_hz: np.ndarray, columns,
-                         panels: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate_columns(self, frequency_hz: ArrayLike, columns: Iterable[int],
+                         panels: IntArray | None = None) -> tuple[ComplexArray, FloatArray]:
         """Values ``(m, len(columns))`` of several quantities at once and the largest bound of each.
 
         ``panels`` may pass ``self.panels(frequency_hz)`` when the caller has it already.
@@ -346,8 +359,8 @@ class FamilySurrogate:
             smooth = _clenshaw(np.take(coef, idx, axis=1), x)[None, :]                 # (1, m)
         else:
             # A gather of (K, q) complex per frequency, then one real batched product (m, 1, K) @ (m, K, 2q),
-            # the complex values as float pairs: 0.15 ms for 6 columns at 1024 frequencies, against 0.45 ms
-            # for einsum('km,mkq->mq') and 3.5x that for Clenshaw on (q, m) rows.
+            # the complex values as float pairs: faster for several columns than einsum('km,mkq->mq') and
+            # than Clenshaw on (q, m) rows.
             t = _chebyshev_rows(x, DEGREE).T                                         # (m, K)
             values = np.matmul(t[:, None, :], np.take(coef, idx, axis=0).view(float))[:, 0, :].view(complex)
             smooth = values.T                                                        # (q, m) view
@@ -361,8 +374,8 @@ class FamilySurrogate:
 SAMPLE_CHUNK = 256
 
 
-def _fit_panels(family: Family, tyre: TyreParameters, a: np.ndarray, b: np.ndarray,
-                cancelled: Callable[[], bool] | None = None):
+def _fit_panels(family: Family, tyre: TyreParameters, a: FloatArray, b: FloatArray,
+                cancelled: Callable[[], bool] | None = None) -> tuple[ComplexArray, FloatArray, int]:
     """Sample, fit and certify the panels ``[a_i, b_i]``; returns (coefficients, bounds, samples)."""
     mid, half = 0.5 * (a + b), 0.5 * (b - a)
     f_nodes = mid[:, None] + half[:, None] * _NODES[None, :]
@@ -462,14 +475,14 @@ class TyreSurrogate:
         """Panels served by the exact model (they failed at the minimum width)."""
         return sum(int(np.sum(~s.certified)) for s in self.families.values())
 
-    def evaluate(self, quantity: str, frequency_hz: np.ndarray) -> tuple[np.ndarray, float]:
+    def evaluate(self, quantity: str, frequency_hz: ArrayLike) -> tuple[ComplexArray, float]:
         """Values of ``quantity`` at ``frequency_hz`` and their error bound; :class:`SurrogateError` if not covered."""
         fam = family_of(quantity)
         if fam is None or fam[0] not in self.families:
             raise SurrogateError(f'quantity {quantity!r} has no surrogate; use the exact method')
         return self.families[fam[0]].evaluate(fam[1], frequency_hz)
 
-    def try_evaluate(self, quantity: str, frequency_hz: np.ndarray) -> tuple[np.ndarray, float] | None:
+    def try_evaluate(self, quantity: str, frequency_hz: ArrayLike) -> tuple[ComplexArray, float] | None:
         """Like :meth:`evaluate`, but None if a frequency is not on a certified panel (panels looked up once)."""
         fam = family_of(quantity)
         if fam is None or fam[0] not in self.families:
@@ -482,12 +495,12 @@ class TyreSurrogate:
         values, bounds = surrogate.evaluate_columns(f, (fam[1],), panels=idx)
         return values[:, 0], float(bounds[0])
 
-    def hub_force_transfer(self, frequency_hz) -> hubforce.HubForceTransfer | None:
+    def hub_force_transfer(self, frequency_hz: ArrayLike) -> hubforce.HubForceTransfer | None:
         """Return the hub-force components from the surrogate, or None if a frequency is not covered."""
         f = np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1)
         fam = self.families.get('tyre')
         idx = fam.panels(f) if fam is not None else None
-        if idx is None or np.any(idx < 0):
+        if fam is None or idx is None or np.any(idx < 0):
             return None
         values, _ = fam.evaluate_columns(f, range(len(_HUB_FIELDS)), panels=idx)
         parts = {name: values[:, i] for i, name in enumerate(_HUB_FIELDS)}
@@ -495,16 +508,16 @@ class TyreSurrogate:
                                          includes_circumferential=bool(self.tyre.coupling.include_circumferential_term))
 
 
-_CONTROLLER: list = []
+_CONTROLLER: list[Any] = []
 
 
-def blas_controller():
+def blas_controller() -> Any:
     """Return the process's threadpoolctl controller, scanning the loaded libraries once (None if missing).
 
     Call it from the main thread before any worker thread uses :func:`single_blas_thread`: the scan
     runs Python inside the dynamic loader's ``dl_iterate_phdr`` lock, and a scan on a worker thread
-    deadlocks with a main thread that imports an extension module (``dlopen`` under the GIL) -- seen
-    with the node importing its message type support while the first build started.
+    deadlocks with a main thread that imports an extension module (``dlopen`` under the GIL), as
+    when the node imports its message type support while the first build starts.
     """
     if not _CONTROLLER:
         try:
@@ -520,8 +533,8 @@ def blas_controller():
 def single_blas_thread() -> Iterator[None]:
     """Run the block with one BLAS/OpenMP thread (threadpoolctl); a no-op if threadpoolctl is missing.
 
-    A multi-threaded OpenBLAS on a busy 2-core machine made one fit 150x slower
-    (issue 11); the batched 3x3/6x6 solves of the model gain nothing from threads.
+    A multi-threaded OpenBLAS on a busy machine with few cores makes a fit many times slower, and the
+    batched 3x3/6x6 solves of the model gain nothing from threads.
     The limit is process-wide while the block runs.  See :func:`blas_controller`.
     """
     controller = blas_controller()
@@ -551,11 +564,11 @@ def build_surrogate(tyre: TyreParameters, families: tuple[str, ...] | None = Non
 
 
 #: A one-shot front end (the CLI) builds a surrogate for ``auto`` only for at least this many
-#: frequencies: the exact hub force costs about 0.1 ms per frequency, a build about 1-2 s.
+#: frequencies: about the number whose exact hub force costs as much as a build.
 AUTO_BUILD_MIN_FREQUENCIES = 20000
 
 
-def auto_build(tyre: TyreParameters, quantity: str, frequency_hz: np.ndarray | None = None,
+def auto_build(tyre: TyreParameters, quantity: str, frequency_hz: ArrayLike | None = None,
                force: bool = False) -> TyreSurrogate | None:
     """Build and store the surrogate of ``quantity``'s family if a request this large pays for it (or ``force``).
 
@@ -567,7 +580,7 @@ def auto_build(tyre: TyreParameters, quantity: str, frequency_hz: np.ndarray | N
         return None
     if have is not None and fam[0] in have.families:
         return have
-    if not force and np.size(frequency_hz) < AUTO_BUILD_MIN_FREQUENCIES:
+    if not force and (0 if frequency_hz is None else np.size(frequency_hz)) < AUTO_BUILD_MIN_FREQUENCIES:
         return None
     with single_blas_thread():
         built = build_surrogate(tyre, families=(fam[0],))

@@ -35,10 +35,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from .array_types import ComplexArray, FloatArray
 
 __all__ = [
     'WaveConstants',
     'amplitude_ratio_u_w',
+    'angular_frequency',
     'bending_slope_ratio',
     'normalised_constants',
     'order_roots',
@@ -50,6 +54,19 @@ __all__ = [
 
 #: Relative size of ``Im k`` below which a root counts as lossless (then ``Re k > 0`` is chosen).
 LOSSLESS_RTOL = 1e-12
+
+
+def angular_frequency(frequency_hz: ArrayLike, floor_hz: float | None = None) -> FloatArray:
+    """Return ``omega = 2 pi f`` (rad/s) of ``frequency_hz`` (Hz), as floats of the same shape.
+
+    ``floor_hz``, if given, replaces every lower frequency by it first (``2 pi max(f, floor_hz)``):
+    the belt evaluates its structure at a small positive frequency instead of 0 Hz.
+    """
+    f = np.asarray(frequency_hz, dtype=float)
+    if floor_hz is not None:
+        f = np.maximum(f, floor_hz)
+    omega: FloatArray = 2.0 * np.pi * f
+    return omega
 
 
 @dataclass(frozen=True)
@@ -71,16 +88,17 @@ class WaveConstants:
     """
 
     radius_m: float
-    s_bar: np.ndarray
-    n_bar: np.ndarray
-    pa_bar: np.ndarray
-    r_bar: np.ndarray
-    zl2: np.ndarray
-    zs2: np.ndarray
+    s_bar: ComplexArray
+    n_bar: ComplexArray
+    pa_bar: ComplexArray
+    r_bar: ComplexArray
+    zl2: ComplexArray
+    zs2: ComplexArray
 
 
-def normalised_constants(radius_m: float, shear_stiffness, tension, pressure_radius, axial_stiffness,
-                         bending_stiffness, mass_per_area, rotational_inertia, omega) -> WaveConstants:
+def normalised_constants(radius_m: float, shear_stiffness: ArrayLike, tension: ArrayLike, pressure_radius: ArrayLike,
+                         axial_stiffness: ArrayLike, bending_stiffness: ArrayLike, mass_per_area: ArrayLike,
+                         rotational_inertia: ArrayLike, omega: ArrayLike) -> WaveConstants:
     """Return the non-dimensional constants of Eq. (2) (Section 2.1).
 
     Parameters
@@ -97,16 +115,16 @@ def normalised_constants(radius_m: float, shear_stiffness, tension, pressure_rad
     omega:
         Angular frequency, rad/s, shape ``(n_freq,)``.
     """
-    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    w = np.atleast_1d(np.asarray(omega, dtype=float))
     a = float(radius_m)
     axial = np.asarray(axial_stiffness, dtype=complex)
     bend = np.asarray(bending_stiffness, dtype=complex)
-    shape = omega.shape
+    shape = w.shape
 
-    def full(x):
+    def full(x: ArrayLike) -> ComplexArray:
         return np.broadcast_to(np.asarray(x, dtype=complex), shape).copy()
 
-    aw2 = (a * omega) ** 2
+    aw2 = (a * w) ** 2
     return WaveConstants(
         radius_m=a,
         s_bar=full(np.asarray(shear_stiffness) / axial),
@@ -118,7 +136,7 @@ def normalised_constants(radius_m: float, shear_stiffness, tension, pressure_rad
     )
 
 
-def wave_equation_coefficients(constants: WaveConstants) -> np.ndarray:
+def wave_equation_coefficients(constants: WaveConstants) -> ComplexArray:
     """Return the coefficients ``(c3, c2, c1, c0)`` of Eq. (2) as a cubic in ``x = z^2``.
 
     ``0 = c3 x^3 + c2 x^2 + c1 x + c0``, transcribed term by term from Eq. (2).
@@ -137,7 +155,7 @@ def wave_equation_coefficients(constants: WaveConstants) -> np.ndarray:
     return np.stack([c3, c2, c1, c0], axis=-1)
 
 
-def _horner(coef: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _horner(coef: ComplexArray, x: ComplexArray) -> tuple[ComplexArray, ComplexArray]:
     """Return p(x), p'(x) for cubic ``coef`` (n, 4) at roots ``x`` (n, 3)."""
     c3, c2, c1, c0 = (coef[:, i:i + 1] for i in range(4))
     p = ((c3 * x + c2) * x + c1) * x + c0
@@ -145,7 +163,7 @@ def _horner(coef: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return p, dp
 
 
-def solve_cubic(coef: np.ndarray, polish: int = 1) -> np.ndarray:
+def solve_cubic(coef: ArrayLike, polish: int = 1) -> ComplexArray:
     """Return the three roots of each cubic ``c3 x^3 + c2 x^2 + c1 x + c0`` (vectorised).
 
     Closed form (Cardano, with the branch of the square root that avoids
@@ -164,11 +182,11 @@ def solve_cubic(coef: np.ndarray, polish: int = 1) -> np.ndarray:
     -------
     ndarray, complex, shape ``(n, 3)``, in no particular order.
     """
-    coef = np.asarray(coef, dtype=complex)
-    c3 = coef[:, 0]
-    b = coef[:, 1] / c3
-    c = coef[:, 2] / c3
-    d = coef[:, 3] / c3
+    cf = np.asarray(coef, dtype=complex)
+    c3 = cf[:, 0]
+    b = cf[:, 1] / c3
+    c = cf[:, 2] / c3
+    d = cf[:, 3] / c3
     p = c - b * b / 3.0
     q = 2.0 * b ** 3 / 27.0 - b * c / 3.0 + d
     disc = np.sqrt(q * q / 4.0 + p ** 3 / 27.0)
@@ -183,11 +201,11 @@ def solve_cubic(coef: np.ndarray, polish: int = 1) -> np.ndarray:
         y = np.where(np.abs(cj) > 0, cj - p[:, None] / (3.0 * cj), 0.0)
     x = y - b[:, None] / 3.0
     for _ in range(polish):
-        val, der = _horner(coef, x)
+        val, der = _horner(cf, x)
         with np.errstate(divide='ignore', invalid='ignore'):
             x_new = x - val / der
         ok = np.isfinite(x_new)
-        val_new, _ = _horner(coef, np.where(ok, x_new, x))
+        val_new, _ = _horner(cf, np.where(ok, x_new, x))
         better = ok & (np.abs(val_new) <= np.abs(val))
         x = np.where(better, x_new, x)
     # The root of smallest modulus from Vieta, x_1 x_2 x_3 = -c0/c3, with the two larger (accurate)
@@ -199,22 +217,23 @@ def solve_cubic(coef: np.ndarray, polish: int = 1) -> np.ndarray:
     with np.errstate(divide='ignore', invalid='ignore'):
         small = -d / big
     x[rows, i0] = np.where(np.isfinite(small) & (big != 0), small, x[rows, i0])
-    return x
+    roots: ComplexArray = x
+    return roots
 
 
-def select_positive_going(k: np.ndarray) -> np.ndarray:
+def select_positive_going(k: ArrayLike) -> ComplexArray:
     """Return the member of each pair ``+-k`` that travels or decays towards ``+s``.
 
     Rule: ``Im k < 0``; where ``|Im k| <= LOSSLESS_RTOL |k|`` (a lossless
     propagating wave, to rounding) ``Re k > 0`` instead.
     """
-    k = np.asarray(k, dtype=complex)
-    lossless = np.abs(k.imag) <= LOSSLESS_RTOL * np.abs(k)
-    flip = np.where(lossless, k.real < 0, k.imag > 0)
-    return np.where(flip, -k, k)
+    kc = np.asarray(k, dtype=complex)
+    lossless = np.abs(kc.imag) <= LOSSLESS_RTOL * np.abs(kc)
+    flip = np.where(lossless, kc.real < 0, kc.imag > 0)
+    return np.where(flip, -kc, kc)
 
 
-def amplitude_ratio_u_w(k: np.ndarray, radius_m: float, zl2: np.ndarray) -> np.ndarray:
+def amplitude_ratio_u_w(k: ArrayLike, radius_m: float, zl2: ArrayLike) -> ComplexArray:
     """Return ``A_p = u/w`` of the wave ``exp(-i k s)``, Eq. (9): ``-i z / (z^2 - z_L^2)``.
 
     The wave ``exp(+i k s)`` has ``-A_p`` (Section 2.3.2).  Where ``z = z_L = 0``
@@ -231,10 +250,11 @@ def amplitude_ratio_u_w(k: np.ndarray, radius_m: float, zl2: np.ndarray) -> np.n
     den = z * z - np.asarray(zl2)[:, None]
     with np.errstate(divide='ignore', invalid='ignore'):
         out = -1j * z / den                                                   # Eq. (9)
-    return np.where(den == 0, np.inf + 0j, out)
+    ratio: ComplexArray = np.where(den == 0, np.inf + 0j, out)
+    return ratio
 
 
-def bending_slope_ratio(k: np.ndarray, radius_m: float, r_bar: np.ndarray, zs2: np.ndarray) -> np.ndarray:
+def bending_slope_ratio(k: ArrayLike, radius_m: float, r_bar: ArrayLike, zs2: ArrayLike) -> ComplexArray:
     """Return ``E_p = beta / (dw/ds)``, Eq. (11): ``(1 + R) / (z^2 - z_s^2 + R)``.
 
     The same for both directions of travel (Eq. 12).  Shapes as in
@@ -242,10 +262,11 @@ def bending_slope_ratio(k: np.ndarray, radius_m: float, r_bar: np.ndarray, zs2: 
     """
     z = np.asarray(k) * radius_m
     r = np.asarray(r_bar)[:, None]
-    return (1.0 + r) / (z * z - np.asarray(zs2)[:, None] + r)                 # Eq. (11)
+    ratio: ComplexArray = (1.0 + r) / (z * z - np.asarray(zs2)[:, None] + r)  # Eq. (11)
+    return ratio
 
 
-def order_roots(k: np.ndarray, constants: WaveConstants) -> np.ndarray:
+def order_roots(k: ComplexArray, constants: WaveConstants) -> ComplexArray:
     """Order three positive-going roots per frequency as the paper's roots 1, 2, 3.
 
     Rule (per frequency, so independent of the frequency grid):
@@ -258,7 +279,7 @@ def order_roots(k: np.ndarray, constants: WaveConstants) -> np.ndarray:
     * the remaining root is root 1, the bulging/tension wave (Section 2.2.1).
 
     On a fine grid over 0.1 Hz - 10 kHz for the Table 1 and Table 2 side-walls and the
-    Table 3 belt this labelling equals continuity tracking (``test/test_sidewall_wavenumbers.py``).
+    Table 3 belt this labelling equals continuity tracking (``test/model/test_sidewall_wavenumbers.py``).
     (The ratio ``|u/w|`` is not used for root 2: at a ring frequency ``u/w -> 0``; nor ``|E|`` first:
     near 3.6 kHz the belt's longitudinal and rotational roots have equal ``|E|``.)
 
@@ -279,9 +300,9 @@ def order_roots(k: np.ndarray, constants: WaveConstants) -> np.ndarray:
     return np.stack([k[rows, i1], k[rows, i2], k[rows, i3]], axis=1)
 
 
-def solve_wavenumbers(radius_m: float, shear_stiffness, tension, pressure_radius, axial_stiffness,
-                      bending_stiffness, mass_per_area, rotational_inertia, omega,
-                      ordering: str = 'physical') -> np.ndarray:
+def solve_wavenumbers(radius_m: float, shear_stiffness: ArrayLike, tension: ArrayLike, pressure_radius: ArrayLike,
+                      axial_stiffness: ArrayLike, bending_stiffness: ArrayLike, mass_per_area: ArrayLike,
+                      rotational_inertia: ArrayLike, omega: ArrayLike, ordering: str = 'physical') -> ComplexArray:
     """Return the three wavenumbers towards ``+s`` of Eq. (2), shape ``(n_freq, 3)``, 1/m.
 
     Parameters are those of :func:`normalised_constants`.  ``ordering`` is

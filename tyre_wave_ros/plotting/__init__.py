@@ -2,6 +2,8 @@
 
 :func:`figure_makers` returns the figure groups that ``tyre-wave figures``
 draws: each is a function ``maker(tyre, out_dir, progress=None) -> list[Path]``.
+It may import model/, core/ and matplotlib (inside the figure modules only,
+so importing this package loads no matplotlib); never ROS, bags or Dask.
 """
 
 from __future__ import annotations

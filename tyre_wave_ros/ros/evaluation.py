@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..model import quantities
-from ..model.hubforce import HubForceCache
+from ..model.evaluation import HubForceCache
 from ..model.parameters import TyreParameters
 from .conversions import HUB_FORCE_FIELDS, SpectrumError
 from .diagnostics import WARNING_THROTTLE_S

@@ -62,7 +62,8 @@ from tyre_wave_interfaces.srv import GetDynamicStiffness
 
 from ..model import quantities
 from ..model.cache import LruCache
-from ..model.hubforce import HubForceCache, hub_force_spectrum
+from ..model.evaluation import HubForceCache
+from ..model.hubforce import hub_force_spectrum
 from ..model.parameters import NODE_NAME, ParameterError, TyreParameters
 from ..process.shutdown_signals import ShutdownSignals
 from ..signal.errors import SignalError

@@ -1,10 +1,11 @@
-"""The side-wall stiffness paths as landed before the block-solve fast path (reference for tests and bench).
+"""The side-wall stiffness paths before the block-solve fast path: the reference of an A/B test and two benches.
 
-Kept verbatim in behaviour (issue 11, point 5): roots of Eq. (2) recomputed by
-every call, one guarded LAPACK 6x6 solve (:func:`.sidewall._wave_stiffness`)
+Kept in behaviour: roots of Eq. (2) recomputed by every call, one guarded
+LAPACK 6x6 solve (:func:`tyre_wave_ros.model.sidewall.wave_solution.wave_stiffness`)
 per frequency and arc length, one call per width-fluctuation node.  The fast
-path of :mod:`.sidewall`, :mod:`.strip` and :mod:`.averaging` must agree with
-these functions to rounding (``test/test_sidewall_fast.py``); the benchmarks
+path of :mod:`tyre_wave_ros.model.sidewall`, :mod:`~tyre_wave_ros.model.strip`
+and :mod:`~tyre_wave_ros.model.averaging` must agree with these functions to
+rounding (``test/model/test_sidewall_fast.py``); the benchmarks
 ``bench/bench_sidewall.py`` and ``bench/bench_hubforce.py`` time both in one
 process.  Not used by the model itself.
 """
@@ -12,20 +13,17 @@ process.  Not used by the model itself.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from .averaging import gauss_hermite_lengths
-from .parameters import SidewallParameters
-from .sidewall import (
-    CHUNK_FREQUENCIES,
-    WARN_RCOND,
-    SidewallStiffness,
-    _omega,
-    _state_space,
-    _wave_stiffness,
-    sidewall_moduli,
-)
-from .strip import modified_wavenumber, sidewall_circumferential_stiffness
-from .wave_equation import solve_wavenumbers
+from tyre_wave_ros.model.array_types import ComplexArray, FloatArray
+from tyre_wave_ros.model.averaging import gauss_hermite_lengths
+from tyre_wave_ros.model.parameters import SidewallParameters
+from tyre_wave_ros.model.sidewall import CHUNK_FREQUENCIES, WARN_RCOND, SidewallStiffness, sidewall_moduli
+from tyre_wave_ros.model.sidewall.moduli import checked_frequencies
+from tyre_wave_ros.model.sidewall.state_space import state_space_solution
+from tyre_wave_ros.model.sidewall.wave_solution import wave_stiffness
+from tyre_wave_ros.model.strip import modified_wavenumber, sidewall_circumferential_stiffness
+from tyre_wave_ros.model.wave_equation import solve_wavenumbers
 
 __all__ = [
     'belt_wavenumber_modified_stiffness_reference',
@@ -36,9 +34,9 @@ __all__ = [
 ]
 
 
-def sidewall_stiffness_matrices_reference(sw: SidewallParameters, frequency_hz, wavenumbers=None,
-                                          length_m: float | None = None,
-                                          ratio_wavenumbers=None) -> SidewallStiffness:
+def sidewall_stiffness_matrices_reference(sw: SidewallParameters, frequency_hz: ArrayLike,
+                                          wavenumbers: ArrayLike | None = None, length_m: float | None = None,
+                                          ratio_wavenumbers: ArrayLike | None = None) -> SidewallStiffness:
     """:func:`.sidewall.sidewall_stiffness_matrices` as landed (chunks of 1024, LAPACK per chunk)."""
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1)
     if f.size <= CHUNK_FREQUENCIES:
@@ -53,8 +51,9 @@ def sidewall_stiffness_matrices_reference(sw: SidewallParameters, frequency_hz, 
                              np.concatenate([p.transfer_n_per_m2 for p in parts]))
 
 
-def _stiffness_matrices(sw, frequency_hz, wavenumbers, length_m, ratio_wavenumbers):
-    f, omega = _omega(frequency_hz)
+def _stiffness_matrices(sw: SidewallParameters, frequency_hz: ArrayLike, wavenumbers: ArrayLike | None,
+                        length_m: float | None, ratio_wavenumbers: ArrayLike | None) -> SidewallStiffness:
+    f, omega = checked_frequencies(frequency_hz)
     m = sidewall_moduli(sw, length_m)
     k_in = np.empty((f.size, 2, 2), dtype=complex)
     k_tr = np.empty((f.size, 2, 2), dtype=complex)
@@ -64,18 +63,18 @@ def _stiffness_matrices(sw, frequency_hz, wavenumbers, length_m, ratio_wavenumbe
         if dyn.all():
             k = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
                                   m.mass_per_area, m.rotational_inertia, omega)
-            k_in, k_tr, rcond = _wave_stiffness(m, f, omega, k, warn=False, fallback=True)
+            k_in, k_tr, rcond = wave_stiffness(m, f, omega, k, warn=False, fallback=True)
             poor = rcond < WARN_RCOND
         elif dyn.any():
             k = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
                                   m.mass_per_area, m.rotational_inertia, omega[dyn])
-            k_in[dyn], k_tr[dyn], rcond = _wave_stiffness(m, f[dyn], omega[dyn], k, warn=False,
+            k_in[dyn], k_tr[dyn], rcond = wave_stiffness(m, f[dyn], omega[dyn], k, warn=False,
                                                           fallback=True)
             poor[np.flatnonzero(dyn)[rcond < WARN_RCOND]] = True
         fallback = ~dyn | poor
         if fallback.any():
             k_in, k_tr = k_in.copy(), k_tr.copy()
-            st = _state_space(m, f[fallback], omega[fallback])
+            st = state_space_solution(m, f[fallback], omega[fallback])
             k_in[fallback] = st.input_n_per_m2
             k_tr[fallback] = st.transfer_n_per_m2
     else:
@@ -85,18 +84,19 @@ def _stiffness_matrices(sw, frequency_hz, wavenumbers, length_m, ratio_wavenumbe
         kr = None if ratio_wavenumbers is None else np.asarray(ratio_wavenumbers, dtype=complex)
         if kr is not None and kr.shape != k.shape:
             raise ValueError(f'ratio_wavenumbers must have shape {k.shape}, got {kr.shape}')
-        k_in, k_tr, _ = _wave_stiffness(m, f, omega, k, k_ratio=kr)
+        k_in, k_tr, _ = wave_stiffness(m, f, omega, k, k_ratio=kr)
     return SidewallStiffness(f, k_in, k_tr)
 
 
-def _wavenumbers(sw, f):
-    _, omega = _omega(f)
+def _wavenumbers(sw: SidewallParameters, f: FloatArray) -> ComplexArray:
+    _, omega = checked_frequencies(f)
     m = sidewall_moduli(sw)
     return solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
                              m.mass_per_area, m.rotational_inertia, omega)
 
 
-def belt_wavenumber_modified_stiffness_reference(sw: SidewallParameters, frequency_hz, belt_wavenumber_per_m,
+def belt_wavenumber_modified_stiffness_reference(sw: SidewallParameters, frequency_hz: ArrayLike,
+                                                 belt_wavenumber_per_m: ArrayLike,
                                                  length_m: float | None = None) -> SidewallStiffness:
     """:func:`.strip.belt_wavenumber_modified_stiffness` as landed."""
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
@@ -117,8 +117,8 @@ def belt_wavenumber_modified_stiffness_reference(sw: SidewallParameters, frequen
     return SidewallStiffness(f, k_in, k_tr)
 
 
-def width_averaged_stiffness_reference(sw: SidewallParameters, frequency_hz, belt_wavenumber_per_m=None,
-                                       samples: int | None = None,
+def width_averaged_stiffness_reference(sw: SidewallParameters, frequency_hz: ArrayLike,
+                                       belt_wavenumber_per_m: ArrayLike | None = None, samples: int | None = None,
                                        relative_std: float | None = None) -> SidewallStiffness:
     """:func:`.averaging.width_averaged_stiffness` as landed (one full evaluation per node)."""
     n = sw.width_fluctuation_samples if samples is None else int(samples)
@@ -137,8 +137,8 @@ def width_averaged_stiffness_reference(sw: SidewallParameters, frequency_hz, bel
     return SidewallStiffness(f, k_in, k_tr)
 
 
-def sidewall_stiffness_reference(sw: SidewallParameters, frequency_hz, model: str = 'plain',
-                                 belt_wavenumber_per_m=None) -> SidewallStiffness:
+def sidewall_stiffness_reference(sw: SidewallParameters, frequency_hz: ArrayLike, model: str = 'plain',
+                                 belt_wavenumber_per_m: ArrayLike | None = None) -> SidewallStiffness:
     """:func:`.averaging.sidewall_stiffness` as landed (models as there, no argument checks)."""
     if model == 'plain':
         return sidewall_stiffness_matrices_reference(sw, frequency_hz)
@@ -147,9 +147,12 @@ def sidewall_stiffness_reference(sw: SidewallParameters, frequency_hz, model: st
     return width_averaged_stiffness_reference(sw, frequency_hz, belt_wavenumber_per_m)
 
 
-def sidewall_pair_reference(sw: SidewallParameters, f: np.ndarray, model: str, k_x: np.ndarray,
-                            free_wavenumbers=None):
-    """``belt._sidewall_pair`` as landed: (radial input, radial hub, circumferential input, hub), each (n,).
+def sidewall_pair_reference(sw: SidewallParameters, f: FloatArray, model: str, k_x: FloatArray,
+                            free_wavenumbers: ComplexArray | None = None
+                            ) -> tuple[ComplexArray, ComplexArray, ComplexArray, ComplexArray]:
+    """:func:`tyre_wave_ros.model.belt.foundation.sidewall_pair` as landed.
+
+    Returns (radial input, radial hub, circumferential input, circumferential hub), each (n,).
 
     ``free_wavenumbers`` is accepted (and ignored) so this can stand in for the new function in tests.
     """
