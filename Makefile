@@ -32,11 +32,11 @@ run: setup
 # SETUP_TEST_BYTECODE=1: the set-up also caches the test modules as pytest rewrites them (tools/setup_env.sh, 4b).
 test:
 	@SETUP_TEST_BYTECODE=1 bash tools/setup_env.sh
-	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder -m "not colcon" $(PYTEST_ARGS)
 
 test-fast:
 	@SETUP_TEST_BYTECODE=1 bash tools/setup_env.sh
-	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder -m "not slow" $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder -m "not slow and not colcon" $(PYTEST_ARGS)
 
 # ruff with ruff.toml; mypy with mypy.ini, which names the files and each package's level (strict for most).
 lint: setup

@@ -25,7 +25,8 @@ import pytest
 
 from helpers.paths import REPO
 
-pytestmark = pytest.mark.slow
+#: Slow (a full colcon build of both packages): `.ci/run` runs it after `make test`, which leaves it out.
+pytestmark = [pytest.mark.slow, pytest.mark.colcon]
 
 _IGNORE = shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log', '__pycache__', '*.egg-info',
                                  '.pytest_cache', '.ruff_cache', 'figures', 'out')
