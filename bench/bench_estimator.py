@@ -1,9 +1,21 @@
-"""Benchmark of the spectrum estimator (not a test): does it keep up with 8 wheels x 10 kHz, losing nothing.
+"""Benchmark of the spectrum estimator (not a test): its cost against a floor, and 8 wheels x 10 kHz losing nothing.
 
-Two parts, both with the node's defaults (segment 4096, overlap 0.5, 8
+Three parts, all with the node's defaults (segment 4096, overlap 0.5, 8
 averages, Hann, an estimate every 2048 samples, i.e. about 4.9 estimates/s
 per 10 kHz wheel):
 
+* **ratio**: one stream of ``--ratio-seconds`` (60) of 10 kHz samples in
+  chunks of ``--chunk``, through the library's
+  :class:`~tyre_wave_ros.signal.streaming.StreamingEstimator` against the
+  floor, an incremental Welch written here with nothing else (no checks, no
+  ring buffer, no estimate objects) that transforms each new segment once,
+  keeps the last 8 power spectra and updates their sum by adding the new and
+  subtracting the oldest, and scales the newest transform into the amplitude
+  spectrum; alternating, ``--pairs`` pairs (``bench/ratio.py``), CPU time of
+  this process.  Also the landed estimator (``helpers.streaming_reference``,
+  a fresh Welch and amplitude transform per estimate) against the library.
+  The largest relative difference between the floor's last PSD and the
+  library's is printed, to show they do the same work;
 * **library**: 8 :class:`~tyre_wave_ros.signal.streaming.StreamingEstimator`
   streams fed ``--seconds`` of 10 kHz samples in chunks of ``--chunk``
   samples as fast as possible; prints the cost per chunk (ring-buffer
@@ -17,7 +29,8 @@ per 10 kHz wheel):
   the node's CPU time per recorded second (from /proc).
 
 Like the tests it reserves a ROS domain of its own with LOCALHOST discovery.
-Usage: ``.venv/bin/python bench/bench_estimator.py [--seconds 10] [--chunk 500] [--wheels 8] [--rate-hz 10000]``.
+Usage: ``.venv/bin/python bench/bench_estimator.py [--seconds 10] [--chunk 500] [--wheels 8] [--rate-hz 10000]
+[--ratio-seconds 60] [--pairs 7] [--json FILE]``.
 """
 
 from __future__ import annotations
@@ -36,8 +49,12 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / 'test'))          # the test helpers: the landed estimator
 
-from tyre_wave_ros.signal import StreamingEstimator, WelchSettings  # noqa: E402
+from ratio import Comparison, add_ratio_arguments, compare, write_json  # noqa: E402
+
+from helpers.streaming_reference import StreamingEstimatorReference  # noqa: E402
+from tyre_wave_ros.signal import StreamingEstimator, WelchSettings, window_values  # noqa: E402
 
 
 def reserve_domain(stack: contextlib.ExitStack) -> int:
@@ -58,6 +75,78 @@ def signal_for(wheel: int, samples: int, rate_hz: float) -> np.ndarray:
     return 1e-3 * np.cos(2 * np.pi * (100 + 10 * wheel) * t) + 5e-5 * rng.standard_normal(samples)
 
 
+def library_stream(estimator_type: type, x: np.ndarray, rate_hz: float, chunk: int) -> np.ndarray:
+    """Feed ``x`` to a fresh estimator in chunks of ``chunk``; return the last PSD."""
+    est = estimator_type(WelchSettings(), hop=2048)
+    period_ns = 1e9 / rate_hz
+    last = np.zeros(0)
+    for i in range(0, x.size, chunk):
+        for e in est.push(int(round(i * period_ns)), rate_hz, x[i:i + chunk]).estimates:
+            last = e.psd_m2_per_hz
+    return last
+
+
+def floor_welch(x: np.ndarray, rate_hz: float, chunk: int, settings: WelchSettings, hop: int) -> np.ndarray:
+    """Return the last PSD of the floor: an incremental Welch that transforms each new segment once.
+
+    The chunks are copied into one array (no ring, no checks); each segment is
+    detrended, windowed and transformed when complete; its power spectrum goes
+    into a ring of ``averages`` and the sum is updated by adding it and
+    subtracting the one it replaces.  At each estimate the sum is scaled into
+    the PSD and the newest transform into the amplitude spectrum (computed
+    like the library's, then dropped).
+    """
+    n, step, m = settings.segment_length, settings.step, settings.averages
+    assert hop % step == 0 and n % 2 == 0, 'the floor needs an even segment and a hop that is a multiple of the step'
+    w = window_values(settings.window, n)
+    weight = np.full(n // 2 + 1, 2.0)
+    weight[0] = weight[-1] = 1.0
+    factor = weight / (rate_hz * float((w * w).sum()) * m)
+    w_sum = float(w.sum())
+    record = np.empty(x.size)
+    ring = np.zeros((m, n // 2 + 1))
+    total = np.zeros(n // 2 + 1)
+    slot, filled, segment_end, next_at = 0, 0, n, settings.buffer_length
+    psd = np.zeros(0)
+    for i in range(0, x.size, chunk):
+        part = x[i:i + chunk]
+        record[filled:filled + part.size] = part
+        filled += part.size
+        while segment_end <= filled:
+            segment = record[segment_end - n:segment_end]
+            spectrum = np.fft.rfft(w * (segment - segment.mean()))
+            power = spectrum.real * spectrum.real + spectrum.imag * spectrum.imag
+            total += power - ring[slot]
+            ring[slot] = power
+            slot = (slot + 1) % m
+            if segment_end == next_at:
+                psd = total * factor
+                amplitude = spectrum / w_sum
+                amplitude[1:(n + 1) // 2] *= 2.0
+                next_at += hop
+            segment_end += step
+    return psd
+
+
+def bench_ratios(rate_hz: float, seconds: float, chunk: int, pairs: int) -> list[Comparison]:
+    """Compare the library with the floor, and the landed estimator with the library, on one stream."""
+    x = signal_for(0, int(rate_hz * seconds), rate_hz)
+    what = f'streaming estimator, {rate_hz:g} Hz x {seconds:g} s in chunks of {chunk}'
+    library = compare(what, lambda: library_stream(StreamingEstimator, x, rate_hz, chunk),
+                      lambda: floor_welch(x, rate_hz, chunk, WelchSettings(), 2048), pairs=pairs,
+                      timer=time.process_time, subject_name='library', floor_name='floor')
+    ours = library_stream(StreamingEstimator, x, rate_hz, chunk)
+    floor = floor_welch(x, rate_hz, chunk, WelchSettings(), 2048)
+    print(library.line())
+    print(f'  largest relative difference of the last PSD, floor against library: '
+          f'{float(np.max(np.abs(floor / ours - 1))):.2g}')
+    landed = compare(what, lambda: library_stream(StreamingEstimatorReference, x, rate_hz, chunk),
+                     lambda: library_stream(StreamingEstimator, x, rate_hz, chunk), pairs=pairs,
+                     timer=time.process_time, subject_name='landed', floor_name='library')
+    print(landed.line())
+    return [library, landed]
+
+
 def bench_library(wheels: int, rate_hz: float, seconds: float, chunk: int) -> dict:
     samples = int(rate_hz * seconds)
     data = [signal_for(w, samples, rate_hz) for w in range(wheels)]
@@ -70,17 +159,23 @@ def bench_library(wheels: int, rate_hz: float, seconds: float, chunk: int) -> di
         for w in range(wheels):
             estimates += len(ests[w].push(stamp, rate_hz, data[w][i:i + chunk]).estimates)
     cpu = time.process_time() - start
-    # the parts: pushes that complete no estimate, and one estimate alone
-    est = ests[0]
+    # the parts: chunks that complete no estimate (the buffer not yet full), and one hop per chunk, each
+    # completing an estimate (its chunk's checks and write included)
+    settings = WelchSettings()
+    x = signal_for(0, settings.buffer_length + 50 * 2048, rate_hz)
+    est = StreamingEstimator(settings, hop=2048)
+    filling = list(range(0, settings.buffer_length - chunk, chunk))
     t0 = time.process_time()
-    n = 2000
-    for _ in range(n):
-        est._write(data[0][:chunk])
-    t_chunk = (time.process_time() - t0) / n
+    for i in filling:
+        est.push(int(round(i * period_ns)), rate_hz, x[i:i + chunk])
+    t_chunk = (time.process_time() - t0) / len(filling)
+    est = StreamingEstimator(settings, hop=2048)
+    est.push(0, rate_hz, x[:settings.buffer_length])
+    hops = range(settings.buffer_length, x.size, 2048)
     t0 = time.process_time()
-    for _ in range(50):
-        est._estimate()
-    t_est = (time.process_time() - t0) / 50
+    for i in hops:
+        est.push(int(round(i * period_ns)), rate_hz, x[i:i + 2048])
+    t_est = (time.process_time() - t0) / len(hops)
     return {'cpu_s': cpu, 'estimates': estimates, 'realtime_factor': cpu / seconds,
             'chunk_us': t_chunk * 1e6, 'estimate_ms': t_est * 1e3}
 
@@ -186,14 +281,19 @@ def main() -> int:
     parser.add_argument('--speed', type=float, default=1.0,
                         help='publish at SPEED x real time (default 1; 0 = as fast as the publisher can)')
     parser.add_argument('--qos-depth', type=int, default=1000, help="the node's qos_depth and the bench's (1000)")
-    parser.add_argument('--library-only', action='store_true')
+    parser.add_argument('--library-only', action='store_true', help='leave out the node over DDS')
+    parser.add_argument('--ratio-seconds', type=float, default=60.0,
+                        help='recorded seconds of the one stream of the library / floor ratio (default 60)')
+    add_ratio_arguments(parser)
     args = parser.parse_args()
     print(f'{args.wheels} wheels x {args.rate_hz:g} Hz, chunks of {args.chunk} samples, {args.seconds:g} s; '
           f'machine: {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f} (timings vary with other load)')
+    write_json(bench_ratios(args.rate_hz, args.ratio_seconds, args.chunk, args.pairs), args.json)
     lib = bench_library(args.wheels, args.rate_hz, args.seconds, args.chunk)
     print(f'library: {lib["cpu_s"]:.3f} s CPU for {args.seconds:g} s of data -> real-time factor '
           f'{lib["realtime_factor"]:.3f} (< 1 keeps up); {lib["estimates"]} estimates; '
-          f'{lib["chunk_us"]:.1f} us per chunk written, {lib["estimate_ms"]:.2f} ms per estimate')
+          f'{lib["chunk_us"]:.1f} us per chunk completing no estimate, {lib["estimate_ms"]:.3f} ms per '
+          'chunk of one hop completing one')
     if args.library_only:
         return 0
     with contextlib.ExitStack() as stack:
