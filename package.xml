@@ -12,27 +12,23 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>service_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>tyre_wave_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- The surrogate builds with one BLAS thread (threadpoolctl). python3-threadpoolctl is the Debian/Ubuntu
-       package name; not verified as a rosdistro rosdep key. -->
-  <exec_depend>python3-threadpoolctl</exec_depend>
-  <!-- tyre-wave campaign and fit -\-starts (Dask). ros/rosdistro rosdep/python.yaml has no python3-dask or
-       python3-distributed key (checked December 2026); these are the Debian/Ubuntu package names, which a
-       rosdep key would map to. pip installs the exact pins of requirements.txt. -->
-  <exec_depend>python3-dask</exec_depend>
-  <exec_depend>python3-distributed</exec_depend>
-  <!-- The Dask dashboard (optional at run time); python3-bokeh-pip is the rosdistro key. -->
-  <exec_depend>python3-bokeh-pip</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <!-- rosbags (the bag tools, tyre_wave_ros/bag/) has no rosdep key: rosdistro's rosdep/python.yaml defines
-       neither python3-rosbags nor python3-rosbags-pip (checked December 2026). Install it with pip
-       (README, "On a normal ROS 2 Jazzy install"); the model, the node and the other commands do not need it. -->
+  <!-- rosbags: the bag tools (tyre_wave_ros/bag/); rosdistro's key installs it with pip. -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- Optional, not declared here because rosdistro has no rosdep key (not even a -pip one) for them:
+       dask and distributed (tyre-wave campaign, tyre-wave fit -\-starts; without them these two say so in one
+       line) and threadpoolctl (one BLAS thread for surrogate builds and fits; without it they use the BLAS's
+       own thread count, with one warning). The README ("On a normal ROS 2 Jazzy install") installs them with
+       pip at the versions of requirements.txt, with bokeh for the Dask dashboard. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

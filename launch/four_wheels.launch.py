@@ -16,20 +16,27 @@ Arguments (``ros2 launch tyre_wave_ros four_wheels.launch.py --show-args`` lists
   ``/<wheel>/tyre_wave_node``; ``namespace:=/vehicle1`` gives
   ``/vehicle1/<wheel>/tyre_wave_node``.
 * ``use_sim_time``: ``true`` or ``false`` (default ``false``), given to every node.
-* ``log_level``: ``debug``, ``info`` (default), ``warn``, ``error`` or ``fatal``.
+* ``log_level``: ``debug``, ``info`` (default), ``warn``, ``error`` or ``fatal``:
+  the level of each node's own logger (``<ns>.<wheel>.tyre_wave_node``) only, so
+  that ``debug`` does not also turn on rcl's and the middleware's debug output.
 * ``shutdown_on_error``: ``true`` (default) ends the whole launch when a
-  wheel's node exits with an error (for example a refused params file);
-  ``false`` lets the other wheels run on.
+  wheel's node exits with an error (for example a refused params file), and
+  ``ros2 launch`` then exits with code 1; ``false`` lets the other wheels run on.
+
+Every argument is checked before any node starts; a name this file does not
+declare (e.g. ``use_simtime:=true``) is refused, not ignored.  Included from
+another launch file, pass it only its own arguments (e.g. in a
+``GroupAction(scoped=True, forwarding=False, launch_configurations={...})``).
 
 A wheel's file may be keyed "tyre_wave_node:" (the node reads such a block in
 any namespace), "/**:" or "/<wheel>/tyre_wave_node:".  The nodes then offer
 <ns>/<wheel>/get_dynamic_stiffness, <ns>/<wheel>/contact_patch/displacement_spectrum
 and <ns>/<wheel>/hub/force_spectrum, and report on /diagnostics.
 
-Where launch is not available (PyPI installs), start the same four nodes with
-the plain commands of docs/node.md and the README ("Several wheels without
-ros2 launch"), which the tests run (test/test_launch.py, which also runs this
-file against stand-ins of launch and launch_ros).
+Without ros2 launch, the same four nodes are the plain commands of docs/node.md
+("Several wheels without ros2 launch"); test/ros/test_launch.py runs them, and this
+file against stand-ins of launch and launch_ros and, where launch is installed,
+with launch's LaunchService.
 """
 
 import os
@@ -41,55 +48,47 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
-from tyre_wave_ros.ros.launch_arguments import LaunchArgumentError, params_file
+from tyre_wave_ros.ros import launch_arguments as checks
+from tyre_wave_ros.ros.launch_arguments import LaunchArgumentError, LaunchFailedError  # noqa: F401 - for tests
 
 WHEELS = ('front_left', 'front_right', 'rear_left', 'rear_right')
-LOG_LEVELS = ('debug', 'info', 'warn', 'error', 'fatal')
-BOOLEANS = {'true': True, 'false': False}
+LAUNCH_FILE = 'four_wheels.launch.py'
 
 
-def _flag(context, name):
-    text = LaunchConfiguration(name).perform(context).strip().lower()
-    if text not in BOOLEANS:
-        raise LaunchArgumentError(f'launch argument {name}:={text!r}: expected true or false')
-    return BOOLEANS[text]
-
-
-def _namespace(context):
-    text = LaunchConfiguration('namespace').perform(context).strip()
-    if text and not text.startswith('/'):
-        raise LaunchArgumentError(f'launch argument namespace:={text!r} must be absolute, e.g. namespace:=/{text}')
-    return text.rstrip('/')
-
-
-def _params_file(context, wheel):
-    return params_file(f'{wheel}_params', LaunchConfiguration(f'{wheel}_params').perform(context),
-                       f'the {wheel} wheel would run the default tyre')
+def _value(context, name):
+    return LaunchConfiguration(name).perform(context)
 
 
 def _on_wheel_exit(wheel):
     def on_exit(event, context):
-        if event.returncode not in (0, None) and _flag(context, 'shutdown_on_error'):
-            return [Shutdown(reason=f'{wheel} tyre_wave_node exited with code {event.returncode}')]
+        if getattr(context, 'is_shutdown', False):      # already ending (Ctrl-C, or another wheel failed first)
+            return None
+        if event.returncode not in (0, None) and checks.flag('shutdown_on_error', _value(context, 'shutdown_on_error')):
+            reason = f'{wheel} tyre_wave_node exited with code {event.returncode}'
+            # The Shutdown ends the launch; the failure after it makes ros2 launch exit 1 instead of 0.
+            return [Shutdown(reason=reason), OpaqueFunction(
+                function=lambda _context: checks.wheel_failed(wheel, 'tyre_wave_node', event.returncode))]
         return None
     return on_exit
 
 
 def _wheels(context, *args, **kwargs):
     """Check every argument, then return the four nodes (nothing starts if one argument is bad)."""
-    level = LaunchConfiguration('log_level').perform(context).strip().lower()
-    if level not in LOG_LEVELS:
-        raise LaunchArgumentError(f'launch argument log_level:={level!r}: expected one of {", ".join(LOG_LEVELS)}')
-    use_sim_time = _flag(context, 'use_sim_time')
-    _flag(context, 'shutdown_on_error')
-    prefix = _namespace(context)
-    files = {wheel: _params_file(context, wheel) for wheel in WHEELS}
+    checks.refuse_unknown(context.launch_configurations, [spec.name for spec in checks.common_arguments(WHEELS, '')],
+                          LAUNCH_FILE)
+    level = checks.log_level(_value(context, 'log_level'))
+    use_sim_time = checks.flag('use_sim_time', _value(context, 'use_sim_time'))
+    checks.flag('shutdown_on_error', _value(context, 'shutdown_on_error'))
+    prefix = checks.namespace(_value(context, 'namespace'))
+    files = {wheel: checks.params_file(f'{wheel}_params', _value(context, f'{wheel}_params'),
+                                       f'the {wheel} wheel would run the default tyre') for wheel in WHEELS}
     actions = []
     for wheel in WHEELS:
         node = Node(
             package='tyre_wave_ros', executable='tyre_wave_node', name='tyre_wave_node',
             namespace=f'{prefix}/{wheel}', parameters=[files[wheel], {'use_sim_time': use_sim_time}],
-            ros_arguments=['--log-level', level], output='screen', emulate_tty=True)
+            ros_arguments=checks.log_level_arguments(f'{prefix}/{wheel}', 'tyre_wave_node', level),
+            output='screen', emulate_tty=True)
         actions.append(node)
         actions.append(RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_on_wheel_exit(wheel))))
     return actions
@@ -98,17 +97,7 @@ def _wheels(context, *args, **kwargs):
 def generate_launch_description():
     """Return the four-wheel launch description."""
     config_dir = os.path.join(get_package_share_directory('tyre_wave_ros'), 'config')
-    arguments = [DeclareLaunchArgument(
-        f'{wheel}_params', default_value=os.path.join(config_dir, f'{wheel}.yaml'),
-        description=f'Tyre parameter file (ROS 2 params YAML) of the {wheel} wheel') for wheel in WHEELS]
-    arguments += [
-        DeclareLaunchArgument('namespace', default_value='',
-                              description='Vehicle namespace before the wheel, e.g. /vehicle1 (default: none)'),
-        DeclareLaunchArgument('use_sim_time', default_value='false', choices=['true', 'false'],
-                              description='Use /clock for every node'),
-        DeclareLaunchArgument('log_level', default_value='info', choices=list(LOG_LEVELS),
-                              description='Log level of every node'),
-        DeclareLaunchArgument('shutdown_on_error', default_value='true', choices=['true', 'false'],
-                              description='End the launch when a wheel node exits with an error'),
-    ]
+    arguments = [DeclareLaunchArgument(spec.name, default_value=spec.default_value, description=spec.description,
+                                       **({'choices': list(spec.choices)} if spec.choices else {}))
+                 for spec in checks.common_arguments(WHEELS, config_dir)]
     return LaunchDescription([*arguments, OpaqueFunction(function=_wheels)])

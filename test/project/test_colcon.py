@@ -2,7 +2,9 @@
 
 This stands in for a Jazzy workspace: the pip-installed ROS 2 in the venv is
 the underlay (``AMENT_PREFIX_PATH``), the checkout is copied to
-``<ws>/src/tyre_wave_ros``, and the command is taken verbatim from the README.
+``<ws>/src/tyre_wave_ros`` (the README clones it), the README's ``ln -s`` line
+links the interface package beside it, and the build command is taken verbatim
+from the README.
 
 Under ``make test`` the interface package is built with its C and Python
 generators only (``TYRE_WAVE_INTERFACES_C_ONLY=ON`` in the environment, read by
@@ -32,12 +34,23 @@ _IGNORE = shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log', '__
                                  '.pytest_cache', '.ruff_cache', 'figures', 'out')
 
 
+def _readme_line(pattern: str) -> str:
+    """Return the one line of the README's Jazzy section that matches ``pattern``."""
+    text = (REPO / 'README.md').read_text()
+    section = text.split('## On a normal ROS 2 Jazzy install (colcon)', 1)[1].split('\n## ', 1)[0]
+    lines = re.findall(pattern, section, flags=re.M)
+    assert len(lines) == 1, f'expected one line {pattern!r} in the README\'s colcon section, found {lines}'
+    return lines[0].strip()
+
+
 def readme_colcon_command() -> str:
     """Return the README's colcon build command (the line in its Jazzy section)."""
-    text = (REPO / 'README.md').read_text()
-    commands = re.findall(r'^(colcon build --base-paths .+)$', text, flags=re.M)
-    assert len(commands) == 1, f'expected one "colcon build --base-paths" line in README.md, found {commands}'
-    return commands[0].strip()
+    return _readme_line(r'^(colcon build(?: .*)?)$')
+
+
+def readme_link_command() -> str:
+    """Return the README's line that links the interface package into the workspace's src/."""
+    return _readme_line(r'^(ln -s \S+ src/\S+)$')
 
 
 def test_readme_colcon_command_builds_and_imports(tmp_path):
@@ -46,6 +59,8 @@ def test_readme_colcon_command_builds_and_imports(tmp_path):
         pytest.skip('colcon is not installed in this venv')
     ws = tmp_path / 'ws'
     shutil.copytree(REPO, ws / 'src' / 'tyre_wave_ros', ignore=_IGNORE)
+    link = subprocess.run(['bash', '-c', readme_link_command()], cwd=ws, capture_output=True, text=True, timeout=60)
+    assert link.returncode == 0, link.stderr
     env = dict(os.environ)
     env.update(VIRTUAL_ENV=str(venv), PATH=f'{venv / "bin"}{os.pathsep}{env.get("PATH", "")}',
                AMENT_PREFIX_PATH=str(venv))

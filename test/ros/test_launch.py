@@ -134,7 +134,7 @@ def test_launch_description_starts_one_node_per_wheel_with_its_own_params(launch
         assert (node['package'], node['executable'], node['name']) == ('tyre_wave_ros', 'tyre_wave_node',
                                                                        'tyre_wave_node')
         assert node['parameters'] == [str(REPO / 'config' / f'{wheel}.yaml'), {'use_sim_time': False}]
-        assert node['ros_arguments'] == ['--log-level', 'info']
+        assert node['ros_arguments'] == ['--log-level', f'{wheel}.tyre_wave_node:=info']   # its own logger only
     assert (REPO / 'config' / 'default_tyre.yaml').exists()
 
 
@@ -143,7 +143,8 @@ def test_launch_arguments_namespace_sim_time_and_log_level(launch_module):
     nodes = [a.kwargs for a in actions if a.kind == 'Node']
     assert [n['namespace'] for n in nodes] == [f'/vehicle1/{w}' for w in WHEELS]
     assert all(n['parameters'][1] == {'use_sim_time': True} for n in nodes)
-    assert all(n['ros_arguments'] == ['--log-level', 'debug'] for n in nodes)
+    assert [n['ros_arguments'] for n in nodes] == [['--log-level', f'vehicle1.{w}.tyre_wave_node:=debug']
+                                                   for w in WHEELS]
 
 
 @pytest.mark.parametrize(('overrides', 'fragment'), [
@@ -152,7 +153,10 @@ def test_launch_arguments_namespace_sim_time_and_log_level(launch_module):
     ({'namespace': 'vehicle1'}, 'namespace:=/vehicle1'),
     ({'log_level': 'loud'}, "log_level:='loud'"),
     ({'use_sim_time': 'yes'}, "use_sim_time:='yes'"),
-], ids=['missing_file', 'directory', 'relative_namespace', 'log_level', 'use_sim_time'])
+    ({'use_simtime': 'true'}, 'four_wheels.launch.py: unknown launch argument use_simtime:=...; it takes '
+                              'front_left_params, '),
+    ({'estimator_params': '/x.yaml', 'zz': '1'}, 'unknown launch argument estimator_params:=..., zz:=...;'),
+], ids=['missing_file', 'directory', 'relative_namespace', 'log_level', 'use_sim_time', 'unknown', 'two_unknown'])
 def test_bad_launch_argument_starts_nothing_and_names_it(launch_module, overrides, fragment):
     with pytest.raises(launch_module.LaunchArgumentError) as info:
         _run(launch_module, **overrides)
@@ -165,9 +169,16 @@ def test_a_wheel_exiting_with_an_error_shuts_the_launch_down(launch_module):
     handlers = [a.args[0] for a in actions if a.kind == 'RegisterEventHandler']
     assert [h.kwargs['target_action'] for h in handlers] == nodes
     on_exit = handlers[2].kwargs['on_exit']
-    [shutdown] = on_exit(types.SimpleNamespace(returncode=2), context)
+    shutdown, failure = on_exit(types.SimpleNamespace(returncode=2), context)
     assert shutdown.kind == 'Shutdown' and 'rear_left' in shutdown.kwargs['reason']
+    # ... and then fails the launch, so that ros2 launch exits 1 (test_launch_service.py runs it for real).
+    assert failure.kind == 'OpaqueFunction'
+    with pytest.raises(launch_module.LaunchFailedError, match='the rear_left tyre_wave_node exited with code 2; '
+                                                              'shutdown_on_error ended the launch'):
+        failure.kwargs['function'](context)
     assert on_exit(types.SimpleNamespace(returncode=0), context) is None
+    assert on_exit(types.SimpleNamespace(returncode=2), types.SimpleNamespace(
+        is_shutdown=True, launch_configurations=context.launch_configurations)) is None   # already ending
     context.launch_configurations['shutdown_on_error'] = 'false'
     assert on_exit(types.SimpleNamespace(returncode=2), context) is None
 
@@ -305,3 +316,47 @@ def test_rekeyed_copy_only_for_bare_keys(tmp_path):
     out = prepare_command_line(argv, str(copies)).argv
     assert out[3] != argv[3] and Path(out[3]).read_text().startswith('/**:\n  ros__parameters:\n    pressure_pa')
     assert out[4:] == argv[4:]       # '/**' already there, and fully qualified
+
+
+def _rcl_debug_lines(output: str) -> int:
+    """Count the debug lines of rcl's and the middleware's loggers (``[DEBUG] [stamp] [rcl...]``, ``[rmw...]``)."""
+    return len(re.findall(r'^\[DEBUG\] \[[\d.]+\] \[(?:rcl|rmw)', output, flags=re.M))
+
+
+@pytest.mark.ros
+def test_log_level_debug_raises_the_node_logger_only(launch_module, start_node):
+    """``log_level:=debug`` gives each node's own logger debug, and rcl's and the middleware's stay quiet."""
+    import subprocess
+    import sys
+
+    _, actions, _ = _run(launch_module, log_level='debug')
+    node = [a.kwargs for a in actions if a.kind == 'Node'][0]
+    ros_arguments = node['ros_arguments']
+    # The levels rcl derives from exactly these arguments (rclpy.init applies --log-level), in a process of its own.
+    probe = ('import sys, rclpy\n'
+             'from rclpy.logging import get_logger_effective_level as level\n'
+             'rclpy.init(args=["probe", "--ros-args", *sys.argv[1:]])\n'
+             'print(int(level("front_left.tyre_wave_node")), int(level("front_left.tyre_wave_node.surrogate")), '
+             'int(level("rcl")), int(level("rmw_fastrtps_cpp")), int(level("rear_left.tyre_wave_node")))\n'
+             'rclpy.shutdown()\n')
+    levels = subprocess.run([sys.executable, '-c', probe, *ros_arguments], capture_output=True, text=True,
+                            timeout=60, check=True).stdout.split()
+    assert levels == ['10', '10', '20', '20', '20'], levels       # DEBUG for that node's loggers, INFO elsewhere
+
+    def rcl_lines(arguments: list[str]) -> tuple[int, str]:
+        proc = start_node('--params-file', str(REPO / 'config' / 'front_left.yaml'), *arguments,
+                          namespace='/front_left')
+        ros = RosClient('log_level_client')
+        try:
+            assert ros.stiffness('/front_left', 'sidewall_vertical_input', [100.0], proc).success
+        finally:
+            ros.close()
+        assert proc.stop() == 0, proc.output()
+        return _rcl_debug_lines(proc.output()), proc.output()
+
+    # The floor, same run: a global --log-level debug (what the launch file passed before) floods rcl's lines.
+    flooded, _ = rcl_lines(['--log-level', 'debug'])
+    assert flooded > 20
+    quiet, output = rcl_lines(ros_arguments)
+    assert quiet == 0, output
+    assert '[front_left.tyre_wave_node]: loaded tyre' in output

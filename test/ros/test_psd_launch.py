@@ -38,26 +38,42 @@ def _run(module, **overrides):
     arguments = {a.args[0]: a.kwargs for a in entities if a.kind == 'DeclareLaunchArgument'}
     [opaque] = [a for a in entities if a.kind == 'OpaqueFunction']
     # The defaults name the install's share folder; the checkout's config/ holds the same files.
-    values = {'estimator_params': str(REPO / 'config' / 'estimator' / 'spectrum_estimator.yaml'),
-              **{f'{w}_params': str(REPO / 'config' / f'{w}.yaml') for w in WHEELS}, **overrides}
+    values = {name: kwargs['default_value'] for name, kwargs in arguments.items()}
+    values.update({'estimator_params': str(REPO / 'config' / 'estimator' / 'spectrum_estimator.yaml'),
+                   **{f'{w}_params': str(REPO / 'config' / f'{w}.yaml') for w in WHEELS}, **overrides})
     context = types.SimpleNamespace(launch_configurations=values)
     return arguments, opaque.kwargs['function'](context)
+
+
+def _four_wheel_arguments() -> dict[str, dict]:
+    """Return the declared arguments of four_wheels.launch.py (against the same stand-ins)."""
+    spec = importlib.util.spec_from_file_location('four_wheels_launch', REPO / 'launch' / 'four_wheels.launch.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    entities = module.generate_launch_description().args[0]
+    return {a.args[0]: a.kwargs for a in entities if a.kind == 'DeclareLaunchArgument'}
 
 
 def test_launch_description_starts_an_estimator_and_a_tyre_node_per_wheel(launch_module):
     arguments, actions = _run(launch_module)
     default = arguments['estimator_params']['default_value']
     assert default.endswith('/share/tyre_wave_ros/config/estimator/spectrum_estimator.yaml')
-    assert sorted(arguments) == sorted(['estimator_params', *[f'{w}_params' for w in WHEELS]])
+    # The arguments of four_wheels.launch.py, with the same defaults and choices, and estimator_params.
+    assert sorted(arguments) == sorted(['estimator_params', *[f'{w}_params' for w in WHEELS],
+                                        'namespace', 'use_sim_time', 'log_level', 'shutdown_on_error'])
+    four_wheels = _four_wheel_arguments()
+    for name in four_wheels:
+        assert arguments[name] == four_wheels[name], name
     nodes = [a.kwargs for a in actions if a.kind == 'Node']
     assert [(n['namespace'], n['executable']) for n in nodes] == [
-        (w, exe) for w in WHEELS for exe in ('spectrum_estimator_node', 'tyre_wave_node')]
+        (f'/{w}', exe) for w in WHEELS for exe in ('spectrum_estimator_node', 'tyre_wave_node')]
     for node in nodes:
         assert node['package'] == 'tyre_wave_ros' and node['name'] == node['executable']
         estimator = node['executable'] == 'spectrum_estimator_node'
         wanted = (REPO / 'config' / 'estimator' / 'spectrum_estimator.yaml' if estimator
-                  else REPO / 'config' / f'{node["namespace"]}.yaml')
-        assert node['parameters'] == [str(wanted)]
+                  else REPO / 'config' / f'{node["namespace"][1:]}.yaml')
+        assert node['parameters'] == [str(wanted), {'use_sim_time': False}]
+        assert node['ros_arguments'] == ['--log-level', f'{node["namespace"][1:]}.{node["executable"]}:=info']
     assert {'spectrum_estimator_node', 'tyre_wave_node'} <= _console_scripts()
     assert (REPO / 'config' / 'estimator' / 'spectrum_estimator.yaml').exists()
     # installed where the launch file looks (not in config/ itself: every file there is a tyre)
@@ -77,6 +93,47 @@ def test_a_missing_params_file_starts_nothing_and_names_it(launch_module, overri
     with pytest.raises(launch_module.LaunchArgumentError) as info:
         _run(launch_module, **overrides)
     assert fragment in str(info.value) and 'nothing was started' in str(info.value)
+
+
+def test_namespace_sim_time_and_log_level_reach_every_node(launch_module):
+    _, actions = _run(launch_module, namespace='/vehicle1/', use_sim_time='TRUE', log_level='debug')
+    nodes = [a.kwargs for a in actions if a.kind == 'Node']
+    assert [n['namespace'] for n in nodes] == [f'/vehicle1/{w}' for w in WHEELS for _ in range(2)]
+    assert all(n['parameters'][1] == {'use_sim_time': True} for n in nodes)
+    assert [n['ros_arguments'] for n in nodes] == [
+        ['--log-level', f'vehicle1.{w}.{exe}:=debug'] for w in WHEELS for exe in ('spectrum_estimator_node',
+                                                                                  'tyre_wave_node')]
+
+
+@pytest.mark.parametrize(('overrides', 'fragment'), [
+    ({'namespace': 'vehicle1'}, 'namespace:=/vehicle1'),
+    ({'log_level': 'loud'}, "log_level:='loud'"),
+    ({'use_sim_time': 'yes'}, "use_sim_time:='yes'"),
+    ({'shutdown_on_error': 'maybe'}, "shutdown_on_error:='maybe'"),
+    ({'front_left_param': '/x.yaml'}, 'psd_chain.launch.py: unknown launch argument front_left_param:=...; it takes '
+                                      'estimator_params, front_left_params,'),
+], ids=['relative_namespace', 'log_level', 'use_sim_time', 'shutdown_on_error', 'unknown'])
+def test_a_bad_argument_starts_nothing_and_names_it(launch_module, overrides, fragment):
+    with pytest.raises(launch_module.LaunchArgumentError) as info:
+        _run(launch_module, **overrides)
+    assert fragment in str(info.value)
+
+
+def test_a_node_exiting_with_an_error_ends_the_launch_with_a_failure(launch_module):
+    _, actions = _run(launch_module)
+    nodes = [a for a in actions if a.kind == 'Node']
+    handlers = [a.args[0] for a in actions if a.kind == 'RegisterEventHandler']
+    assert [h.kwargs['target_action'] for h in handlers] == nodes
+    context = types.SimpleNamespace(launch_configurations={'shutdown_on_error': 'true'})
+    for handler, node in zip(handlers, nodes, strict=True):
+        wheel, executable = node.kwargs['namespace'][1:], node.kwargs['executable']
+        shutdown, failure = handler.kwargs['on_exit'](types.SimpleNamespace(returncode=2), context)
+        assert shutdown.kind == 'Shutdown' and shutdown.kwargs['reason'] == f'{wheel} {executable} exited with code 2'
+        with pytest.raises(launch_module.LaunchFailedError, match=f'the {wheel} {executable} exited with code 2'):
+            failure.kwargs['function'](context)
+        assert handler.kwargs['on_exit'](types.SimpleNamespace(returncode=0), context) is None
+    context.launch_configurations['shutdown_on_error'] = 'false'
+    assert handlers[0].kwargs['on_exit'](types.SimpleNamespace(returncode=2), context) is None
 
 
 def documented_commands() -> list[str]:
