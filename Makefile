@@ -13,11 +13,12 @@ PYTEST_ARGS ?=
 # number of tests, which would send the one-test colcon build, one of the longest, last: the tail of the run.
 TEST_JOBS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 1) * 2 )))
 
-.PHONY: setup run test test-fast lint bench figures clean help
+.PHONY: setup run test test-all test-fast lint bench figures clean help
 
 help:
 	@echo "make run    - set up, then start tyre_wave_node with $(CONFIG)"
-	@echo "make test   - set up, then run the whole test suite"
+	@echo "make test   - set up, then run the test suite but its long tests (marked long) and the colcon build"
+	@echo "make test-all - the same with the long tests (what .ci/run runs, before the colcon build)"
 	@echo "make lint   - ruff (flake8 + pep257 rules, import order) and mypy (mypy.ini)"
 	@echo "make bench  - benchmarks in bench/ (not tests)"
 	@echo "make figures - the paper's figures from the model into figures/"
@@ -32,11 +33,16 @@ run: setup
 # SETUP_TEST_BYTECODE=1: the set-up also caches the test modules as pytest rewrites them (tools/setup_env.sh, 4b).
 test:
 	@SETUP_TEST_BYTECODE=1 bash tools/setup_env.sh
+	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder -m "not colcon and not long" $(PYTEST_ARGS)
+
+# Everything make test runs, then the long tests (marked long), as .ci/run does; the colcon build: pytest -m colcon.
+test-all:
+	@SETUP_TEST_BYTECODE=1 bash tools/setup_env.sh
 	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder -m "not colcon" $(PYTEST_ARGS)
 
 test-fast:
 	@SETUP_TEST_BYTECODE=1 bash tools/setup_env.sh
-	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder -m "not slow and not colcon" $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder -m "not slow and not colcon and not long" $(PYTEST_ARGS)
 
 # ruff with ruff.toml; mypy with mypy.ini, which names the files and each package's level (strict for most).
 lint: setup

@@ -43,6 +43,7 @@ setup(
     entry_points={
         'console_scripts': [
             'tyre_wave_node = tyre_wave_ros.ros.node_entry:main',
+            'tyre_wave_lifecycle_node = tyre_wave_ros.ros.node_entry:lifecycle_main',
             'spectrum_estimator_node = tyre_wave_ros.ros.estimator_node:main',
             'tyre-wave = tyre_wave_ros.cli.main:main',
         ],

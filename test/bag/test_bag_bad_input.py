@@ -167,6 +167,7 @@ def test_make_example_bag_refuses_existing_output(tmp_path, good_bags):
     assert not (tmp_path / 'x').exists()
 
 
+@pytest.mark.long
 def test_validate_refuses_to_overwrite_predictions(tmp_path, good_bags):
     out = tmp_path / 'o'
     assert run_cli('validate', str(good_bags['sqlite3']), '--out', str(out), '--no-plots').returncode == 0

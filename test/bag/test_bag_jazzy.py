@@ -71,6 +71,7 @@ def example(tmp_path_factory):
     return make_bag(tmp_path_factory.mktemp('ex') / 'example', 'sqlite3', messages=12, bins=128)
 
 
+@pytest.mark.long
 def test_jazzy_mcap_with_service_events_validates_like_the_plain_bag(tmp_path, example):
     bag = _jazzy_bag(tmp_path / 'jazzy', example)
     result = run_cli('validate', str(bag), '--out', str(tmp_path / 'o'), '--no-plots')

@@ -184,7 +184,11 @@ def test_sigterm_stops_a_bag_writing_command_like_ctrl_c(tmp_path):
 
 
 def test_only_the_ros_commands_keep_rclpys_signal_handling():
-    """cli.main turns SIGTERM into a clean stop except where rclpy handles it (its context shuts down)."""
+    """The subcommands that talk to ROS are marked ``ros_signals`` (rclpy contexts of their own).
+
+    rclpy installs no signal handler for such a context, so cli.main turns SIGTERM into a clean stop in
+    these too (test_replay_record_failures.py sends it to a real replay).
+    """
     from tyre_wave_ros.cli.main import build_parser
 
     parser = build_parser()

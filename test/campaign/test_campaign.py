@@ -244,6 +244,7 @@ def test_a_killed_worker_loses_nothing(tmp_path, cluster):
     assert rerun['worker'] != victim   # the bag the killed worker was running was done by another
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
     """The default LocalCluster: interrupt a campaign, re-run it, get the same results without recomputing.

@@ -118,6 +118,7 @@ def test_fit_one_tyre_to_several_runs(tmp_path, two_runs):
     assert load_tyre_yaml(out).sidewall.axial_stiffness_n_per_m == pytest.approx(6.0e6, rel=1e-4)
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_multistart_cli_on_local_dask_is_reproducible(tmp_path, two_runs, capsys):
     """The CLI on a 2-worker LocalCluster prints exactly what the same seeded fits give run one after another."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from helpers.paths import TABLE1_CONFIG
 from tyre_wave_ros.model import load_tyre_yaml
@@ -23,6 +24,7 @@ def test_figure_data_are_the_model():
             assert np.all(np.isfinite(c.values)), (d.stem, c.label)
 
 
+@pytest.mark.long
 def test_make_figures_writes_png_and_csv(tmp_path, monkeypatch):
     import tyre_wave_ros.plotting.sidewall_figures as mod
 

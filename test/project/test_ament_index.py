@@ -92,7 +92,8 @@ def test_every_console_script_is_an_executable_of_the_package(ament_prefix):
 
     lib = Path(get_package_prefix('tyre_wave_ros')) / 'lib' / 'tyre_wave_ros'
     executables = {p.name for p in lib.iterdir() if p.is_file() and os.access(p, os.X_OK)}
-    assert executables == _console_scripts() == {'tyre_wave_node', 'spectrum_estimator_node', 'tyre-wave'}
+    expected = {'tyre_wave_node', 'tyre_wave_lifecycle_node', 'spectrum_estimator_node', 'tyre-wave'}
+    assert executables == _console_scripts() == expected
     result = subprocess.run([str(lib / 'tyre-wave'), 'stiffness', '--quantity', 'sidewall_vertical_input',
                              '--frequencies-hz', '10'], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0 and '919253' in result.stdout, result.stdout + result.stderr

@@ -23,7 +23,7 @@ from helpers.paths import REPO
 ROSDEP_KEYS = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml', 'matplotlib': 'python3-matplotlib',
     'rclpy': 'rclpy', 'rcl_interfaces': 'rcl_interfaces', 'diagnostic_msgs': 'diagnostic_msgs',
-    'service_msgs': 'service_msgs', 'rosgraph_msgs': 'rosgraph_msgs',
+    'service_msgs': 'service_msgs', 'rosgraph_msgs': 'rosgraph_msgs', 'lifecycle_msgs': 'lifecycle_msgs',
     'std_msgs': 'std_msgs', 'builtin_interfaces': 'builtin_interfaces', 'tyre_wave_interfaces': 'tyre_wave_interfaces',
     'launch': 'launch', 'rosbags': 'python3-rosbags-pip',
     'launch_ros': 'launch_ros', 'ament_index_python': 'ament_index_python',

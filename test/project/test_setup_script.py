@@ -56,7 +56,7 @@ def test_ament_index_step_installs_colcons_layout_and_replaces_a_stale_one(tmp_p
     """Run on a stand-in venv: the layout of a colcon install, as links into the checkout and to bin/ scripts."""
     venv = tmp_path / 'venv'
     (venv / 'bin').mkdir(parents=True)
-    for script in ('tyre_wave_node', 'spectrum_estimator_node', 'tyre-wave'):
+    for script in ('tyre_wave_node', 'tyre_wave_lifecycle_node', 'spectrum_estimator_node', 'tyre-wave'):
         (venv / 'bin' / script).write_text('#!/bin/sh\necho "$0"\n')
         (venv / 'bin' / script).chmod(0o755)
     stale = venv / 'share' / 'tyre_wave_ros' / 'launch' / 'removed.launch.py'
@@ -79,7 +79,8 @@ def test_ament_index_step_installs_colcons_layout_and_replaces_a_stale_one(tmp_p
     assert (share / 'config' / 'estimator' / 'spectrum_estimator.yaml').is_file()
     assert (share / 'docs' / 'example_displacement_spectrum.csv').is_file()
     lib = venv / 'lib' / 'tyre_wave_ros'
-    assert sorted(p.name for p in lib.iterdir()) == ['spectrum_estimator_node', 'tyre-wave', 'tyre_wave_node']
+    assert sorted(p.name for p in lib.iterdir()) == ['spectrum_estimator_node', 'tyre-wave', 'tyre_wave_lifecycle_node',
+                                                     'tyre_wave_node']
     run = subprocess.run([str(lib / 'tyre_wave_node')], capture_output=True, text=True, timeout=30)
     assert run.stdout.strip() == str(lib / 'tyre_wave_node')           # runs the venv's bin/ script
     assert os.readlink(lib / 'tyre_wave_node') == '../../bin/tyre_wave_node'   # relative: moves with the venv

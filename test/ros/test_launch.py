@@ -198,6 +198,7 @@ def test_documented_commands_match_the_launch_file():
         assert f'--params-file config/{wheel}.yaml' in command
 
 
+@pytest.mark.long
 @pytest.mark.ros
 def test_documented_plain_commands_start_four_wheels_each_with_its_own_tyre(start_node, tmp_path):
     from tyre_wave_ros.model import load_tyre_yaml, quantities

@@ -207,6 +207,7 @@ def test_max_frequencies_cannot_exceed_what_the_node_serves(ros, node, restore_t
     assert not response.success and f'at most {MAX_FREQUENCIES_LIMIT}' in response.message
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_long_request_blocks_neither_spectra_nor_parameters_and_keeps_its_tyre(ros, link, node, restore_tyre):
     from tyre_wave_interfaces.srv import GetDynamicStiffness

@@ -90,6 +90,7 @@ def test_a_signal_while_the_node_is_built_is_a_shutdown_not_a_refused_command_li
     assert 'error' not in run.stderr and 'Traceback' not in run.stderr, run.stderr
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_sigint_and_sigterm_while_spectra_stream_exit_0_without_traceback(ros, start_node):
     from tyre_wave_interfaces.msg import DisplacementSpectrum

@@ -308,6 +308,7 @@ def test_the_last_value_on_the_command_line_wins(ros, start_node, tmp_path):
 
 # -- issue 9 point 3: tyre-wave param get|set|dump|load ------------------------------------------------------------
 
+@pytest.mark.long
 def test_tyre_wave_param_set_dump_and_atomic_load(ros, start_node, tmp_path):
     import subprocess
 
@@ -324,9 +325,18 @@ def test_tyre_wave_param_set_dump_and_atomic_load(ros, start_node, tmp_path):
     assert tyre_wave('set', 'tyre_name', 'front: a test').returncode == 0
     got = tyre_wave('get', 'pressure_pa', 'tyre_name')
     assert got.returncode == 0 and got.stdout == "pressure_pa: 250000.0\ntyre_name: 'front: a test'\n", got
-    # dump writes what ros2 param dump writes.
+    # dump writes what ros2 param dump writes, keyed to move between namespaces: 'tyre_wave_node:' with every
+    # value but the QoS overrides, here all at the node's defaults (others would keep the node's own key, as they
+    # name its topics; test_params_semantics.py starts other wheels with such dumps).
     dumped = tyre_wave('dump')
-    assert dumped.returncode == 0 and dumped.stdout == ros2_param_dump(ros, '/param_test'), dumped
+    assert dumped.returncode == 0, dumped
+    ros2 = yaml.safe_load(ros2_param_dump(ros, '/param_test'))['/param_test/tyre_wave_node']['ros__parameters']
+    blocks = yaml.safe_load(dumped.stdout)
+    assert list(blocks) == ['tyre_wave_node'], list(blocks)
+    assert blocks['tyre_wave_node']['ros__parameters'] == {k: v for k, v in ros2.items() if k != 'qos_overrides'}
+    defaults = {'reliability': 'reliable', 'durability': 'volatile', 'history': 'keep_last', 'depth': 1000}
+    assert [policies for endpoints in ros2['qos_overrides'].values() for policies in endpoints.values()] == \
+        [defaults] * 4
     # A file that is only valid as a whole: SetParameters (ros2 param load) half-applies it, load does not.
     joint = tmp_path / 'joint.yaml'
     joint.write_text('/param_test/tyre_wave_node:\n  ros__parameters:\n    cavity:\n      hub_radius_m: 0.35\n'

@@ -152,6 +152,7 @@ def test_documented_commands_match_the_launch_file():
         assert f'--params-file config/{expected}.yaml' in c
 
 
+@pytest.mark.long
 @pytest.mark.ros
 def test_documented_estimator_command_reads_its_file_in_a_wheel_namespace(ros_domain_id, tmp_path):
     # The shipped file, with another segment length, must reach /front_left/spectrum_estimator_node.

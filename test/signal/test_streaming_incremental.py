@@ -140,6 +140,7 @@ def test_each_segment_is_transformed_once_and_shared_with_the_amplitude_spectrum
     assert est.segments_transformed == 8 + 10 * new_per_estimate
 
 
+@pytest.mark.long
 def test_after_a_hundred_thousand_hops_the_sum_is_still_exact_even_after_a_loud_segment_left():
     """1e5 hops of a ring of 8 segments: the average equals a fresh Welch, also right after a loud burst.
 

@@ -19,7 +19,9 @@ then restart the stream like a gap does, as in the node.
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import json
 import sys
 from collections.abc import Callable, Iterator
@@ -29,14 +31,17 @@ from typing import Any
 
 import numpy as np
 
+from ..core.outputs import WRITE_ERRORS, Staging, check_outputs, write_failed
+from ..core.safe_files import InputFileError, open_input_file
 from ..signal.errors import SignalError
 from ..signal.spectral import WelchSettings, welch_psd
 from ..signal.streaming import ChunkError, Estimate, StreamingEstimator
 from .errors import BagError
 from .messages import displacement_message, header_message, stamp_ns
+from .outputs import INPUT_BAG, recording
 from .reader import Bag
 from .typestore import DISPLACEMENT_PSD, DISPLACEMENT_SAMPLES, DISPLACEMENT_SPECTRUM, typestore
-from .writer import atomic_bag_writer
+from .writer import BAG_VERSION, STORAGES, BagWriter
 
 __all__ = ['DEFAULT_SAMPLES_TOPIC', 'EstimateResult', 'estimate_file', 'read_samples_csv']
 
@@ -100,13 +105,16 @@ def read_samples_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """
     path = Path(path)
     try:
-        with path.open(newline='', encoding='utf-8') as stream:
+        with open_input_file(path, 'samples CSV') as raw, \
+                io.TextIOWrapper(raw, encoding='utf-8', newline='') as stream:
             reader = csv.DictReader(stream)
             missing = {'time_s', 'displacement_m'} - set(reader.fieldnames or ())
             if missing:
                 raise BagError(f'{path}: missing column(s) {", ".join(sorted(missing))}; expected a header line '
                                'with time_s,displacement_m')
             rows = [(float(r['time_s']), float(r['displacement_m'])) for r in reader]
+    except InputFileError as exc:
+        raise BagError(str(exc)) from None
     except OSError as exc:
         raise BagError(f'{path}: cannot read ({exc.strerror})') from None
     except UnicodeDecodeError:
@@ -142,6 +150,9 @@ def estimate_file(source: str | Path, out_dir: str | Path, settings: WelchSettin
                   warn: Callable[[str], None] | None = None) -> EstimateResult:
     """Estimate a bag (folder or .db3/.mcap) or a ``.csv`` of samples into ``out_dir``; return what was done.
 
+    Everything is written into a hidden folder ``out_dir/.estimate.partial-*``
+    and renamed into place together once complete.
+
     Raises
     ------
     BagError
@@ -150,6 +161,10 @@ def estimate_file(source: str | Path, out_dir: str | Path, settings: WelchSettin
         malformed message.
     SignalError
         Bad settings (checked before anything is read).
+    tyre_wave_ros.core.outputs.OutputError
+        An output that is, contains or lies inside the input (``overwrite`` or not).
+    tyre_wave_ros.core.outputs.OutputWriteError
+        A write failed (full disk, file-size limit, I/O error); the outputs of an earlier run are unchanged.
     """
     warn = warn or (lambda text: print(text, file=sys.stderr))
     source = Path(source)
@@ -171,9 +186,23 @@ def estimate_file(source: str | Path, out_dir: str | Path, settings: WelchSettin
             warn('warning: further skipped chunks are only counted')
 
     bag_out = out_dir / ESTIMATES_BAG
+    inputs = [('the input CSV' if source.suffix.lower() == '.csv' else INPUT_BAG, recording(source))]
+    check_outputs(out_dir, inputs, names=(ESTIMATES_BAG, 'psd.csv', 'psd.json'))
+    if storage not in STORAGES:
+        raise BagError(f'bag {bag_out}: unknown storage {storage!r}; expected one of {", ".join(STORAGES)}')
     if bag_out.exists() and not overwrite:
         raise BagError(f'bag {bag_out}: exists already; use --overwrite or another --out folder')
-    with atomic_bag_writer(bag_out, storage, overwrite=overwrite) as writer:
+    # Everything goes into a hidden folder first and is renamed into place once complete: a failed write
+    # (full disk, file-size limit) or SIGTERM leaves the outputs of an earlier run as they were.
+    staging = Staging(out_dir, 'estimate')
+    writer = BagWriter(staging.path / ESTIMATES_BAG, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+    committed = False
+    try:
+        try:
+            staging.create()
+        except OSError as exc:
+            raise BagError(f'bag {bag_out}: cannot create it ({exc.strerror or exc})') from None
+        writer.open()
         writer.set_custom_data('tyre_wave_ros.source', str(source))
         writer.set_custom_data('tyre_wave_ros.description', 'Welch estimates of "tyre-wave estimate" '
                                f'(segment {settings.segment_length}, overlap {settings.overlap:g}, '
@@ -229,9 +258,20 @@ def estimate_file(source: str | Path, out_dir: str | Path, settings: WelchSettin
                          msg.displacement_m, where)
         if not any(s.samples for s in result.streams.values()):
             raise BagError(f'{source}: no usable samples (every chunk was refused or there were none)')
-    result.files.append(str(bag_out))
-    _whole_record(result)
-    result.files += _write_psd_files(result, out_dir)
+        writer.close()
+        _whole_record(result)
+        names = [ESTIMATES_BAG, *_write_psd_files(result, staging.path)]
+        check_outputs(out_dir, inputs, names=names)      # the per-frame CSV names are known only now
+        staging.commit(names)
+        committed = True
+    except WRITE_ERRORS as exc:
+        raise write_failed(exc, out_dir) from None
+    finally:
+        if not committed:
+            with contextlib.suppress(Exception):
+                writer.abort()
+        staging.cleanup()
+    result.files = [str(out_dir / name) for name in names]
     return result
 
 
@@ -274,7 +314,7 @@ def _whole_record(result: EstimateResult) -> None:
 
 
 def _write_psd_files(result: EstimateResult, out_dir: Path) -> list[str]:
-    out_dir.mkdir(parents=True, exist_ok=True)
+    """Write the whole-record PSD CSV(s) and ``psd.json`` into ``out_dir``; return their names."""
     files = []
     done = [s for s in result.streams.values() if s.psd_m2_per_hz is not None]
     for stream in done:
@@ -285,7 +325,7 @@ def _write_psd_files(result: EstimateResult, out_dir: Path) -> list[str]:
             w.writerow(['frequency_hz', 'psd_m2_per_hz'])
             for f, p in zip(stream.frequency_hz, stream.psd_m2_per_hz, strict=True):
                 w.writerow([f'{f:.10g}', f'{p:.10g}'])
-        files.append(str(path))
+        files.append(path.name)
     path = out_dir / 'psd.json'
     s = result.settings
     path.write_text(json.dumps({
@@ -301,5 +341,5 @@ def _write_psd_files(result: EstimateResult, out_dir: Path) -> list[str]:
             'psd_m2_per_hz': None if st.psd_m2_per_hz is None else st.psd_m2_per_hz.tolist(),
         } for st in result.streams.values()},
     }) + '\n', encoding='utf-8')
-    files.append(str(path))
+    files.append(path.name)
     return files

@@ -76,6 +76,11 @@ RECORD_DELAY_NS = 5_000_000
 MEASUREMENT_DELAY_NS = 7_000_000
 #: Record time of the first message: 2026-01-01T00:00:00Z.
 START_NS = 1_767_225_600 * 1_000_000_000
+#: Bytes of the bag per frequency bin of a message: the displacement's frequency, real and imaginary parts
+#: and the six complex components of the hub force with their frequencies, plus the records around them.
+BAG_BYTES_PER_BIN = 129
+#: Most bins in all (``messages x bins``) of an example bag: about 13 GB.
+MAX_TOTAL_BINS = 100_000_000
 
 
 @dataclass(frozen=True)
@@ -93,6 +98,12 @@ class ExampleSettings:
             raise BagError(f'--messages must be from 1 to 1000000, got {self.messages}')
         if not 1 <= self.bins <= 1_000_000:
             raise BagError(f'--bins must be from 1 to 1000000, got {self.bins}')
+        if self.messages * self.bins > MAX_TOTAL_BINS:
+            raise BagError(f'--messages {self.messages} x --bins {self.bins} = {self.messages * self.bins} bins; at '
+                           f'most {MAX_TOTAL_BINS} are written (about {MAX_TOTAL_BINS * BAG_BYTES_PER_BIN / 1e9:.0f} '
+                           'GB); ask for fewer messages or bins')
+        if not 0 <= self.seed <= 2**64 - 1:
+            raise BagError(f'--seed must be a whole number from 0 to {2**64 - 1}, got {self.seed}')
         if not (np.isfinite(self.bin_width_hz) and self.bin_width_hz > 0):
             raise BagError(f'--bin-width-hz must be > 0, got {self.bin_width_hz}')
 

@@ -1,7 +1,9 @@
 """The outputs of ``tyre-wave validate``: where they may go, the staging folder, the predictions bag.
 
 * :func:`check_outputs` refuses an output folder that would destroy or be
-  written into the input bag;
+  written into the input bag (the shared guard of
+  :mod:`tyre_wave_ros.core.outputs`, with validate's output names);
+  :func:`recording` is what a bag argument protects;
 * :class:`Staging` is the hidden folder everything is written into before it
   is renamed into place together;
 * :class:`PredictionEncoder` serializes predicted ``HubForceSpectrum``
@@ -10,20 +12,17 @@
 
 from __future__ import annotations
 
-import contextlib
 import os
-import secrets
-import shutil
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
+from ..core import outputs as shared_outputs
 from ..ros.conversions import HUB_FORCE_FIELDS
 from .cdr import SpectrumLayout
-from .errors import BagError
 from .grid import Grid
 from .messages import Spectrum, hub_force_message
 from .prediction import BATCH
@@ -32,6 +31,7 @@ from .writer import BagWriter
 
 __all__ = [
     'FIGURES',
+    'INPUT_BAG',
     'PREDICTED_TOPIC',
     'PREDICTIONS_BAG',
     'REPORT_FILES',
@@ -39,6 +39,8 @@ __all__ = [
     'Predictions',
     'Staging',
     'check_outputs',
+    'output_names',
+    'recording',
 ]
 
 #: The topic of the predictions (``HubForceSpectrum``, with the inputs' header stamps).
@@ -48,11 +50,26 @@ PREDICTIONS_BAG = 'predictions'
 #: Report files ``validate`` writes (besides the predictions bag); the figures only with plots.
 REPORT_FILES = ('messages.csv', 'bands.csv', 'report.json', 'report.md')
 FIGURES = ('spectrum.png', 'third_octave.png', 'level_difference.png')
+#: How the messages of the output guard name a bag argument.
+INPUT_BAG = 'the input bag'
 
 
-def _within(inner: Path, outer: Path) -> bool:
-    """Whether ``inner`` is ``outer`` or lies inside it."""
-    return inner == outer or outer in inner.parents
+def recording(bag_path: str | os.PathLike[str]) -> Path:
+    """Return what a bag argument protects: the bag, or the rosbag2 folder a single storage file lies in.
+
+    A ``.db3``/``.mcap`` file given on its own is read alone, but if its
+    folder holds a ``metadata.yaml`` the folder is the recording, and writing
+    into it is writing into the input.
+    """
+    path = Path(bag_path)
+    if path.is_file() and (path.parent / 'metadata.yaml').is_file():
+        return path.parent
+    return path
+
+
+def output_names(plots: bool = True) -> tuple[str, ...]:
+    """Return the names ``validate`` creates or replaces in its output folder."""
+    return (PREDICTIONS_BAG,) + REPORT_FILES + (FIGURES if plots else ())
 
 
 def check_outputs(bag_path: str | Path, out_dir: str | Path, plots: bool = True) -> None:
@@ -65,72 +82,26 @@ def check_outputs(bag_path: str | Path, out_dir: str | Path, plots: bool = True)
 
     Raises
     ------
-    BagError
+    tyre_wave_ros.core.outputs.OutputError
         Naming the output and the input.
     """
-    bag = Path(bag_path).resolve()
-    out = Path(out_dir).resolve()
-    if _within(out, bag):
-        raise BagError(f'bag {bag_path}: --out {out_dir} is {"the input bag" if out == bag else "inside the input bag"}'
-                       '; choose an --out folder outside it')
-    names = (PREDICTIONS_BAG,) + REPORT_FILES + (FIGURES if plots else ())
-    for name in names:
-        target = (out / name).resolve()
-        if _within(target, bag) or _within(bag, target):
-            what = 'is' if target == bag else ('contains' if _within(bag, target) else 'lies inside')
-            raise BagError(f'bag {bag_path}: the output {Path(out_dir) / name} {what} the input bag; '
-                           'choose another --out folder (--overwrite would destroy the recording)')
+    shared_outputs.check_outputs(out_dir, [(INPUT_BAG, recording(bag_path))], names=output_names(plots))
 
 
-class Staging:
-    """A hidden folder in ``out_dir`` where everything is written before it is renamed into place together.
+class Staging(shared_outputs.Staging):
+    """The hidden folder ``out_dir/.validate.partial-*`` of :class:`tyre_wave_ros.core.outputs.Staging`.
 
-    The name is chosen before the folder is made, so that an exception at any
-    point (SIGTERM turned into one arrives between any two bytecodes) leaves
-    :meth:`cleanup` knowing what to delete.
+    :meth:`commit` moves the predictions bag and the report files into place
+    and deletes the figures of an earlier run with plots that this run did
+    not draw (they are no longer current).
     """
 
     def __init__(self, out_dir: Path) -> None:
-        self.out_dir = out_dir
-        self.created: list[Path] = []
-        self.path = out_dir / f'.validate.partial-{secrets.token_hex(6)}'
-        self.made = False
+        super().__init__(out_dir, 'validate')
 
-    def create(self) -> None:
-        """Create ``out_dir`` (and missing parents) and the hidden folder."""
-        p = self.out_dir
-        missing = []
-        while not p.exists() and p.parent != p:
-            missing.append(p)
-            p = p.parent
-        for folder in reversed(missing):
-            self.created.insert(0, folder)
-            folder.mkdir(exist_ok=True)
-        self.made = True
-        self.path.mkdir()
-
-    def commit(self, names: list[str]) -> None:
+    def commit(self, names: Iterable[str], stale: Iterable[str] = FIGURES) -> None:
         """Rename the predictions bag and ``names`` into ``out_dir`` (renames need no space: all or nothing)."""
-        old = self.path / '.old'
-        target = self.out_dir / PREDICTIONS_BAG
-        if target.exists() or target.is_symlink():
-            target.rename(old)
-        (self.path / PREDICTIONS_BAG).rename(target)
-        for name in names:
-            os.replace(self.path / name, self.out_dir / name)
-        for name in FIGURES:                     # figures of an earlier run with plots are no longer current
-            if name not in names:
-                with contextlib.suppress(FileNotFoundError):
-                    (self.out_dir / name).unlink()
-        self.created = []
-
-    def cleanup(self) -> None:
-        """Delete the hidden folder, and the folders created for ``out_dir`` if the run did not commit."""
-        if self.made:
-            shutil.rmtree(self.path, ignore_errors=True)
-        for p in self.created:
-            with contextlib.suppress(OSError):
-                p.rmdir()
+        super().commit([PREDICTIONS_BAG, *names], stale)
 
 
 class PredictionEncoder:

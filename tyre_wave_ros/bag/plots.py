@@ -24,19 +24,33 @@ def _db(energy: np.ndarray) -> np.ndarray:
         return 10.0 * np.log10(energy)
 
 
-def plot_validation(result: Any, out_dir: Path) -> list[Path]:
-    """Write ``spectrum.png``, ``third_octave.png`` and (with measurements) ``level_difference.png``."""
+def _band_label(limits: Any) -> str:
+    u = limits.summary
+    return f'predicted, {100 * u.get("confidence", 0.95):g} % band ({u.get("method", "delta")})'
+
+
+def plot_validation(result: Any, out_dir: Path, limits: Any = None) -> list[Path]:
+    """Write ``spectrum.png``, ``third_octave.png`` and (with measurements) ``level_difference.png``.
+
+    ``limits`` (a :class:`.report.ValidationBands`, ``validate --uncertainty``) adds the prediction bands,
+    shaded, to the first two.
+    """
     plt = _pyplot()
     written: list[Path] = []
     measured = result.measured_topic is not None and any(r.status == 'compared' for r in result.rows)
-    grids = [g for g in result.grids.values() if g.count]
+    grids = [(key, g) for key, g in result.grids.items() if g.count]
     if grids:
-        g = max(grids, key=lambda item: item.count)
+        key, g = max(grids, key=lambda item: item[1].count)
         order = np.argsort(g.frequency_hz)
         f = g.frequency_hz[order]
         keep = f > 0
         fig, ax = plt.subplots(figsize=(8, 4.5))
-        ax.semilogx(f[keep], _db(g.sum_pred[order] / g.count)[keep], label='predicted (model)', lw=1.2)
+        predicted = _db(g.sum_pred[order] / g.count)
+        ax.semilogx(f[keep], predicted[keep], label='predicted (model)', lw=1.2)
+        if limits is not None and key in limits.spectrum:
+            lo, hi = (change[order] for change in limits.spectrum[key])
+            ax.fill_between(f[keep], (predicted + lo)[keep], (predicted + hi)[keep], alpha=0.3, lw=0,
+                            label=_band_label(limits))
         if measured:
             ax.semilogx(f[keep], _db(g.sum_meas[order] / g.count)[keep], label='measured', lw=1.0, alpha=0.8)
         ax.set_xlabel('frequency (Hz)')
@@ -58,6 +72,9 @@ def plot_validation(result: Any, out_dir: Path) -> list[Path]:
     fig, axes = plt.subplots(nrows, 1, figsize=(9, 6 if measured else 4), sharex=True, squeeze=False)
     ax = axes[0, 0]
     ax.step(x, np.where(np.isfinite(pred), pred, np.nan), where='mid', label='predicted (model)')
+    if limits is not None:
+        ax.fill_between(x, limits.band_lower_db, limits.band_upper_db, step='mid', alpha=0.3, lw=0,
+                        label=_band_label(limits))
     if measured:
         ax.step(x, np.where(np.isfinite(meas), meas, np.nan), where='mid', label='measured')
     ax.set_ylabel('band level (dB re 1 N)')

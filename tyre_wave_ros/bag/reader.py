@@ -33,7 +33,7 @@ from rosbags.typesys import Stores, get_types_from_idl, get_typestore
 from rosbags.typesys.store import Typestore
 
 from ..core.errors import short_reason
-from ..core.safe_files import yaml_loader
+from ..core.safe_files import file_kind, yaml_loader
 from ..ros.conversions import SpectrumError
 from .cdr import SpectrumLayout, flat_fields
 from .errors import BagError
@@ -131,6 +131,8 @@ class Bag:
     def __enter__(self) -> Bag:
         if not self.path.exists():
             raise BagError(f'bag {self.path}: no such file or directory')
+        if not (self.path.is_dir() or self.path.is_file()):      # opening a FIFO would wait for a writer
+            raise BagError(f'bag {self.path}: {file_kind(self.path.stat().st_mode)}, not a bag; refused')
         if self.path.is_dir() and not (self.path / 'metadata.yaml').is_file():
             raise BagError(f'bag {self.path}: not a rosbag2 bag (no metadata.yaml in the folder)')
         try:

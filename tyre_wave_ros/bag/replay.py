@@ -14,7 +14,14 @@ node ``tyre_wave_replay`` in the given namespace
 * takes every ``HubForceSpectrum`` answer, pairs it with its input by header
   stamp and frame id, optionally records inputs and answers into a new bag,
   and finally checks that each message sent got exactly one answer (after the
-  last answer it listens :data:`DUPLICATE_GRACE_S` longer for duplicates).
+  last answer it listens :data:`DUPLICATE_GRACE_S` longer for duplicates);
+* with ``clock_hz``, publishes the bag's time on ``/clock``
+  (``rosgraph_msgs/Clock``, as ``ros2 bag play --clock`` does) for nodes
+  under ``use_sim_time``: the record time of each message just before it, and
+  ``clock_hz`` times a second between messages the record time that the
+  replay has reached (the recorded timing divided by ``rate``; with ``rate=0``
+  the last message's).  Each pass of ``loop`` starts the clock again at the
+  bag's first message.
 
 Topic QoS equals the node's (reliable, volatile, keep last 1000).  This is the
 only module of the bag tools that imports rclpy.
@@ -30,9 +37,11 @@ from pathlib import Path
 from typing import Any
 
 from ..core.errors import TyreWaveError
+from ..core.outputs import check_outputs
 from ..ros.conversions import SpectrumError
 from .errors import BagError
 from .messages import DISPLACEMENT_TYPES, decode_displacement, displacement_message, stamp_ns
+from .outputs import INPUT_BAG, recording
 from .progress import Progress
 from .reader import Bag
 from .typestore import DISPLACEMENT_SPECTRUM, FLOAT64_MULTI_ARRAY, HUB_FORCE_SPECTRUM, typestore
@@ -50,6 +59,11 @@ MAX_WARNINGS = 10
 #: ``--rate`` bounds besides 0: 1000 times slower (a 30 s bag takes 8 h) to 1000 times faster than recorded.
 RATE_MIN = 1e-3
 RATE_MAX = 1e3
+#: ``--clock`` rates, Hz: the default of ``ros2 bag play --clock``, and the bounds.
+CLOCK_HZ = 40.0
+CLOCK_HZ_MIN = 0.1
+CLOCK_HZ_MAX = 1000.0
+CLOCK_TOPIC = '/clock'
 
 
 class ReplayFailed(TyreWaveError):
@@ -120,17 +134,70 @@ def load_replay_messages(bag_path: str | Path, topic: str, start_s: float = 0.0,
         return items, skipped, t.name
 
 
+class _BagClock:
+    """The bag's time on ``/clock`` during a replay (reliable, volatile, keep last 10: every subscriber matches)."""
+
+    def __init__(self, node: Any, clock_hz: float, rate: float) -> None:
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+
+        self._message = Clock
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        self._publisher = node.create_publisher(Clock, CLOCK_TOPIC, qos)
+        self.period_s = 1.0 / clock_hz
+        self._rate = rate
+        self._t0 = self._first_ns = self._next_ns = self._now_ns = 0
+        self._published_at = -float('inf')
+        self._started = False
+
+    def start_pass(self, t0_s: float, first_ns: int) -> None:
+        """Start a pass: ``first_ns`` (the first message's record time) is replayed at monotonic ``t0_s``."""
+        self._t0, self._first_ns = t0_s, first_ns
+        self._next_ns = self._now_ns = first_ns
+        self._started = True
+
+    def next_message(self, timestamp_ns: int) -> None:
+        """Say which message is due next: the clock does not run past its record time before it is sent."""
+        self._next_ns = timestamp_ns
+
+    def publish(self, timestamp_ns: int) -> None:
+        """Publish ``timestamp_ns`` (a message's record time) now."""
+        self._now_ns = max(self._now_ns, timestamp_ns)
+        sec, nanosec = divmod(self._now_ns, 1_000_000_000)
+        msg = self._message()
+        msg.clock.sec, msg.clock.nanosec = sec, nanosec
+        self._publisher.publish(msg)
+        self._published_at = time.monotonic()
+
+    def tick(self) -> None:
+        """Publish the bag time reached, if a period has passed since the last publication."""
+        now = time.monotonic()
+        if not self._started or now - self._published_at < self.period_s:
+            return
+        if self._rate > 0:
+            reached = self._first_ns + int((now - self._t0) * self._rate * 1e9)
+            self._now_ns = max(self._now_ns, min(reached, self._next_ns))
+        self.publish(self._now_ns)
+
+
 def replay_bag(bag_path: str | Path, *, topic: str = '/' + INPUT_TOPIC, rate: float = 1.0, loop: bool = False,
                start_s: float = 0.0, duration_s: float | None = None, namespace: str = '',
                record_out: str | Path | None = None, storage: str = 'sqlite3', wait_s: float = 30.0,
                answer_timeout_s: float = 10.0, window: int = 8, strict: bool = False, progress: bool = False,
-               warn: Any = None, context: Any = None) -> str:
+               warn: Any = None, context: Any = None, clock_hz: float | None = None) -> str:
     """Replay a bag to the node; return a one-line summary.
+
+    ``clock_hz``: publish the bag's time on ``/clock`` at this rate and before each message (None: no clock).
 
     Raises
     ------
     BagError
         Bad bag or options, or the node does not appear within ``wait_s``.
+    tyre_wave_ros.core.outputs.OutputError
+        ``record_out`` is, contains or lies inside the input bag.
+    tyre_wave_ros.core.outputs.OutputWriteError
+        The recording cannot be written (full disk, file-size limit ...); nothing is left at ``record_out``.
     ReplayFailed
         Some message got no answer or more than one (the recording, if any,
         is still written).
@@ -141,11 +208,13 @@ def replay_bag(bag_path: str | Path, *, topic: str = '/' + INPUT_TOPIC, rate: fl
     if not (rate == 0 or RATE_MIN <= rate <= RATE_MAX):
         raise BagError(f'--rate {rate:g} is out of range; expected 0 (as fast as the node answers) or '
                        f'{RATE_MIN:g} .. {RATE_MAX:g} (times the recorded speed)')
+    if clock_hz is not None and not CLOCK_HZ_MIN <= clock_hz <= CLOCK_HZ_MAX:
+        raise BagError(f'--clock {clock_hz:g} is out of range; expected {CLOCK_HZ_MIN:g} .. {CLOCK_HZ_MAX:g} Hz')
+    if not 1 <= window <= QOS_DEPTH:
+        raise BagError(f'--window {window} is out of range; expected 1 .. {QOS_DEPTH} (the depth of the topics\' '
+                       'history: more answers outstanding would be lost)')
     if record_out is not None:
-        inp, out = Path(bag_path).resolve(), Path(record_out).resolve()
-        if out == inp or inp in out.parents or out in inp.parents:
-            raise BagError(f'bag {record_out}: --record-out would be, contain or lie inside the input bag '
-                           f'{bag_path}; choose another --record-out')
+        check_outputs(record_out, [(INPUT_BAG, recording(bag_path))], option='--record-out')
     if record_out is not None and Path(record_out).exists():
         raise BagError(f'bag {record_out}: exists already; choose another --record-out')
     items, skipped, bag_topic = load_replay_messages(bag_path, topic, start_s, duration_s, strict, warn)
@@ -197,11 +266,17 @@ def replay_bag(bag_path: str | Path, *, topic: str = '/' + INPUT_TOPIC, rate: fl
     publisher = node.create_publisher(DisplacementSpectrum, in_name, qos)
     subscription = node.create_subscription(HubForceSpectrum, out_name, on_answer, qos, raw=True)
     bar = Progress('replay', len(items), progress)
+    clock = None if clock_hz is None else _BagClock(node, clock_hz, rate)
+    if clock is not None:                       # the bag's first time from the start, while waiting for the node
+        clock.start_pass(time.monotonic(), items[0].timestamp_ns)
 
     def spin_once(timeout_s: float) -> None:
         # rclpy's SIGINT handler shuts the context down; spin_once then just returns.
         if not context.ok():
             raise KeyboardInterrupt
+        if clock is not None:
+            clock.tick()
+            timeout_s = min(timeout_s, clock.period_s)
         executor.spin_once(timeout_sec=timeout_s)
 
     def spin_until(deadline: float) -> None:
@@ -224,7 +299,11 @@ def replay_bag(bag_path: str | Path, *, topic: str = '/' + INPUT_TOPIC, rate: fl
         t_first = items[0].timestamp_ns
         t0 = time.monotonic()
         st['in_pass'] = 0
+        if clock is not None:
+            clock.start_pass(t0, t_first)
         for item in items:
+            if clock is not None:
+                clock.next_message(item.timestamp_ns)
             if rate > 0:
                 spin_until(t0 + (item.timestamp_ns - t_first) * 1e-9 / rate)
             else:
@@ -241,6 +320,8 @@ def replay_bag(bag_path: str | Path, *, topic: str = '/' + INPUT_TOPIC, rate: fl
                 st['last_event'] = time.monotonic()
             pending[item.key] += 1
             st['outstanding'] += 1
+            if clock is not None:
+                clock.publish(item.timestamp_ns)
             publisher.publish(item.data)
             st['sent'] += 1
             st['in_pass'] += 1

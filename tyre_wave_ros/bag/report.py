@@ -3,6 +3,15 @@
 :func:`write_report` writes the files of a :class:`.results.ValidationResult`
 (the figures through :mod:`.plots`); :func:`messages_csv` gives the text of
 ``messages.csv`` exactly as ``csv.writer`` writes it, faster.
+
+With ``validate --uncertainty FITTED.yaml``, :func:`validation_bands` gives the
+bands of the predicted levels from the covariance of a fit
+(:class:`ValidationBands`): a bin's predicted energy, summed over the messages,
+scales with ``|H|^2`` of the tyre's transfer, so the bands of every band level
+and of the overall level follow from the transfer's level on each grid
+(:func:`~tyre_wave_ros.model.prediction_bands.energy_band_limits`), without
+reading the bag again; they become columns of ``bands.csv``, a section of the
+report and shaded bands in the plots.
 """
 
 from __future__ import annotations
@@ -11,7 +20,8 @@ import csv
 import io
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +30,8 @@ import numpy as np
 from .outputs import PREDICTED_TOPIC
 from .results import MessageRow, ValidationResult, level_db, level_diff_db
 
-__all__ = ['MESSAGES_CSV_HEADER', 'format_value', 'level_cells', 'messages_csv', 'write_report']
+__all__ = ['MESSAGES_CSV_HEADER', 'ValidationBands', 'format_value', 'level_cells', 'messages_csv',
+           'validation_bands', 'write_report']
 
 
 def format_value(value: float | None) -> str:
@@ -79,8 +90,106 @@ def messages_csv(rows: Sequence[MessageRow]) -> str:
     return ''.join(parts)
 
 
-def write_report(result: ValidationResult, out_dir: Path, plots: bool = True) -> list[Path]:
-    """Write ``report.md``, ``report.json``, ``messages.csv``, ``bands.csv`` and the PNG plots; return the paths."""
+@dataclass
+class ValidationBands:
+    """Bands of a validation's predicted levels (dB re 1 N^2) at a confidence, from a fit's covariance."""
+
+    #: What the bands are (file, method, confidence, parameters ...), for report.json.
+    summary: dict[str, Any]
+    band_lower_db: np.ndarray
+    band_upper_db: np.ndarray
+    overall_level_db: float
+    overall_lower_db: float
+    overall_upper_db: float
+    #: Per grid (by the key of ``ValidationResult.grids``): the change (dB) of each bin's level at the lower
+    #: and upper band, about the prediction.
+    spectrum: dict[bytes, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+
+
+def validation_bands(result: ValidationResult, tyre: Any, uncertainty: Any, confidence: float, *,
+                     monte_carlo: Callable[[Any], Any] | None = None,
+                     summary: dict[str, Any] | None = None) -> ValidationBands:
+    """Return the bands of ``result``'s predicted band and overall levels (see the module docstring).
+
+    ``tyre`` is the validated tyre, ``uncertainty`` the fit's
+    :class:`~tyre_wave_ros.model.uncertainty.ParameterUncertainty`; ``monte_carlo(response)`` (Monte Carlo)
+    returns the drawn tyres' responses, else the delta method.
+
+    Raises
+    ------
+    UncertaintyError
+        The model has no answer at a perturbed tyre.
+    """
+    from ..model.prediction_bands import (
+        QuantityResponse,
+        delta_bands,
+        energy_band_limits,
+        linearise,
+        monte_carlo_bands,
+    )
+
+    grids = [(key, g) for key, g in result.grids.items() if g.count]
+    bands = result.bands
+    if not grids:
+        empty = np.full(bands.centre_hz.size, np.nan)
+        return ValidationBands(summary or {}, empty, empty.copy(), math.nan, math.nan, math.nan)
+    f = np.concatenate([g.frequency_hz for _, g in grids])
+    energy = np.concatenate([g.sum_pred for _, g in grids])
+    response = QuantityResponse('hub_force_per_displacement', f)
+    lin = linearise(response, tyre, uncertainty)
+    per_bin = delta_bands(response, tyre, uncertainty, confidence, frequency_hz=f, linearisation=lin)
+    samples = monte_carlo(response) if monte_carlo is not None else None
+    if samples is not None:
+        per_bin = monte_carlo_bands(samples, lin.values, confidence, uncertainty=uncertainty, delta=per_bin,
+                                    frequency_hz=f)
+    members, start = [[] for _ in range(bands.centre_hz.size)], 0
+    for _, g in grids:
+        for b, (lo, hi) in enumerate(zip(bands.lower_hz, bands.upper_hz, strict=True)):
+            members[b].append(start + np.nonzero((g.frequency_hz >= lo) & (g.frequency_hz < hi))[0])
+        start += g.frequency_hz.size
+    groups = [np.concatenate(m) for m in members]
+    groups.append(np.concatenate(groups))                          # the overall level: every bin of every band
+    nominal, lower, upper = energy_band_limits(lin, uncertainty, confidence, energy, groups, samples)
+    spectrum, start = {}, 0
+    for key, g in grids:
+        part = slice(start, start + g.frequency_hz.size)
+        spectrum[key] = (per_bin.level_lower_db[part] - per_bin.level_db[part],
+                         per_bin.level_upper_db[part] - per_bin.level_db[part])
+        start += g.frequency_hz.size
+    return ValidationBands(summary or {}, lower[:-1], upper[:-1], float(nominal[-1]), float(lower[-1]),
+                           float(upper[-1]), spectrum, per_bin.warnings)
+
+
+def _bands_json(bands: ValidationBands, result: ValidationResult, overall: dict[str, Any]) -> dict[str, Any]:
+    def value(x: float) -> float | None:
+        return float(x) if math.isfinite(x) else None
+
+    names = result.bands.nominal
+    out = dict(bands.summary)
+    out.update({
+        'overall_level_pred_db': value(bands.overall_level_db),
+        'overall_level_pred_lower_db': value(bands.overall_lower_db),
+        'overall_level_pred_upper_db': value(bands.overall_upper_db),
+        'band_level_pred_lower_db': {name: value(bands.band_lower_db[i]) for i, name in enumerate(names)},
+        'band_level_pred_upper_db': {name: value(bands.band_upper_db[i]) for i, name in enumerate(names)},
+        'warnings': list(bands.warnings),
+    })
+    if overall.get('compared_messages'):
+        shift = overall['level_diff_db'] - bands.overall_level_db
+        out['level_diff_lower_db'] = value(bands.overall_lower_db + shift)
+        out['level_diff_upper_db'] = value(bands.overall_upper_db + shift)
+    return out
+
+
+def write_report(result: ValidationResult, out_dir: Path, plots: bool = True,
+                 limits: ValidationBands | None = None) -> list[Path]:
+    """Write ``report.md``, ``report.json``, ``messages.csv``, ``bands.csv`` and the PNG plots; return the paths.
+
+    ``limits`` (``validate --uncertainty``): the prediction bands, as columns ``level_pred_lower_db`` and
+    ``level_pred_upper_db`` of ``bands.csv``, an ``uncertainty`` entry of ``report.json``, a section of
+    ``report.md`` and shaded bands in the plots.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     rows = result.rows
@@ -95,12 +204,14 @@ def write_report(result: ValidationResult, out_dir: Path, plots: bool = True) ->
     with path.open('w', newline='', encoding='utf-8') as fh:
         w = csv.writer(fh)
         w.writerow(['nominal_centre_hz', 'centre_hz', 'lower_hz', 'upper_hz', 'level_pred_db', 'level_meas_db',
-                    'level_diff_db'])
+                    'level_diff_db'] + (['level_pred_lower_db', 'level_pred_upper_db'] if limits else []))
         for i, name in enumerate(bands.nominal):
             d = float(level_diff_db(result.band_pred[i], result.band_meas[i])) if result.band_meas is not None \
                 else math.nan
             w.writerow([name, f'{bands.centre_hz[i]:.4f}', f'{bands.lower_hz[i]:.4f}', f'{bands.upper_hz[i]:.4f}',
-                        format_value(band_pred_db[i]), format_value(band_meas_db[i]), format_value(d)])
+                        format_value(band_pred_db[i]), format_value(band_meas_db[i]), format_value(d)]
+                       + ([format_value(limits.band_lower_db[i]), format_value(limits.band_upper_db[i])]
+                          if limits else []))
     written.append(path)
     overall = result.overall()
     counts = result.counts()
@@ -108,7 +219,7 @@ def write_report(result: ValidationResult, out_dir: Path, plots: bool = True) ->
     if plots:
         from .plots import plot_validation
 
-        figures = [p.name for p in plot_validation(result, out_dir)]
+        figures = [p.name for p in plot_validation(result, out_dir, limits)]
     summary = {
         'bag': result.bag, 'topic': result.topic, 'measured_topic': result.measured_topic, 'tyre': result.tyre,
         'predictions_bag': result.predictions_bag, 'counts': counts, 'overall': overall,
@@ -116,16 +227,19 @@ def write_report(result: ValidationResult, out_dir: Path, plots: bool = True) ->
                        'bins inside the third-octave bands 20 Hz .. 3.15 kHz (IEC 61260-1 base 10)',
         'files': ['report.md', 'report.json', 'messages.csv', 'bands.csv'] + figures,
     }
+    if limits is not None:
+        summary['uncertainty'] = _bands_json(limits, result, overall)
     path = out_dir / 'report.json'
     path.write_text(json.dumps(summary, indent=2) + '\n', encoding='utf-8')
     written.append(path)
     path = out_dir / 'report.md'
-    path.write_text(_markdown(result, overall, counts, figures), encoding='utf-8')
+    path.write_text(_markdown(result, overall, counts, figures, summary.get('uncertainty')), encoding='utf-8')
     written.append(path)
     return written + [out_dir / f for f in figures]
 
 
-def _markdown(result: ValidationResult, overall: dict[str, Any], counts: dict[str, int], figures: list[str]) -> str:
+def _markdown(result: ValidationResult, overall: dict[str, Any], counts: dict[str, int], figures: list[str],
+              uncertainty: dict[str, Any] | None = None) -> str:
     lines = [
         '# Hub-force validation report', '',
         f'- bag: `{result.bag}`, displacement topic `{result.topic}`',
@@ -156,6 +270,8 @@ def _markdown(result: ValidationResult, overall: dict[str, Any], counts: dict[st
         lines.append('')
     else:
         lines += ['No message could be compared with a measurement.', '']
+    if uncertainty is not None:
+        lines += _uncertainty_markdown(uncertainty, result)
     skipped = [r for r in result.rows if r.status == 'skipped']
     if skipped:
         lines += ['## Skipped messages', '']
@@ -168,3 +284,29 @@ def _markdown(result: ValidationResult, overall: dict[str, Any], counts: dict[st
     lines += [f'- `{name}`' for name in figures]
     lines.append('')
     return '\n'.join(lines)
+
+
+def _uncertainty_markdown(u: dict[str, Any], result: ValidationResult) -> list[str]:
+    """Return the report's section on the prediction bands (``validate --uncertainty``)."""
+    def db(x: float | None, sign: str = '') -> str:
+        return '' if x is None else f'{x:{sign}.3f}'
+
+    method = 'delta method' if u.get('method') == 'delta' else f'Monte Carlo, {u.get("samples")} tyres'
+    lines = ['## Prediction uncertainty', '',
+             f'- {100 * u["confidence"]:g} % bands ({method}) from the covariance of the fit in `{u["file"]}`: '
+             f'{", ".join(u["parameters"])}',
+             f'- predicted overall level: {db(u["overall_level_pred_db"])} dB re 1 N^2, band '
+             f'{db(u["overall_level_pred_lower_db"])} .. {db(u["overall_level_pred_upper_db"])} dB']
+    if 'level_diff_lower_db' in u:
+        lines.append(f'- overall level difference: band {db(u["level_diff_lower_db"], "+")} .. '
+                     f'{db(u["level_diff_upper_db"], "+")} dB (the measurement as it is)')
+    if u['not_determined']:
+        lines.append(f'- not determined by the fit\'s data: {", ".join(u["not_determined"])}')
+    lines += [f'- warning: {w}' for w in u['warnings']]
+    lines += ['', '| band (Hz) | predicted (dB) | lower (dB) | upper (dB) |', '|---:|---:|---:|---:|']
+    pred = level_db(result.band_pred) if result.band_pred is not None else np.full(len(result.bands.nominal), np.nan)
+    for i, name in enumerate(result.bands.nominal):
+        lines.append(f'| {name} | {format_value(float(pred[i]))} | {db(u["band_level_pred_lower_db"][name])} | '
+                     f'{db(u["band_level_pred_upper_db"][name])} |')
+    lines.append('')
+    return lines

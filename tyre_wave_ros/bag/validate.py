@@ -91,12 +91,15 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                  topic: str = DEFAULT_INPUT_TOPIC, measured_topic: str | None = None,
                  storage: str | None = None, strict: bool = False, overwrite: bool = False,
                  progress: bool = False, warn: Callable[[str], None] | None = None,
-                 plots: bool = True, cache: HubForceCache | None = None) -> ValidationResult:
+                 plots: bool = True, cache: HubForceCache | None = None,
+                 prediction_bands: Callable[[ValidationResult], Any] | None = None) -> ValidationResult:
     """Validate one bag; write the predictions bag and the report into ``out_dir``; return the result.
 
     ``measured_topic=None`` uses :data:`DEFAULT_MEASURED_TOPIC` if the bag has
     it; a topic named explicitly must exist.  ``cache`` (default: a new one)
     lets several bags share transfer functions, as a campaign worker does.
+    ``prediction_bands(result)`` (``--uncertainty``) returns the report's
+    bands (:func:`.report.validation_bands`), computed before anything is renamed into place.
     ``storage=None`` writes the predictions in the storage of the input (its
     ``storage_identifier``).
 
@@ -109,9 +112,11 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
     ------
     BagError
         Unreadable bag, absent or mistyped topic, no usable message, an
-        output that is or lies inside the input, an existing output (without
-        ``overwrite``), a storage error while writing (e.g. a full disk), or
-        with ``strict`` the first malformed message.
+        existing output (without ``overwrite``), a storage error while
+        writing (e.g. a full disk), or with ``strict`` the first malformed
+        message.
+    tyre_wave_ros.core.outputs.OutputError
+        An output that is, contains or lies inside the input (:func:`.outputs.check_outputs`).
     OSError
         The report cannot be written (the CLI names the folder).
     """
@@ -146,7 +151,8 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
             bar.close(done)
             validator.fill_result(result)
             result.predictions_bag = str(predictions)
-            written = write_report(result, staging.path, plots=plots)
+            written = write_report(result, staging.path, plots=plots,
+                                   limits=prediction_bands(result) if prediction_bands else None)
             staging.commit([p.name for p in written])
             committed = True
         except (OSError, sqlite3.Error) as exc:

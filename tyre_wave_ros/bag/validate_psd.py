@@ -18,13 +18,17 @@ on ``/hub/force_psd`` into ``DIR/predictions``, with the inputs' stamps.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ..core.errors import short_reason
+from ..core.outputs import WRITE_ERRORS
 from ..model.parameters import TyreParameters
 from ..ros.conversions import SpectrumError
 from ..ros.psd_conversions import HUB_FORCE_PSD_FIELDS, displacement_psd_from_msg, hub_force_psd_from_msg
@@ -33,7 +37,7 @@ from ..signal.errors import SignalError
 from ..signal.force_psd import hub_force_psd, level_db_re_1
 from .errors import BagError
 from .messages import Spectrum, header_message, stamp_ns
-from .outputs import PREDICTIONS_BAG, check_outputs
+from .outputs import PREDICTIONS_BAG, Staging, check_outputs
 from .pairing import Pairing
 from .prediction import Validator
 from .progress import Progress
@@ -42,7 +46,7 @@ from .report import write_report
 from .results import MessageRow, ValidationResult
 from .typestore import DISPLACEMENT_PSD, HUB_FORCE_PSD, typestore
 from .validate import skipper
-from .writer import atomic_bag_writer
+from .writer import BAG_VERSION, STORAGES, BagWriter
 
 __all__ = ['PSD_PREDICTED_TOPIC', 'is_psd_topic', 'validate_psd_bag']
 
@@ -70,8 +74,15 @@ def _amplitude(frequency_hz: np.ndarray, psd: np.ndarray) -> np.ndarray:
 def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path, *, topic: str,
                      measured_topic: str | None = None, storage: str | None = None, strict: bool = False,
                      overwrite: bool = False, progress: bool = False, warn: Callable[[str], None] | None = None,
-                     plots: bool = True) -> ValidationResult:
+                     plots: bool = True,
+                     prediction_bands: Callable[[ValidationResult], Any] | None = None) -> ValidationResult:
     """Validate the DisplacementPsd of ``topic`` against ``measured_topic`` (HubForcePsd); write the report.
+
+    ``prediction_bands`` as for :func:`.validate.validate_bag`.
+
+    As :func:`.validate.validate_bag`, everything is written into a hidden
+    folder ``out_dir/.validate.partial-*`` and renamed into place together
+    once complete: a failed write or SIGTERM leaves nothing new.
 
     Raises
     ------
@@ -92,14 +103,25 @@ def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | 
         result = ValidationResult(str(bag_path), psd_topic.name, meas_topic.name if meas_topic else None,
                                   tyre.name, validator.bands)
         storage = storage or bag_storage(bag_path)
+        if storage not in STORAGES:
+            raise BagError(f'bag {out_dir / PREDICTIONS_BAG}: unknown storage {storage!r}; expected one of '
+                           f'{", ".join(STORAGES)}')
         predictions = out_dir / PREDICTIONS_BAG
         if predictions.exists() and not overwrite:
             raise BagError(f'bag {predictions}: exists already; use --overwrite or another --out folder')
         bar = Progress('validate', psd_topic.count, progress)
         pairing = Pairing(validator, result, skip, 'PSD')
         done = 0
-
-        with atomic_bag_writer(predictions, storage, overwrite=overwrite) as writer:
+        # Everything goes into a hidden folder first, renamed into place once complete (as validate_bag).
+        staging = Staging(out_dir)
+        committed = False
+        writer = BagWriter(staging.path / PREDICTIONS_BAG, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+        try:
+            try:
+                staging.create()
+            except OSError as exc:
+                raise BagError(f'bag {predictions}: cannot create it ({exc.strerror or exc})') from None
+            writer.open()
             writer.set_custom_data('tyre_wave_ros.source_bag', str(bag_path))
             writer.set_custom_data('tyre_wave_ros.tyre', tyre.name)
             writer.set_custom_data('tyre_wave_ros.description',
@@ -149,11 +171,24 @@ def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | 
                     pairing.measurement(timestamp, m)
             pairing.finish()
             result.require_usable()
-        bar.close(done)
-    validator.fill_result(result)
-    result.predictions_bag = str(predictions)
-    write_report(result, out_dir, plots=plots)
-    _relabel_report(out_dir)
+            writer.close()
+            bar.close(done)
+            validator.fill_result(result)
+            result.predictions_bag = str(predictions)
+            written = write_report(result, staging.path, plots=plots,
+                                   limits=prediction_bands(result) if prediction_bands else None)
+            _relabel_report(staging.path)
+            staging.commit([p.name for p in written])
+            committed = True
+        except WRITE_ERRORS as exc:
+            reason = getattr(exc, 'strerror', None) or short_reason(exc, 200)
+            raise BagError(f'bag {bag_path}: cannot write the results into {out_dir} ({reason}); '
+                           'nothing was changed there') from None
+        finally:
+            if not committed:
+                with contextlib.suppress(Exception):
+                    writer.abort()
+            staging.cleanup()
     return result
 
 

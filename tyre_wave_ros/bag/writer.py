@@ -15,9 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import shutil
 import struct
-import tempfile
 from collections import defaultdict
 from collections.abc import Iterator, Sequence
 from io import BytesIO
@@ -36,6 +34,7 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.storage_mcap import McapWriter as McapStorageWriter
 
+from ..core.outputs import WRITE_ERRORS, Staging, write_failed
 from .drop_behind import DropBehind
 from .errors import BagError
 from .typestore import shared_definition, typestore
@@ -320,38 +319,44 @@ def atomic_bag_writer(path: str | os.PathLike[str], storage: str = 'sqlite3',
     """Yield an open rosbags Writer whose bag appears at ``path`` only once it is complete.
 
     The bag is written as ``<parent>/.<name>.partial-XXXX/<name>`` and renamed
-    to ``path`` after the writer closed successfully; on any error the partial
-    bag is deleted.  A run killed outright leaves only the hidden
-    ``.partial`` folder, never a bag at ``path``.
+    to ``path`` after the writer closed successfully; on any error (SIGTERM
+    and Ctrl-C too) the partial bag, and the parent folders made for it, are
+    deleted.  A run killed outright leaves only the hidden ``.partial``
+    folder, never a bag at ``path``.
 
     Raises
     ------
     BagError
         ``path`` exists (and not ``overwrite``), the storage is unknown, or the
-        folder cannot be written.
+        folder cannot be created.
+    tyre_wave_ros.core.outputs.OutputWriteError
+        A write failed (full disk, file-size limit, I/O error, read-only file
+        system): one line, and nothing is left at ``path``.
     """
     path = Path(path)
     if storage not in STORAGES:
         raise BagError(f'bag {path}: unknown storage {storage!r}; expected one of {", ".join(STORAGES)}')
     if path.exists() and not overwrite:
         raise BagError(f'bag {path}: exists already; choose another name or remove it')
+    staging = Staging(path.parent, path.name)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp_dir = Path(tempfile.mkdtemp(prefix=f'.{path.name}.partial-', dir=path.parent))
+        staging.create()
     except OSError as exc:
+        staging.cleanup()
         raise BagError(f'bag {path}: cannot create it ({exc.strerror or exc})') from None
-    writer = BagWriter(tmp_dir / path.name, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+    writer = BagWriter(staging.path / path.name, version=BAG_VERSION, storage_plugin=STORAGES[storage])
     try:
         writer.open()
         yield writer
         writer.close()
-        if path.exists():  # overwrite: move the old bag aside first, delete it after the rename
-            old = tmp_dir / '.old'
-            path.rename(old)
-        (tmp_dir / path.name).rename(path)
+        staging.commit([path.name])     # overwrite: the old bag is moved into the hidden folder, deleted with it
+    except WRITE_ERRORS as exc:
+        with contextlib.suppress(Exception):
+            writer.abort()
+        raise write_failed(exc, path.parent, f'the bag {path.name}') from None
     except BaseException:
         with contextlib.suppress(Exception):
             writer.abort()
         raise
     finally:
-        shutil.rmtree(tmp_dir, ignore_errors=True)
+        staging.cleanup()

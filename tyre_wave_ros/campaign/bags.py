@@ -40,14 +40,19 @@ import numpy as np
 from ..bag.errors import BagError
 from ..bag.progress import Progress
 from ..bag.validate import DEFAULT_INPUT_TOPIC
+from ..core.errors import TyreWaveError
+from ..core.safe_files import file_kind
 from ..model.parameters import TyreParameters
 from ..process.shutdown_signals import Terminated
 from ..signal.bands import third_octave_bands
 
-__all__ = ['BagJob', 'CampaignResult', 'find_bags', 'run_bag', 'run_campaign', 'write_campaign_report']
+__all__ = ['REPORT_FILES', 'ROW_FILE', 'BagJob', 'CampaignResult', 'find_bags', 'run_bag', 'run_campaign',
+           'write_campaign_report']
 
 #: The row of a bag in its output folder; present only when the folder is complete.
 ROW_FILE = 'campaign_row.json'
+#: What a campaign writes into its output folder besides one folder per bag (the plots with plots on).
+REPORT_FILES = ('campaign.csv', 'campaign.md', 'campaign_level_error.png', 'campaign_bands.png')
 BAG_SUFFIXES = ('.db3', '.mcap')
 BANDS = third_octave_bands()
 BAND_COLUMNS = tuple(f'band_{name}_hz_db' for name in BANDS.nominal)
@@ -121,6 +126,9 @@ def find_bags(arguments: Sequence[str | Path], exclude: str | Path | None = None
         path = Path(arg)
         if not path.exists():
             raise BagError(f'bag {path}: no such file or folder')
+        if not (path.is_file() or path.is_dir()):
+            raise BagError(f'bag {path}: {file_kind(path.stat().st_mode)}, not a bag (expected a rosbag2 folder or '
+                           'a .db3/.mcap file)')
         if path.is_file():
             if not path.name.endswith(BAG_SUFFIXES):
                 raise BagError(f'bag {path}: not a bag (expected a rosbag2 folder or a .db3/.mcap file)')
@@ -220,7 +228,7 @@ def run_bag(job: BagJob) -> dict[str, Any]:
         row.update({'messages': counts['inputs'], 'compared': counts['compared'], 'skipped': counts['skipped'],
                     'overall_level_error_db': _number(overall.get('level_diff_db'))})
         row.update({col: bands.get(name) for col, name in zip(BAND_COLUMNS, BANDS.nominal, strict=True)})
-    except BagError as exc:
+    except TyreWaveError as exc:         # BagError, a failed write (OutputWriteError) ...: their one line
         row['error'] = str(exc)
     except Exception as exc:  # noqa: BLE001 (a foreign or damaged bag may fail anywhere; the campaign goes on)
         row['error'] = f'bag {job.bag}: {type(exc).__name__}: {exc}'.replace('\n', ' ')

@@ -29,11 +29,20 @@ from typing import Any
 
 from ..core.errors import TyreWaveError
 
-__all__ = ['EngineError', 'check_workers', 'cpu_count', 'dashboard_line', 'dask_client']
+__all__ = ['EngineError', 'check_scheduler_address', 'check_workers', 'cpu_count', 'dashboard_line', 'dask_client',
+           'max_local_workers', 'probe_scheduler']
 
 #: Seconds to wait for the scheduler to answer and for the first worker to join.
 CONNECT_TIMEOUT_S = 30.0
+#: Seconds :func:`probe_scheduler` waits for a TCP connection and then for the scheduler's handshake.
+PROBE_TIMEOUT_S = 5.0
+#: Local worker processes allowed per CPU: one task per CPU is the fastest; more only queue for the CPUs
+#: (and each is a Python process of its own to start and hold in memory).
+MAX_WORKERS_PER_CPU = 2
+#: Largest first message of the probe, bytes (a Dask handshake is about a hundred).
+_MAX_HANDSHAKE_BYTES = 1 << 20
 _ADDRESS = re.compile(r'^(tcp|tls|inproc|ucx|ws|wss)://\S+$')
+_HOST_PORT = re.compile(r'^(?P<host>\[[^\]]*\]|[^:/\[\]]+)(?::(?P<port>[^/]*))?/?$')
 
 
 class EngineError(TyreWaveError):
@@ -48,11 +57,109 @@ def cpu_count() -> int:
         return max(os.cpu_count() or 1, 1)
 
 
+def max_local_workers() -> int:
+    """Return the most local worker processes allowed: :data:`MAX_WORKERS_PER_CPU` per CPU of this process."""
+    return MAX_WORKERS_PER_CPU * cpu_count()
+
+
+def _host_port(address: str) -> tuple[str, int] | None:
+    """Return ``(host, port)`` of a ``tcp://`` or ``tls://`` address (port 8786 if none), None for other protocols.
+
+    Raises
+    ------
+    EngineError
+        No host, or a port that is not a whole number from 1 to 65535.
+    """
+    protocol, _, rest = address.partition('://')
+    if protocol not in ('tcp', 'tls'):
+        return None
+    match = _HOST_PORT.match(rest)
+    if match is None:
+        raise EngineError(f'--scheduler {address!r}: expected a Dask scheduler address such as tcp://host:8786')
+    host, port = match['host'].strip('[]'), match['port']
+    if port is None or port == '':
+        return host, 8786
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise EngineError(f'--scheduler {address!r}: port {port!r} is not a port number (1 to 65535); expected an '
+                          'address such as tcp://host:8786')
+    return host, int(port)
+
+
 def check_scheduler_address(address: str) -> str:
-    """Return ``address`` if it looks like ``tcp://host:port`` (or another Dask protocol), else raise EngineError."""
+    """Return ``address`` if it is a Dask scheduler address (``tcp://host:port`` ...), else raise EngineError.
+
+    Only the form is checked (no network): the protocol, and for ``tcp://``
+    and ``tls://`` a host and a port from 1 to 65535.
+    """
     if not _ADDRESS.match(address):
         raise EngineError(f'--scheduler {address!r}: expected a Dask scheduler address such as tcp://host:8786')
+    _host_port(address)
     return address
+
+
+def probe_scheduler(address: str, timeout_s: float | None = None) -> None:
+    """Check that a Dask scheduler answers at a ``tcp://`` ``address``, within ``timeout_s`` (:data:`PROBE_TIMEOUT_S`).
+
+    A plain socket connects and reads the first message, which a Dask
+    scheduler sends at once (its handshake: an 8-byte length, then a small
+    msgpack frame naming ``pickle-protocol``); the probe answers with the same
+    handshake, as a Dask client would, and closes.  So a wrong address is named
+    within seconds, with what is wrong: no such host, nothing listening, or
+    something that is not a Dask scheduler (a dashboard's HTTP port, another
+    service) - where Dask's client would wait :data:`CONNECT_TIMEOUT_S`, or
+    take a stranger's first bytes for the length of a message and run out of
+    memory.  Other protocols (``tls://`` among them) are left to Dask.
+
+    Raises
+    ------
+    EngineError
+        One line: the address and what is wrong with it.
+    """
+    import socket
+    import struct
+    import time
+
+    target = _host_port(check_scheduler_address(address))
+    if target is None or not address.startswith('tcp://'):
+        return
+    host, port = target
+    timeout_s = PROBE_TIMEOUT_S if timeout_s is None else timeout_s
+    where = f'cannot connect to the Dask scheduler at {address}'
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout_s)
+    except socket.gaierror as exc:
+        raise EngineError(f'{where}: the host {host!r} is unknown ({exc.strerror or exc})') from None
+    except TimeoutError:
+        raise EngineError(f'{where}: no answer to the connection within {timeout_s:g} s (a wrong host, or a '
+                          'firewall)') from None
+    except OSError as exc:
+        raise EngineError(f'{where}: nothing listens on {host} port {port} ({exc.strerror or exc})') from None
+    not_dask = f'{address} is not a Dask scheduler'
+    with sock:
+        deadline = time.monotonic() + timeout_s
+        data = b''
+        try:
+            while len(data) < 8 or len(data) < 8 + struct.unpack('<Q', data[:8])[0]:
+                if len(data) >= 8 and struct.unpack('<Q', data[:8])[0] > _MAX_HANDSHAKE_BYTES:
+                    raise EngineError(f'{not_dask}: it answered {data[:16]!r}..., not a Dask handshake (is it '
+                                      'another service?)')
+                sock.settimeout(max(deadline - time.monotonic(), 1e-3))
+                chunk = sock.recv(65536)
+                if not chunk:
+                    raise EngineError(f'{not_dask}: it closed the connection without a Dask handshake')
+                data += chunk
+        except TimeoutError:
+            raise EngineError(f'{not_dask}: something listens there but sent no Dask handshake within '
+                              f'{timeout_s:g} s (the dashboard port, 8787, or another service?)') from None
+        except OSError as exc:
+            raise EngineError(f'{where}: the connection failed ({exc.strerror or exc})') from None
+        handshake = data[:8 + struct.unpack('<Q', data[:8])[0]]
+        if b'pickle-protocol' not in handshake:
+            raise EngineError(f'{not_dask}: it answered {data[:16]!r}..., not a Dask handshake')
+        try:
+            sock.sendall(handshake)        # what the scheduler sent: a valid handshake, so it closes quietly
+        except OSError:
+            pass
 
 
 @contextmanager
@@ -63,16 +170,25 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, *,
     Raises
     ------
     EngineError
-        The scheduler does not answer within :data:`CONNECT_TIMEOUT_S`, or no worker joins it in that time.
+        More local workers than :func:`max_local_workers`; an address that is no Dask scheduler
+        (:func:`probe_scheduler`); the scheduler does not answer within :data:`CONNECT_TIMEOUT_S`, or no
+        worker joins it in that time.
     """
-    from dask.distributed import Client, LocalCluster
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as exc:      # optional: rosdep has no key for Dask (package.xml)
+        raise EngineError(f'this needs dask and distributed, which are not importable here ({exc}); install them '
+                          'with pip (README, "On a normal ROS 2 Jazzy install")') from None
 
     if scheduler is not None:
-        check_scheduler_address(scheduler)
+        probe_scheduler(scheduler)
         try:
             client = Client(scheduler, timeout=f'{CONNECT_TIMEOUT_S}s')
         except (OSError, TimeoutError) as exc:
             raise EngineError(f'cannot connect to the Dask scheduler at {scheduler}: {exc}') from None
+        except MemoryError:     # a peer that is not Dask: its first bytes taken for a message length
+            raise EngineError(f'{scheduler} is not a Dask scheduler (its first message was no Dask '
+                              'handshake)') from None
         try:
             try:
                 client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
@@ -84,6 +200,9 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, *,
             client.close()
         return
     n = workers or cpu_count()
+    if not 1 <= n <= max_local_workers():
+        raise EngineError(f'{n} local workers asked for; allowed: 1 to {max_local_workers()} '
+                          f'({MAX_WORKERS_PER_CPU} per CPU, {cpu_count()} CPUs here)')
     with warnings.catch_warnings():
         # Port 8787 taken (another cluster on this machine): Dask picks a free one, and dashboard_line shows it.
         warnings.filterwarnings('ignore', message='Port .* is already in use', category=UserWarning)

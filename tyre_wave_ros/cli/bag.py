@@ -12,7 +12,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from .arguments import CliError, positive_int
+from ..core.outputs import check_outputs
+from .arguments import MAX_SEED, MAX_WAIT_S, CliError, seconds, whole_number
 
 __all__ = ['register']
 
@@ -42,9 +43,13 @@ def _cmd_make_example_bag(args: argparse.Namespace) -> int:
         from ..bag.errors import BagError
         from ..bag.example import ExampleSettings, write_example_bag
 
-    tyre = load_config(args.config)
+    check_outputs(args.out, [('--config', args.config)], option='OUT')
     try:
         settings = ExampleSettings(messages=args.messages, bins=args.bins, seed=args.seed)
+    except BagError as exc:
+        raise CliError(str(exc)) from None
+    tyre = load_config(args.config)
+    try:
         path = write_example_bag(args.out, tyre, storage=args.storage, settings=settings)
     except BagError as exc:
         raise CliError(str(exc)) from None
@@ -55,23 +60,42 @@ def _cmd_make_example_bag(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from .fit import band_config, band_options
     from .model import load_config
 
     with _bag_dependencies():
         from ..bag.errors import BagError
+        from ..bag.outputs import INPUT_BAG, output_names, recording
         from ..bag.validate import validate_bag
         from ..bag.validate_psd import is_psd_topic, validate_psd_bag
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CliError(f'--out {args.out} is a file; give a folder for the report (created if needed)')
-    tyre = load_config(args.config)
+    check_outputs(args.out, [(INPUT_BAG, recording(args.bag)), ('--config', args.config),
+                             ('--uncertainty', args.uncertainty)], names=output_names(not args.no_plots))
+    tyre = load_config(band_config(args))
+    options = band_options(args, tyre)
     validate = validate_psd_bag if is_psd_topic(args.bag, args.topic) else validate_bag   # DisplacementPsd input
+    made: list = []
+
+    def bands(result):  # noqa: ANN001, ANN202 (a ValidationResult, a ValidationBands)
+        from ..bag.report import validation_bands
+
+        made.append(validation_bands(
+            result, tyre, options.uncertainty, options.confidence, summary=options.summary(),
+            monte_carlo=(lambda response: options.monte_carlo(response, tyre))
+            if options.method == 'montecarlo' else None))
+        return made[-1]
+
+    from ..model.uncertainty import UncertaintyError
+
     try:       # SIGTERM (cli.main) cleans up the partial outputs as Ctrl-C does
         result = validate(args.bag, tyre, args.out, topic=args.topic, measured_topic=args.measured_topic,
                           storage=args.storage, strict=args.strict, overwrite=args.overwrite,
-                          progress=_progress_enabled(args), plots=not args.no_plots)
-    except BagError as exc:
+                          progress=_progress_enabled(args), plots=not args.no_plots,
+                          prediction_bands=bands if options is not None else None)
+    except (BagError, UncertaintyError) as exc:
         raise CliError(str(exc)) from None
     except OSError as exc:
         raise CliError(f'cannot write the report into {args.out}: {exc.strerror or exc}') from None
@@ -83,6 +107,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         line += (f'; overall level difference {overall["level_diff_db"]:+.3f} dB, third-octave rms '
                  f'{overall["band_diff_rms_db"]:.3f} dB')
     print(line)
+    if made:
+        from .fit import warn
+
+        limits = made[-1]
+        warn(limits.warnings)
+        print(f'predicted overall level {limits.overall_level_db:.3f} dB re 1 N^2, {100 * options.confidence:g} % '
+              f'band {limits.overall_lower_db:.3f} .. {limits.overall_upper_db:.3f} dB ({options.method})')
     print(f'report: {args.out}/report.md')
     return 0
 
@@ -96,7 +127,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         summary = replay_bag(args.bag, topic=args.topic, rate=args.rate, loop=args.loop, start_s=args.start,
                              duration_s=args.duration, namespace=args.namespace, record_out=args.record_out,
                              storage=args.storage, wait_s=args.wait, answer_timeout_s=args.answer_timeout,
-                             window=args.window, strict=args.strict, progress=_progress_enabled(args))
+                             window=args.window, strict=args.strict, progress=_progress_enabled(args),
+                             clock_hz=args.clock_hz if args.clock else None)
     except BagError as exc:
         raise CliError(str(exc)) from None
     except ReplayFailed as exc:
@@ -107,9 +139,37 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _non_negative(text: str) -> float:
-    value = float(text)
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a finite number >= 0, got {text!r}') from None
     if not value >= 0 or value == float('inf'):
         raise argparse.ArgumentTypeError(f'expected a finite number >= 0, got {text}')
+    return value
+
+
+#: Longest ``replay --start`` and ``--duration``, seconds (about 31 years; nanosecond stamps span 292).
+MAX_BAG_SECONDS = 1e9
+#: Most ``replay --window``: the depth of replay's topics (``bag.replay.QOS_DEPTH``, the node's ``qos_depth``);
+#: more answers outstanding than that would be dropped by the history.
+MAX_WINDOW = 1000
+#: Most bins in all of ``make-example-bag`` (``bag.example.MAX_TOTAL_BINS``), for the help.
+MAX_EXAMPLE_BINS = 100_000_000
+
+
+#: ``replay --clock`` rates, Hz (``bag.replay.CLOCK_HZ`` and its bounds): the default of ``ros2 bag play --clock``.
+CLOCK_HZ = 40.0
+CLOCK_HZ_RANGE = (0.1, 1000.0)
+
+
+def _clock_hz(text: str) -> float:
+    lo, hi = CLOCK_HZ_RANGE
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a rate in Hz from {lo:g} to {hi:g}, got {text!r}') from None
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f'expected a rate in Hz from {lo:g} to {hi:g}, got {text}')
     return value
 
 
@@ -133,11 +193,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('out', metavar='OUT', help='new bag folder (must not exist)')
     p.add_argument('--storage', choices=STORAGE_CHOICES, default='sqlite3', help='storage plugin (default: sqlite3)')
     p.add_argument('--config', metavar='FILE', help=f'nominal tyre: {config_help}')
-    p.add_argument('--messages', type=positive_int, default=300, metavar='N',
-                   help='number of spectra, one every 0.1 s (default: 300)')
-    p.add_argument('--bins', type=positive_int, default=1024, metavar='N',
-                   help='frequency bins of 3.125 Hz each, from 3.125 Hz (default: 1024, up to 3.2 kHz)')
-    p.add_argument('--seed', type=int, default=2006, help='random seed (default: 2006)')
+    p.add_argument('--messages', type=whole_number(1, 1_000_000), default=300, metavar='N',
+                   help='number of spectra, one every 0.1 s (default: 300; at most 1000000, and at most '
+                        f'{MAX_EXAMPLE_BINS} bins in all, about 13 GB)')
+    p.add_argument('--bins', type=whole_number(1, 1_000_000), default=1024, metavar='N',
+                   help='frequency bins of 3.125 Hz each, from 3.125 Hz (default: 1024, up to 3.2 kHz; at most '
+                        '1000000)')
+    p.add_argument('--seed', type=whole_number(0, MAX_SEED), default=2006,
+                   help='random seed, a whole number >= 0 (default: 2006)')
     p.set_defaults(handler=_cmd_make_example_bag)
 
     p = sub.add_parser(
@@ -160,6 +223,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--overwrite', action='store_true', help='replace an existing DIR/predictions bag')
     p.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
     _add_progress(p)
+    from .fit import add_band_arguments
+
+    add_band_arguments(p)
     p.set_defaults(handler=_cmd_validate)
 
     p = sub.add_parser(
@@ -177,18 +243,28 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='time scale of the recorded timing (2 = twice as fast); 0 = as fast as the node answers '
                         '(default: 1)')
     p.add_argument('--loop', action='store_true', help='start again at the end until interrupted (no answer check)')
-    p.add_argument('--start', type=_non_negative, default=0.0, metavar='S',
-                   help='skip the first S seconds of the bag (default: 0)')
-    p.add_argument('--duration', type=_non_negative, metavar='D', help='replay only D seconds (default: all)')
+    p.add_argument('--start', type=seconds(MAX_BAG_SECONDS, why='about 31 years'), default=0.0, metavar='S',
+                   help=f'skip the first S seconds of the bag (default: 0; at most {MAX_BAG_SECONDS:g})')
+    p.add_argument('--duration', type=seconds(MAX_BAG_SECONDS, why='about 31 years'), metavar='D',
+                   help=f'replay only D seconds (default: all; at most {MAX_BAG_SECONDS:g})')
     p.add_argument('--record-out', metavar='BAG', help='record the inputs sent and the answers into this new bag')
     p.add_argument('--storage', choices=STORAGE_CHOICES, default='sqlite3',
                    help='storage of --record-out (default: sqlite3)')
-    p.add_argument('--wait', type=_non_negative, default=30.0, metavar='S',
-                   help='seconds to wait for the node to appear (default: 30)')
-    p.add_argument('--answer-timeout', type=_non_negative, default=10.0, metavar='S',
-                   help='seconds to wait for outstanding answers after the last message (default: 10)')
-    p.add_argument('--window', type=positive_int, default=8, metavar='N',
-                   help='with --rate 0: at most N messages awaiting an answer (default: 8)')
+    p.add_argument('--wait', type=seconds(), default=30.0, metavar='S',
+                   help=f'seconds to wait for the node to appear (default: 30; at most {MAX_WAIT_S:g}, a day)')
+    p.add_argument('--answer-timeout', type=seconds(), default=10.0, metavar='S',
+                   help='seconds to wait for outstanding answers after the last message (default: 10; at most '
+                        f'{MAX_WAIT_S:g})')
+    p.add_argument('--window', type=whole_number(1, MAX_WINDOW, 'the depth of the topics\' history'),
+                   default=8, metavar='N',
+                   help='with --rate 0: at most N messages awaiting an answer (default: 8; at most '
+                        f'{MAX_WINDOW}, the depth of the topics\' history, beyond which answers are lost)')
     p.add_argument('--strict', action='store_true', help='stop at the first malformed message (exit code 2)')
+    p.add_argument('--clock', action='store_true',
+                   help="publish the bag's record time on /clock (rosgraph_msgs/Clock) for nodes started with "
+                        '-p use_sim_time:=true: before each message, and --clock-hz times a second between them')
+    p.add_argument('--clock-hz', type=_clock_hz, default=CLOCK_HZ, metavar='HZ',
+                   help=f'with --clock: how often a second the time is published between messages (default: '
+                        f'{CLOCK_HZ:g}, as ros2 bag play --clock; {CLOCK_HZ_RANGE[0]:g} to {CLOCK_HZ_RANGE[1]:g})')
     _add_progress(p)
     p.set_defaults(handler=_cmd_replay, ros_signals=True)

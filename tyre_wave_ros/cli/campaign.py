@@ -12,26 +12,32 @@ import argparse
 import sys
 from pathlib import Path
 
-from .arguments import CliError, positive_int
+from .arguments import CliError, local_workers
 
 __all__ = ['register']
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
     from ..bag.errors import BagError
-    from ..campaign.bags import BagJob, find_bags, run_campaign
+    from ..bag.outputs import INPUT_BAG, recording
+    from ..campaign.bags import REPORT_FILES, BagJob, find_bags, run_campaign
     from ..campaign.engine import EngineError, check_scheduler_address
+    from ..core.outputs import check_outputs
     from .model import load_config
 
     tyre = load_config(args.config)
     out = Path(args.out).resolve()
     if out.exists() and not out.is_dir():
         raise CliError(f'--out {args.out}: exists and is not a folder')
+    made: list[Path] = []
     try:
         if args.scheduler is not None:
             check_scheduler_address(args.scheduler)
         bags = find_bags(args.bags, exclude=out)
-        out.mkdir(parents=True, exist_ok=True)
+        # Before anything is written: OUT, OUT/<bag name>/ and the report must stay out of every recording.
+        check_outputs(args.out, [(INPUT_BAG, recording(bag)) for bag, _ in bags] + [('--config', args.config)],
+                      names=[name for _, name in bags] + list(REPORT_FILES))
+        made = _make_folder(out)
         jobs = [BagJob(str(bag), name, str(out), tyre, topic=args.topic, measured_topic=args.measured_topic,
                        plots=not args.no_plots) for bag, name in bags]
         progress = args.progress if args.progress is not None else sys.stderr.isatty()
@@ -39,14 +45,37 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         result = run_campaign(jobs, out, workers=args.workers, scheduler=args.scheduler,
                               overwrite=args.overwrite, progress=progress, report_plots=not args.no_plots)
     except (BagError, EngineError) as exc:
+        _remove_if_empty(made)
         raise CliError(str(exc)) from None
-    except OSError as exc:
-        raise CliError(f'cannot write into {args.out}: {exc.strerror or exc}') from None
+    except OSError as exc:    # the campaign's own report (each bag's outputs are complete or absent, validate's rule)
+        _remove_if_empty(made)
+        raise CliError(f'cannot write the campaign report into {args.out} ({exc.strerror or exc}); the bags '
+                       'validated so far are complete there, and a re-run resumes') from None
     failed = len(result.failed)
     print(f'{len(result.rows)} bags: {len(result.rows) - failed} validated, {failed} failed, '
           f'{result.reused} reused; {result.seconds:.1f} s')
     print(f'report: {out / "campaign.md"}')
     return 1 if failed else 0
+
+
+def _make_folder(out: Path) -> list[Path]:
+    """Create ``out`` and its missing parents; return the folders created, deepest first."""
+    made = []
+    p = out
+    while not p.exists() and p.parent != p:
+        made.append(p)
+        p = p.parent
+    out.mkdir(parents=True, exist_ok=True)
+    return made
+
+
+def _remove_if_empty(folders: list[Path]) -> None:
+    """Remove the folders :func:`_make_folder` created, as far as nothing was written into them."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -64,8 +93,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='tyre parameter file (ROS 2 parameter YAML); default: the embedded default tyre')
     p.add_argument('--out', required=True, metavar='DIR', help='output folder (created if needed)')
     g = p.add_mutually_exclusive_group()
-    g.add_argument('--workers', type=positive_int, metavar='N',
-                   help='local worker processes (default: the number of CPUs)')
+    g.add_argument('--workers', type=local_workers, metavar='N',
+                   help='local worker processes, at most two per CPU (default: the number of CPUs)')
     g.add_argument('--scheduler', metavar='ADDRESS',
                    help='run on an existing Dask cluster, e.g. tcp://host:8786 (started with "dask scheduler" and '
                         '"dask worker"); its workers must see the bags and DIR under the same absolute paths')

@@ -65,8 +65,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ``TYRE_WAVE_TRACEBACK=1`` to see the traceback).  Warnings are printed as
     one line each, ``tyre-wave CMD: warning: ...``.
 
-    The subcommands that talk to ROS (``set_defaults(ros_signals=True)``)
-    keep rclpy's own SIGINT/SIGTERM handling, which shuts their context down.
+    SIGTERM is :class:`~tyre_wave_ros.process.shutdown_signals.Terminated`
+    in every subcommand.  Those that talk to ROS
+    (``set_defaults(ros_signals=True)``) run rclpy in a context of their own,
+    for which rclpy installs no signal handler (its handlers come only with
+    the default context), so Ctrl-C is Python's ``KeyboardInterrupt`` there
+    too, and SIGTERM would otherwise kill them outright (``replay
+    --record-out`` then left its hidden partial bag behind).
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -79,8 +84,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     with warnings.catch_warnings():
         warnings.showwarning = show_warning
         try:
-            if getattr(args, 'ros_signals', False):
-                return int(args.handler(args) or 0)
             with sigterm_raises():
                 return int(args.handler(args) or 0)
         except Terminated:

@@ -13,11 +13,18 @@ as ``ros2 param`` does, with two differences a tyre needs:
 * ``set`` converts an integer to a double for a double parameter
   (``pressure_pa 250000``); rclpy's type check refuses that at run time, while
   params files accept it.
-
-``dump`` writes exactly what ``ros2 param dump`` writes (one block keyed by the
-node's fully qualified name, names split at ``.``, ``yaml.dump`` with
-``default_flow_style=False``); the node loads it back with ``--params-file``
-and this command loads it back at run time.
+* ``dump`` writes a file that moves between namespaces: what ``ros2 param
+  dump`` writes (names split at ``.``, ``yaml.dump`` with
+  ``default_flow_style=False``), but keyed ``tyre_wave_node`` instead of the
+  node's fully qualified name, without the QoS overrides that equal the node's
+  defaults, and with the others (they name this node's resolved topics) in a
+  second block keyed by that name (:func:`dump_text`).  It starts
+  (``--params-file``) or loads into (``tyre-wave param load``, ``ros2 param
+  load``) the same tyre in any namespace, and the same node, QoS included, in
+  its own.
+* ``load`` takes the values a node started with the file would get
+  (:func:`~tyre_wave_ros.ros.precedence.intended_values`: rcl's precedence,
+  a bare ``tyre_wave_node:`` block in any namespace).
 """
 
 from __future__ import annotations
@@ -49,14 +56,39 @@ def _insert(tree: dict[str, Any], name: str, value: Any) -> None:
         tree[name] = value
 
 
+def _default_qos(name: str, values: dict[str, Any]) -> bool:
+    """Whether QoS override ``name`` of a tyre_wave_node has the value the node uses without it (``qos_depth``)."""
+    from ..ros.qos import spectrum_qos
+
+    profile = spectrum_qos(int(values.get('qos_depth', 0)))
+    policy = name.rpartition('.')[2]
+    default = profile.depth if policy == 'depth' else getattr(getattr(profile, policy, None), 'name', '').lower()
+    return policy in ('reliability', 'durability', 'history', 'depth') and values[name] == default
+
+
 def dump_text(node_name: str, values: dict[str, Any]) -> str:
-    """Return the text ``ros2 param dump NODE`` prints for these parameter values."""
+    """Return the params file of these parameter values that moves between namespaces (see the module docstring).
+
+    ``node_name`` is the node's fully qualified name.  For a ``tyre_wave_node`` the block of everything but the
+    QoS overrides is keyed by the bare name (the node applies it in any namespace, and ``ros2 param load``
+    without ``--use-wildcard`` reads it), QoS overrides equal to what the node has without them are left out,
+    and the others are keyed by ``node_name``: they name this node's topics.  Other nodes: keyed ``/**``.
+    """
     import yaml
 
-    tree: dict[str, Any] = {}
+    tyre = node_name.rpartition('/')[2] == NODE
+    anywhere = NODE if tyre else '/**'
+    trees: dict[str, dict[str, Any]] = {anywhere: {}, node_name: {}}
     for name in sorted(values):
-        _insert(tree, name, values[name])
-    return yaml.dump({node_name: {'ros__parameters': tree}}, default_flow_style=False) + '\n'
+        if not name.startswith('qos_overrides.'):
+            _insert(trees[anywhere], name, values[name])
+        elif not (tyre and _default_qos(name, values)):
+            _insert(trees[node_name], name, values[name])
+    blocks = {key: {'ros__parameters': tree} for key, tree in trees.items() if tree}
+    head = (f'# Parameters of {node_name} ("tyre-wave param dump"). "{anywhere}" holds all but the QoS\n'
+            '# overrides, so the file starts or loads the same tyre in any namespace; QoS overrides that differ\n'
+            "# from the node's defaults name this node's topics and stay in the block of its name.\n")
+    return head + yaml.dump(blocks, default_flow_style=False, sort_keys=False) + '\n'
 
 
 class _Client:
@@ -186,7 +218,8 @@ def _cmd_dump(args: argparse.Namespace) -> int:
 
 def _cmd_load(args: argparse.Namespace) -> int:
     from ..model.parameters import ParameterError
-    from ..ros.params_file import key_matches, read_params_file
+    from ..ros.params_file import file_assignments, read_params_file
+    from ..ros.precedence import intended_values
 
     timeout = check_timeout(args.timeout)
     node_name = _node_name(args)
@@ -194,10 +227,8 @@ def _cmd_load(args: argparse.Namespace) -> int:
         params = read_params_file(args.file)
     except ParameterError as exc:
         raise CliError(str(exc)) from None
-    values: dict[str, Any] = {}
-    for key, block in params.blocks.items():
-        if key in (NODE, f'/{NODE}', args.node, f'/{args.node}') or key_matches(key, node_name):
-            values.update(block)
+    chosen = intended_values(file_assignments(params), node_name, node_name.rpartition('/')[2])
+    values: dict[str, Any] = {name: a.value for name, a in chosen.items()}
     if not values:
         raise CliError(f'{args.file} has no parameters for {node_name} (node keys: {", ".join(params.blocks)})')
     with ros_session('tyre_wave_cli_param') as ros:
@@ -244,7 +275,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument('assignments', nargs='+', metavar='NAME VALUE')
     common(q)
     q.set_defaults(handler=_cmd_set, ros_signals=True)
-    q = verbs.add_parser('dump', help='write every parameter as a params file (what "ros2 param dump" writes)')
+    q = verbs.add_parser('dump', help='write every parameter as a params file that moves between namespaces',
+                         description='Write every parameter as "ros2 param dump" does, but keyed "tyre_wave_node" '
+                                     "(QoS overrides that differ from the node's defaults name its topics and stay "
+                                     'keyed by its name): the file starts or loads the same tyre in any namespace '
+                                     '(--params-file, param load, ros2 param load).')
     q.add_argument('--output', metavar='FILE', help='file to write (default: standard output)')
     common(q)
     q.set_defaults(handler=_cmd_dump, ros_signals=True)

@@ -98,7 +98,12 @@ def _cmd_call_stiffness(args: argparse.Namespace) -> int:
     service = qualified_name(args.namespace, args.service)
     iface = interfaces()
     with ros_session('tyre_wave_cli_call') as ros:
-        client = ros.node.create_client(iface.srv.GetDynamicStiffness, service)
+        from ..ros.qos import service_qos
+        from ..ros.settings import SERVICE_QUEUE_DEPTH
+
+        # Fast DDS hands every client every answer; rclpy's default depth of 10 loses this one's among many.
+        client = ros.node.create_client(iface.srv.GetDynamicStiffness, service,
+                                        qos_profile=service_qos(SERVICE_QUEUE_DEPTH))
         if not ros.spin_until(client.service_is_ready, time.monotonic() + timeout):
             raise CliError(f'no node offers {service} within {timeout:g} s — is tyre_wave_node running '
                            '(same ROS_DOMAIN_ID, right --namespace)?')

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .arguments import CliError
+from .arguments import MAX_WAIT_S, CliError
 
 __all__ = ['DEFAULT_TIMEOUT_S', 'RosSession', 'check_timeout', 'interfaces', 'qualified_name', 'ros_session']
 
@@ -94,7 +94,12 @@ def interfaces() -> Any:
 
 
 def check_timeout(timeout_s: float) -> float:
-    """Return ``timeout_s`` if it is a finite number of seconds > 0; else :class:`CliError` naming ``--timeout``."""
-    if not (np.isfinite(timeout_s) and timeout_s > 0):
-        raise CliError(f'--timeout must be a positive number of seconds, got {timeout_s:g}')
+    """Return ``timeout_s`` if it is > 0 and at most :data:`.arguments.MAX_WAIT_S` (a day); else :class:`CliError`.
+
+    Called first by every client subcommand, before any ROS work: a timeout of
+    ``1e300`` s would wait for ever as surely as ``inf`` (refused too).
+    """
+    if not (np.isfinite(timeout_s) and 0 < timeout_s <= MAX_WAIT_S):
+        raise CliError(f'--timeout must be a positive number of seconds, at most {MAX_WAIT_S:g} (a day), got '
+                       f'{timeout_s:g}')
     return timeout_s

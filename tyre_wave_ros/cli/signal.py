@@ -11,16 +11,19 @@ import csv
 import json
 import sys
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 import numpy as np
 
+from ..core.outputs import WRITE_ERRORS, Staging, check_outputs, write_failed
 from ..signal.errors import SignalError
-from .arguments import CliError
+from .arguments import CliError, check_out_folder
 
 __all__ = ['register']
 
 KMH = 3.6
+#: What ``force-psd --out DIR`` writes into DIR.
+FORCE_PSD_FILES = ('force_psd.csv', 'bands.csv', 'force_psd.json', 'force_psd.png')
 #: Default grid of ``force-psd --road-class``: 1 Hz steps covering the third-octave bands 20 Hz .. 3.15 kHz.
 DEFAULT_ROAD_GRID_HZ = (1.0, 3550.0, 1.0)
 
@@ -128,9 +131,15 @@ def _cmd_force_psd(args: argparse.Namespace) -> int:
     from ..model.hubforce import hub_force_transfer
     from ..signal.bands import band_mean_square, bin_widths_hz, third_octave_bands
     from ..signal.force_psd import HUB_FORCE_PSD_COMPONENTS, hub_force_psd, level_db_re_1
+    from .fit import band_config, band_options
     from .model import load_config
 
-    tyre = load_config(args.config)
+    if args.out:     # before any work: never into or over an input
+        check_out_folder(args.out)
+        check_outputs(args.out, [('--config', args.config), ('--psd-csv', args.psd_csv),
+                                 ('--uncertainty', args.uncertainty)], names=FORCE_PSD_FILES)
+    tyre = load_config(band_config(args))
+    options = band_options(args, tyre)
     if args.psd_csv:
         if args.frequencies_hz is not None or args.log_range is not None:
             raise CliError('--frequencies-hz and --log-range are for --road-class; with --psd-csv the CSV gives them')
@@ -166,59 +175,120 @@ def _cmd_force_psd(args: argparse.Namespace) -> int:
                           'rms_n': None if not np.isfinite(ms) else ms ** 0.5,
                           'level_db': None if not np.isfinite(ms) or ms <= 0 else 10 * np.log10(ms)}
                          for n, lo, hi, ms in rows]}
+    limits = None
+    if options is not None:
+        limits = _force_psd_limits(options, tyre, f, forces['total'], forces['total'] * bin_widths_hz(f), bands,
+                                   band_ms)
+        summary['uncertainty'] = options.summary() | {
+            'warnings': limits['warnings'], 'total_level_lower_db': limits['total_level_lower_db'].tolist(),
+            'total_level_upper_db': limits['total_level_upper_db'].tolist()}
+        for band, lo, hi in zip(summary['bands'], limits['level_lower_db'], limits['level_upper_db'], strict=True):
+            band['level_lower_db'] = float(lo) if np.isfinite(lo) else None
+            band['level_upper_db'] = float(hi) if np.isfinite(hi) else None
     out = sys.stdout
     if args.format == 'json':
         json.dump(summary, out)
         out.write('\n')
     elif args.format == 'csv':
-        _band_csv(rows, out)
+        _band_csv(rows, out, limits)
     else:
         out.write(f'# hub force of {tyre.name}, {source}\n')
         out.write(f'# rms over {f[0]:g} .. {f[-1]:g} Hz: {total_ms ** 0.5:.6g} N\n')
-        out.write(f'{"band_hz":>8} {"lower_hz":>9} {"upper_hz":>9} {"rms_n":>12} {"level_db":>9}   '
-                  '[N, dB re 1 N^2]\n')
-        for n, lo, hi, ms in rows:
+        if limits is not None:
+            out.write(f'# {100 * options.confidence:g} % bands ({options.method}) of the band levels, from the fit '
+                      f'in {options.path}\n')
+        out.write(f'{"band_hz":>8} {"lower_hz":>9} {"upper_hz":>9} {"rms_n":>12} {"level_db":>9}'
+                  + (f' {"lower_db":>9} {"upper_db":>9}' if limits is not None else '') + '   [N, dB re 1 N^2]\n')
+        for i, (n, lo, hi, ms) in enumerate(rows):
             rms = f'{ms ** 0.5:12.6g}' if np.isfinite(ms) else f'{"":>12}'
             level = f'{10 * np.log10(ms):9.2f}' if np.isfinite(ms) and ms > 0 else f'{"":>9}'
+            if limits is not None:
+                level += ''.join(f' {v:9.2f}' if np.isfinite(v) else f' {"":>9}'
+                                 for v in (limits['level_lower_db'][i], limits['level_upper_db'][i]))
             out.write(f'{n:>8} {lo:9.1f} {hi:9.1f} {rms} {level}\n')
     if args.out:
         written = _write_force_outputs(Path(args.out), f, s, forces, rows, summary, HUB_FORCE_PSD_COMPONENTS,
-                                       level_db_re_1)
+                                       level_db_re_1, limits)
         for path in written:
             print(path, file=sys.stderr)
     return 0
 
 
-def _band_csv(rows: list, out: TextIO) -> None:
-    out.write('nominal_hz,lower_hz,upper_hz,rms_n,level_db\n')
-    for n, lo, hi, ms in rows:
+def _force_psd_limits(options: Any, tyre: Any, f: np.ndarray, psd_n2_per_hz: np.ndarray, energy_n2: np.ndarray,
+                      bands: Any, band_ms: np.ndarray) -> dict[str, Any]:
+    """Return the bands of ``force-psd --uncertainty``: of the total PSD's level per bin and of each band level.
+
+    The PSD's level moves with ``20 log10 |H|`` of the total transfer (the displacement PSD is given); a band's
+    level with the energy-weighted mean of its bins' (``energy_band_limits``).  Bands the grid does not cover
+    stay empty (NaN).
+    """
+    from ..model.prediction_bands import QuantityResponse, energy_band_limits
+    from ..model.uncertainty import UncertaintyError
+    from ..signal.force_psd import level_db_re_1
+
+    response = QuantityResponse('hub_force_per_displacement', f)
+    lin = options.linearise(response, tyre)
+    samples = options.monte_carlo(response, tyre) if options.method == 'montecarlo' else None
+    per_bin = options.bands(response, tyre, f, linearisation=lin, samples=samples)
+    members = [np.nonzero((f >= lo) & (f < hi))[0] if np.isfinite(ms) else np.zeros(0, dtype=np.intp)
+               for lo, hi, ms in zip(bands.lower_hz, bands.upper_hz, band_ms, strict=True)]
+    try:
+        _, lower, upper = energy_band_limits(lin, options.uncertainty, options.confidence, energy_n2, members, samples)
+    except UncertaintyError as exc:
+        raise CliError(str(exc)) from None
+    total = level_db_re_1(psd_n2_per_hz)
+    return {'warnings': list(per_bin.warnings),
+            'total_level_lower_db': total + (per_bin.level_lower_db - per_bin.level_db),
+            'total_level_upper_db': total + (per_bin.level_upper_db - per_bin.level_db),
+            'level_lower_db': lower, 'level_upper_db': upper}
+
+
+def _band_csv(rows: list, out: TextIO, limits: dict | None = None) -> None:
+    out.write('nominal_hz,lower_hz,upper_hz,rms_n,level_db' + (',level_lower_db,level_upper_db' if limits else '')
+              + '\n')
+    for i, (n, lo, hi, ms) in enumerate(rows):
         rms = f'{ms ** 0.5:.10g}' if np.isfinite(ms) else ''
         level = f'{10 * np.log10(ms):.6f}' if np.isfinite(ms) and ms > 0 else ''
+        if limits:
+            level += ''.join(f',{v:.6f}' if np.isfinite(v) else ','
+                             for v in (limits['level_lower_db'][i], limits['level_upper_db'][i]))
         out.write(f'{n},{lo:.4f},{hi:.4f},{rms},{level}\n')
 
 
 def _write_force_outputs(out: Path, f: np.ndarray, s: np.ndarray, forces: dict, rows: list, summary: dict,
-                         components: tuple[str, ...], level_db) -> list[Path]:
+                         components: tuple[str, ...], level_db, limits: dict | None = None) -> list[Path]:
+    """Write :data:`FORCE_PSD_FILES` into ``out``: all of them, or (a failed write, SIGTERM) none.
+
+    ``limits`` (``--uncertainty``): the bands, as columns of ``force_psd.csv`` and ``bands.csv`` and shaded
+    in the plot.
+    """
+    staging = Staging(out, 'force-psd')
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        paths = [out / 'force_psd.csv', out / 'bands.csv', out / 'force_psd.json', out / 'force_psd.png']
+        staging.create()
+        paths = [staging.path / name for name in FORCE_PSD_FILES]
         with paths[0].open('w', encoding='utf-8') as fh:
             fh.write('frequency_hz,psd_m2_per_hz,' + ','.join(f'{c}_n2_per_hz' for c in components)
-                     + ',total_level_db\n')
+                     + ',total_level_db' + (',total_level_lower_db,total_level_upper_db' if limits else '') + '\n')
             levels = level_db(forces['total'])
             for i in range(f.size):
+                more = (f',{limits["total_level_lower_db"][i]:.6f},{limits["total_level_upper_db"][i]:.6f}'
+                        if limits else '')
                 fh.write(f'{f[i]:.10g},{s[i]:.10g},' + ','.join(f'{forces[c][i]:.10g}' for c in components)
-                         + f',{levels[i]:.6f}\n')
+                         + f',{levels[i]:.6f}{more}\n')
         with paths[1].open('w', encoding='utf-8') as fh:
-            _band_csv(rows, fh)
+            _band_csv(rows, fh, limits)
         paths[2].write_text(json.dumps(summary) + '\n', encoding='utf-8')
-        _plot_force_psd(paths[3], f, forces, rows, summary)
-    except OSError as exc:
-        raise CliError(f'cannot write into {out}: {exc.strerror or exc}') from None
-    return paths
+        _plot_force_psd(paths[3], f, forces, rows, summary, limits)
+        staging.commit(FORCE_PSD_FILES)
+    except WRITE_ERRORS as exc:
+        raise write_failed(exc, out) from None
+    finally:
+        staging.cleanup()
+    return [out / name for name in FORCE_PSD_FILES]
 
 
-def _plot_force_psd(path: Path, f: np.ndarray, forces: dict, rows: list, summary: dict) -> None:
+def _plot_force_psd(path: Path, f: np.ndarray, forces: dict, rows: list, summary: dict,
+                    limits: dict | None = None) -> None:
     import matplotlib
 
     matplotlib.use('Agg')
@@ -227,6 +297,10 @@ def _plot_force_psd(path: Path, f: np.ndarray, forces: dict, rows: list, summary
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 7), constrained_layout=True)
     with np.errstate(divide='ignore'):
         ax1.semilogx(f[f > 0], 10 * np.log10(forces['total'][f > 0]), label='total')
+        if limits:
+            u = summary['uncertainty']
+            ax1.fill_between(f[f > 0], limits['total_level_lower_db'][f > 0], limits['total_level_upper_db'][f > 0],
+                             alpha=0.3, lw=0, label=f'total, {100 * u["confidence"]:g} % band ({u["method"]})')
         for name in ('contact_patch', 'free_belt', 'free_acoustic', 'forced_acoustic'):
             ax1.semilogx(f[f > 0], 10 * np.log10(forces[name][f > 0]), lw=0.8, label=name)
     ax1.set_xlabel('frequency (Hz)')
@@ -237,6 +311,12 @@ def _plot_force_psd(path: Path, f: np.ndarray, forces: dict, rows: list, summary
     names = [r[0] for r in rows]
     levels = [10 * np.log10(r[3]) if np.isfinite(r[3]) and r[3] > 0 else np.nan for r in rows]
     ax2.bar(range(len(names)), levels)
+    if limits:
+        lo, hi = np.asarray(limits['level_lower_db']), np.asarray(limits['level_upper_db'])
+        mid = np.asarray(levels, dtype=float)
+        ax2.errorbar(range(len(names)), mid, yerr=[mid - lo, hi - mid], fmt='none', ecolor='k', capsize=3,
+                     label=f'{100 * summary["uncertainty"]["confidence"]:g} % band')
+        ax2.legend(fontsize=8)
     ax2.set_xticks(range(len(names)), names, rotation=60, fontsize=8)
     ax2.set_xlabel('third-octave band, nominal centre (Hz)')
     ax2.set_ylabel('band level (dB re 1 N²)')
@@ -250,6 +330,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     from ..bag.estimate import estimate_file
     from ..signal.spectral import WelchSettings
 
+    check_out_folder(args.out)
     try:
         settings = WelchSettings(segment_length=args.segment_length, overlap=args.overlap, averages=args.averages,
                                  window=args.window, detrend=args.detrend)
@@ -308,6 +389,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--format', choices=('table', 'csv', 'json'), default='table',
                    help='output format of the band table (default: table); json adds the PSDs')
     p.add_argument('--out', metavar='DIR', help='also write CSV, JSON and a PNG plot into DIR')
+    from .fit import add_band_arguments
+
+    add_band_arguments(p)
     p.set_defaults(handler=_cmd_force_psd)
 
     p = sub.add_parser(

@@ -6,6 +6,9 @@ always gives one :class:`InputFileError` naming the file and what is wrong,
 never a ``UnicodeDecodeError`` traceback or minutes of CPU and gigabytes of
 memory:
 
+* :func:`open_input_file`: a regular file opened for reading; a FIFO, a
+  device, a socket or a folder is refused at once (opening a FIFO would wait
+  for a writer forever, reading a device would never end);
 * :func:`read_text_file`: at most ``max_bytes`` bytes, strict UTF-8 (a byte
   order mark is allowed), the offset of the first undecodable byte in the error.
 * :func:`read_yaml_file`: that text parsed by PyYAML's ``SafeLoader`` with YAML
@@ -15,7 +18,9 @@ memory:
   aliases are 10^9 nodes from a few hundred bytes); ROS 2 parameter files have
   no use for them, so refusing them costs nothing and bounds the parse to the
   size of the file.  Nesting deeper than :data:`MAX_YAML_DEPTH` is refused too
-  (PyYAML's composer is recursive).
+  (PyYAML's composer is recursive), and so is a key given twice in one
+  mapping (PyYAML would keep the last value in silence; the node refuses
+  such a file, and so does every other reader).
 
 Standard library and PyYAML (imported on first use) only.
 """
@@ -23,16 +28,19 @@ Standard library and PyYAML (imported on first use) only.
 from __future__ import annotations
 
 import functools
+import os
 import re
+import stat
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 from .errors import TyreWaveError
 
 if TYPE_CHECKING:
     import yaml
 
-__all__ = ['MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'InputFileError', 'read_text_file', 'read_yaml_file', 'yaml_loader']
+__all__ = ['MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'InputFileError', 'file_kind', 'open_input_file', 'read_text_file',
+           'read_yaml_file', 'yaml_loader']
 
 #: Default size limit of a user file, bytes.  A whole tyre's parameter file is about 3 kB and a
 #: 100 000-bin spectrum CSV about 6 MB.
@@ -44,6 +52,49 @@ MAX_YAML_DEPTH = 64
 
 class InputFileError(TyreWaveError, ValueError):
     """A user file cannot be read, is too large, is not UTF-8 or not acceptable YAML (one line, names the file)."""
+
+
+def file_kind(mode: int) -> str:
+    """Return what a file of ``st_mode`` ``mode`` is, for messages ("a FIFO (named pipe)", "a folder" ...)."""
+    kinds = ((stat.S_ISDIR, 'a folder'), (stat.S_ISFIFO, 'a FIFO (named pipe)'), (stat.S_ISCHR, 'a character device'),
+             (stat.S_ISBLK, 'a block device'), (stat.S_ISSOCK, 'a socket'))
+    return next((text for test, text in kinds if test(mode)), 'not a regular file')
+
+
+def open_input_file(path: str | Path, what: str = 'file') -> BinaryIO:
+    """Open ``path`` for reading (binary) if it is a regular file; refuse anything else at once.
+
+    The file is opened without blocking (``O_NONBLOCK``), so that a FIFO opens
+    at once instead of waiting for a writer, and its type is taken from the
+    open descriptor (no window between a check and the open).
+
+    Raises
+    ------
+    InputFileError
+        Not a regular file (a FIFO, device, socket or folder: named), or the OS's reason it cannot be opened.
+    """
+    def refuse(mode: int) -> InputFileError:
+        return InputFileError(f'{path}: {what} is {file_kind(mode)}, not a regular file; refused (give a file)')
+
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, 'O_NONBLOCK', 0) | getattr(os, 'O_CLOEXEC', 0))
+    except OSError as exc:
+        try:
+            mode = os.stat(path).st_mode        # a socket cannot be opened at all: say what it is
+        except OSError:
+            mode = stat.S_IFREG
+        if not stat.S_ISREG(mode):
+            raise refuse(mode) from None
+        raise InputFileError(f'{path}: cannot read {what} ({exc.strerror or exc})') from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            raise refuse(mode)
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, 'rb')
+    except BaseException:
+        os.close(fd)
+        raise
 
 
 def read_text_file(path: str | Path, what: str = 'file', max_bytes: int = MAX_FILE_BYTES) -> str:
@@ -65,7 +116,7 @@ def read_text_file(path: str | Path, what: str = 'file', max_bytes: int = MAX_FI
     """
     path = Path(path)
     try:
-        with path.open('rb') as stream:
+        with open_input_file(path, what) as stream:
             data = stream.read(max_bytes + 1)
     except OSError as exc:
         raise InputFileError(f'{path}: cannot read {what} ({exc.strerror or exc})') from None
@@ -82,7 +133,7 @@ def read_text_file(path: str | Path, what: str = 'file', max_bytes: int = MAX_FI
 
 @functools.cache
 def yaml_loader() -> type[yaml.SafeLoader]:
-    """Return the project's one YAML loader: ``SafeLoader`` with YAML 1.2 floats, no aliases, bounded depth.
+    """Return the project's one YAML loader: ``SafeLoader``, YAML 1.2 floats, no aliases, bounded depth, unique keys.
 
     Every YAML the package reads (tyre configs, params files, bag metadata) goes through it.
 
@@ -93,6 +144,23 @@ def yaml_loader() -> type[yaml.SafeLoader]:
 
     class Loader(yaml.SafeLoader):
         _depth = 0
+
+        def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:  # noqa: D102
+            # Keys equal as Python sees them (1, 1.0 and true too) would keep only the last value: refused.
+            seen: dict[Any, yaml.Node] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == 'tag:yaml.org,2002:merge':
+                    continue     # '<<': merged keys may be overridden, as YAML says
+                try:
+                    key = self.construct_object(key_node, deep=True)
+                    first = seen.setdefault(key, key_node)
+                except (TypeError, yaml.YAMLError):
+                    continue     # an unhashable key: SafeLoader refuses it below
+                if first is not key_node:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f'key {key!r} is given twice, first on line {first.start_mark.line + 1}; '
+                        'each key may appear once', key_node.start_mark)
+            return super().construct_mapping(node, deep)
 
         # index: the position in a sequence; in a mapping None for a key and the key node for its value.
         def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:  # noqa: D102 (PyYAML API)

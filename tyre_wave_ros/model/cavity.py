@@ -18,7 +18,9 @@ Corrections to the transcription (each also noted beside the code):
 * A.20 lacks its exponentials; A.22-A.23 follow from the full cavity pressure
   of A.5-A.6 (``p = -gamma P (w dA/(A dw) + du_a/dc)``), which gives A.22 as
   printed (using A.15 alone would not).
-* Losses: complex bulk modulus ``gamma P (1 + i eta_a)``, so ``Im k_a < 0``.
+* Losses: complex bulk modulus ``gamma P (1 + i eta_a)``, so ``Im k_a < 0``; with
+  ``damping.law: causal`` the bulk modulus follows the causal relaxation law of
+  :mod:`.damping` instead (frequency dependent, real at 0 Hz).
 
 Pressure in ``gamma P``: absolute (gauge + ambient; default, physically
 right) or gauge (the paper's P), ``cavity.pressure_reference``.  The density
@@ -34,7 +36,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .array_types import ComplexArray, FloatArray
-from .parameters import TyreParameters
+from .damping import damped_modulus
+from .parameters import PAPER_DAMPING, DampingParameters, TyreParameters
 
 __all__ = [
     'GAS_CONSTANT_AIR_J_PER_KG_K',
@@ -94,25 +97,33 @@ class CavityAir:
     Attributes
     ----------
     bulk_modulus_pa : complex
-        ``gamma P (1 + i eta_a)`` with P absolute or gauge (schema), Pa.
+        ``gamma P (1 + i eta_a)`` with P absolute or gauge (schema), Pa: the paper's value
+        (:meth:`bulk_modulus_at` applies the damping law).
     density_kg_per_m3 : float
         ``rho = P_abs / (R T)``.
     sound_speed_m_per_s : float
         Lossless ``c_0 = sqrt(Re(bulk) / rho)``.
     acoustic_radius_m : float
         ``a_a`` (A.10).
+    damping : DampingParameters
+        The damping law of the bulk modulus.
     """
 
     bulk_modulus_pa: complex
     density_kg_per_m3: float
     sound_speed_m_per_s: float
     acoustic_radius_m: float
+    damping: DampingParameters = PAPER_DAMPING
+
+    def bulk_modulus_at(self, frequency_hz: ArrayLike) -> complex | ComplexArray:
+        """Return the bulk modulus under the damping law at ``frequency_hz`` (Hz), Pa: the paper's value or an array."""
+        return damped_modulus(self.bulk_modulus_pa, frequency_hz, self.damping)
 
     def wavenumber(self, frequency_hz: ArrayLike) -> ComplexArray:
         """Acoustic wavenumber ``k_a = omega sqrt(rho / (gamma P (1 + i eta_a)))``, 1/m, ``Im k_a <= 0`` (A.9)."""
         omega = 2.0 * np.pi * np.asarray(frequency_hz, dtype=float)
         # A.9 corrected: k_a = omega / c_0, c_0**2 = gamma P / rho (printed inverted)
-        k_a: ComplexArray = omega * np.sqrt(self.density_kg_per_m3 / self.bulk_modulus_pa)
+        k_a: ComplexArray = omega * np.sqrt(self.density_kg_per_m3 / self.bulk_modulus_at(frequency_hz))
         return k_a
 
 
@@ -123,7 +134,7 @@ def cavity_air(tyre: TyreParameters) -> CavityAir:
     p = p_abs if cav.pressure_reference == 'absolute' else tyre.pressure_pa
     rho = p_abs / (GAS_CONSTANT_AIR_J_PER_KG_K * cav.air_temperature_k)
     bulk = cav.adiabatic_index * p * (1.0 + 1j * cav.loss_factor)
-    return CavityAir(bulk, rho, float(np.sqrt(cav.adiabatic_index * p / rho)), tyre.acoustic_radius_m)
+    return CavityAir(bulk, rho, float(np.sqrt(cav.adiabatic_index * p / rho)), tyre.acoustic_radius_m, tyre.damping)
 
 
 def free_acoustic_hub_force(tyre: TyreParameters, frequency_hz: ArrayLike) -> ComplexArray:
@@ -139,7 +150,7 @@ def free_acoustic_hub_force(tyre: TyreParameters, frequency_hz: ArrayLike) -> Co
     air = cavity_air(tyre)
     kappa = air.wavenumber(frequency_hz) * air.acoustic_radius_m          # A.18-A.19: k_a a -> k_a a_a
     force: ComplexArray = (-tyre.contact.length_m * tyre.belt.width_m * fractional_area_derivative(tyre)
-                           * air.bulk_modulus_pa * kappa ** 2 / (1.0 - kappa ** 2))     # A.19
+                           * air.bulk_modulus_at(frequency_hz) * kappa ** 2 / (1.0 - kappa ** 2))     # A.19
     return force
 
 
@@ -165,7 +176,9 @@ def forced_acoustic_stiffness(tyre: TyreParameters, frequency_hz: ArrayLike,
     air = cavity_air(tyre)
     k_a = air.wavenumber(frequency_hz)[..., None]
     k_p = np.asarray(belt_wavenumber_per_m)
+    bulk = air.bulk_modulus_at(frequency_hz)
+    bulk = bulk if np.ndim(bulk) == 0 else np.asarray(bulk)[..., None]
     # omega**2 rho = gamma P (1 + i eta_a) k_a**2 exactly, which keeps the loss consistent.
-    stiffness: ComplexArray = (air.bulk_modulus_pa * k_a ** 2 * tyre.belt.width_m * fractional_area_derivative(tyre)
+    stiffness: ComplexArray = (bulk * k_a ** 2 * tyre.belt.width_m * fractional_area_derivative(tyre)
                                / (k_a ** 2 - k_p ** 2))                                     # A.23
     return stiffness

@@ -142,11 +142,11 @@ def _components(tyre: TyreParameters, f: FloatArray,
     a = tyre.belt.radius_m
     theta_ct = tyre.contact_half_angle_rad
     if found is None:
-        found = beltmod.belt_foundation(tyre, fe)
+        found = beltmod.belt_foundation(tyre, f)                    # evaluates the ring at fe itself
     k_r, k_c = found.per_area(tyre.belt.width_m)
     k_hub_r = found.radial_transfer             # K_r at the hub (module docstring)
     k_hub_c = found.circumferential_transfer
-    ring = beltmod.ring_properties(tyre.belt, tyre.sidewall)
+    ring = beltmod.ring_properties(tyre.belt, tyre.sidewall).at(f)  # damping law at the requested f (real at 0 Hz)
     waves = beltmod.free_belt_waves(ring, fe, k_r, k_c, theta_ct, tyre.contact.edge_condition)
     i_cos, j_sin = free_belt_integrals(waves.k * a, theta_ct)
     # Unit *outward* edge displacement solved; the patch moves inwards by w_0: factor -1.

@@ -121,7 +121,9 @@ def summarise(outcomes: Iterable[StartOutcome], names: Sequence[str],
     """Pick the best start (lowest RMS level error; the lowest index on a tie) and the spread at the best cost.
 
     ``spread[name]`` has ``best``, ``min``, ``max`` of the fitted value over the
-    starts at the best cost and ``relative`` = ``(max - min) / |best|`` (inf if best is 0).
+    starts at the best cost, ``relative`` = ``(max - min) / |best|`` (inf if best is 0) and, beside
+    them, ``standard_deviation``: the best fit's own delta-method standard deviation
+    (:attr:`.fitting.FitResult.uncertainty`; inf where the data do not see the parameter, NaN without one).
 
     Raises
     ------
@@ -138,12 +140,15 @@ def summarise(outcomes: Iterable[StartOutcome], names: Sequence[str],
     tol = max(tolerance_db, 0.01 * best_rms)
     at_best = tuple(o.index for o, result in fitted if result.rms_level_error_db <= best_rms + tol)
     spread: dict[str, dict[str, float]] = {}
+    unc = best_result.uncertainty
+    sd = dict(zip(unc.names, unc.standard_deviations.tolist(), strict=True)) if unc is not None else {}
     for name in names:
         values = np.array([result.fitted[name] for o, result in fitted if o.index in at_best])
         b = best_result.fitted[name]
         width = float(values.max() - values.min())
         spread[name] = {'best': b, 'min': float(values.min()), 'max': float(values.max()),
-                        'relative': width / abs(b) if b else (0.0 if width == 0 else float('inf'))}
+                        'relative': width / abs(b) if b else (0.0 if width == 0 else float('inf')),
+                        'standard_deviation': float(sd.get(name, float('nan')))}
     return MultiStartResult(outcomes, best, at_best, tol, spread)
 
 

@@ -15,6 +15,7 @@ from typing import Any
 from ..core.errors import TyreWaveError
 
 __all__ = [
+    'DAMPING_LAWS',
     'MAX_TYRE_NAME_CHARACTERS',
     'PARAMETER_SPECS',
     'SIDEWALL_STIFFNESS_MODELS',
@@ -23,6 +24,9 @@ __all__ = [
     'ParameterSpec',
     'spec_by_name',
 ]
+
+#: Choices of ``damping.law``: the paper's constant loss factor, or the causal relaxation law (:mod:`.damping`).
+DAMPING_LAWS = ('loss_factor', 'causal')
 
 #: Choices of side-wall stiffness model seen by the belt or the hub.
 SIDEWALL_STIFFNESS_MODELS = ('plain', 'belt_wavenumber', 'belt_wavenumber_averaged')
@@ -224,6 +228,29 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec('coupling.include_circumferential_term', bool, False, '-',
                   'Keep the circumferential side-wall term 2 K_c a int u sin(theta) of Eq. (50), '
                   'which the paper drops.'),
+    # --- damping law (model/damping.py, docs/damping.md; a departure from the paper when causal) ---
+    _s('damping.law', 'loss_factor',
+       "Law of every lossy modulus and tension (side-wall shear, bending, axial, tension; belt; cavity air): "
+       "'loss_factor' X (1 + i eta) at every frequency (the paper's; not causal), or 'causal' a generalized "
+       'Maxwell (Prony) law with the loss factor eta over the band damping.band_min_hz..band_max_hz, real at '
+       '0 Hz and Kramers-Kronig consistent (docs/damping.md).', DAMPING_LAWS),
+    _f('damping.reference_frequency_hz', 100.0, 'Hz',
+       "Causal law: the real part of each modulus equals the paper's X at this frequency (0: the static, "
+       'relaxed value is the paper\'s).', 0.0, 20000.0),
+    _f('damping.tension_reference_frequency_hz', 0.0, 'Hz',
+       'Causal law: the same for the tensions (side-wall N_s = P a_s, belt N_c and N_z): 0 keeps their static '
+       'value the equilibrium with the pressure, as the paper\'s.', 0.0, 20000.0),
+    _f('damping.band_min_hz', 1.0, 'Hz',
+       'Causal law: lower end of the band over which the loss factor follows the paper\'s eta (below it, it '
+       'falls to 0 at 0 Hz).', 1.0e-3, 1.0e4),
+    _f('damping.band_max_hz', 3000.0, 'Hz',
+       'Causal law: upper end of the band over which the loss factor follows the paper\'s eta.', 1.0, 1.0e5),
+    _i('damping.terms_per_decade', 3,
+       'Causal law: relaxation terms per decade of frequency (log-spaced, half a decade beyond each end of '
+       'the band).', 1, 12),
+    _f('damping.loss_factor_tolerance', 0.01, '-',
+       'Causal law: largest relative error |eta(f)/eta - 1| of each loss factor over the band, checked when '
+       'the tyre is built (a tyre whose law cannot meet it is refused).', 1.0e-6, 0.5),
     # --- certified surrogate (model/surrogate.py; not physics: how the model is evaluated) ---
     ParameterSpec('surrogate.enabled', bool, True, '-',
                   'Build the certified surrogate and use it for method auto (the node, tyre-wave stiffness '

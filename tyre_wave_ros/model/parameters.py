@@ -32,7 +32,9 @@ from pathlib import Path
 from typing import Any
 
 from ..core.safe_files import InputFileError, read_yaml_file
+from .damping import DampingDesignError, certified_spectrum
 from .parameter_specs import (
+    DAMPING_LAWS,
     MAX_TYRE_NAME_CHARACTERS,
     PARAMETER_SPECS,
     SIDEWALL_STIFFNESS_MODELS,
@@ -43,6 +45,7 @@ from .parameter_specs import (
 )
 
 __all__ = [
+    'DAMPING_LAWS',
     'MAX_PARAMETER_FILE_BYTES',
     'MAX_TYRE_NAME_CHARACTERS',
     'NODE_NAME',
@@ -55,6 +58,7 @@ __all__ = [
     'CavityParameters',
     'ContactParameters',
     'CouplingParameters',
+    'DampingParameters',
     'ParameterError',
     'ParameterSpec',
     'SidewallParameters',
@@ -91,6 +95,42 @@ def _checked(cls: type, obj: Any, prefix: str) -> None:
 
 
 @dataclass(frozen=True)
+class DampingParameters:
+    """The damping law of every lossy modulus (:mod:`.damping`, ``docs/damping.md``).
+
+    ``law = 'loss_factor'``: the paper's ``X (1 + i eta)``; ``'causal'``: a generalized Maxwell law
+    whose loss factor follows eta over ``band_min_hz..band_max_hz`` within ``loss_factor_tolerance``
+    and whose real part is the paper's X at ``reference_frequency_hz`` (the tensions: at
+    ``tension_reference_frequency_hz``).
+    """
+
+    law: str = 'loss_factor'
+    reference_frequency_hz: float = 100.0
+    tension_reference_frequency_hz: float = 0.0
+    band_min_hz: float = 1.0
+    band_max_hz: float = 3000.0
+    terms_per_decade: int = 3
+    loss_factor_tolerance: float = 0.01
+
+    def __post_init__(self) -> None:
+        """Validate every field and the order of the band."""
+        _checked(DampingParameters, self, 'damping')
+        if not self.band_min_hz < self.band_max_hz:
+            raise ParameterError(
+                f'parameters damping.band_min_hz ({self.band_min_hz:g} Hz) and damping.band_max_hz '
+                f'({self.band_max_hz:g} Hz): the lower end of the band must be below the upper end')
+
+    @property
+    def causal(self) -> bool:
+        """True for the causal law."""
+        return self.law == 'causal'
+
+
+#: The paper's law: the default of every group that carries lossy moduli.
+PAPER_DAMPING = DampingParameters()
+
+
+@dataclass(frozen=True)
 class SidewallParameters:
     """A curved side-wall (paper Section 2, Fig. 1) with its inflation pressure.
 
@@ -116,6 +156,8 @@ class SidewallParameters:
     hub_end_rotational_stiffness_n_per_rad: float = 0.0
     width_fluctuation_relative_std: float = 0.003
     width_fluctuation_samples: int = 9
+    #: The tyre's damping law (not a ``sidewall.*`` parameter: :class:`TyreParameters` sets it from ``damping.*``).
+    damping: DampingParameters = PAPER_DAMPING
 
     def __post_init__(self) -> None:
         """Validate every field and the angle consistency of Eq. (1)."""
@@ -177,6 +219,8 @@ class BeltParameters:
     loss_factor_tension: float
     tension_model: str = 'radial_balance'
     tension_n_per_m: float = 0.0
+    #: The tyre's damping law (not a ``belt.*`` parameter: :class:`TyreParameters` sets it from ``damping.*``).
+    damping: DampingParameters = PAPER_DAMPING
 
     def __post_init__(self) -> None:
         """Validate every field."""
@@ -250,7 +294,12 @@ class SurrogateParameters:
 
 @dataclass(frozen=True)
 class TyreParameters:
-    """A whole tyre: side-wall, belt, contact patch, cavity and coupling choices."""
+    """A whole tyre: side-wall, belt, contact patch, cavity, coupling choices and damping law.
+
+    ``damping`` is also handed to the side-wall and the belt (their ``damping`` field), which
+    the model's functions receive on their own; a causal law is certified for every loss
+    factor of the tyre when the tyre is built (:func:`.damping.certified_spectrum`).
+    """
 
     name: str
     sidewall: SidewallParameters
@@ -259,9 +308,20 @@ class TyreParameters:
     cavity: CavityParameters
     coupling: CouplingParameters
     surrogate: SurrogateParameters = SurrogateParameters()
+    damping: DampingParameters = PAPER_DAMPING
 
     def __post_init__(self) -> None:
-        """Check the consistency between sections."""
+        """Hand the damping law to the side-wall and belt, certify it and check the consistency between sections."""
+        if self.sidewall.damping != self.damping:
+            object.__setattr__(self, 'sidewall', dataclasses.replace(self.sidewall, damping=self.damping))
+        if self.belt.damping != self.damping:
+            object.__setattr__(self, 'belt', dataclasses.replace(self.belt, damping=self.damping))
+        if self.damping.causal:
+            for name, eta in self.loss_factors().items():
+                try:
+                    certified_spectrum(eta, self.damping, name, tension='tension' in name)
+                except DampingDesignError as exc:
+                    raise ParameterError(str(exc)) from None
         if self.cavity.hub_radius_m >= self.belt.radius_m:
             raise ParameterError(
                 f'parameters cavity.hub_radius_m ({self.cavity.hub_radius_m:g} m) and belt.radius_m '
@@ -276,6 +336,18 @@ class TyreParameters:
             raise ParameterError(
                 f'parameter contact.length_m: value {self.contact.length_m!r} is not allowed; the '
                 f'contact must be shorter than half the belt circumference ({math.pi * self.belt.radius_m:.4g} m)')
+
+    def loss_factors(self) -> dict[str, float]:
+        """Every loss factor of the tyre by its parameter name (what the damping law applies to)."""
+        sw, bt = self.sidewall, self.belt
+        return {'sidewall.loss_factor_shear': sw.loss_factor_shear,
+                'sidewall.loss_factor_bending': sw.loss_factor_bending,
+                'sidewall.loss_factor_axial': sw.loss_factor_axial,
+                'sidewall.loss_factor_tension': sw.loss_factor_tension,
+                'belt.loss_factor_bending_shear': bt.loss_factor_bending_shear,
+                'belt.loss_factor_axial': bt.loss_factor_axial,
+                'belt.loss_factor_tension': bt.loss_factor_tension,
+                'cavity.loss_factor': self.cavity.loss_factor}
 
     @property
     def pressure_pa(self) -> float:
@@ -312,20 +384,22 @@ class TyreParameters:
         def section(prefix: str) -> dict[str, Any]:
             return {field: checked[flat] for field, flat in _section_fields(prefix).items()}
 
+        damping = DampingParameters(**section('damping'))
         return cls(
             name=checked['tyre_name'],
-            sidewall=SidewallParameters(pressure_pa=checked['pressure_pa'], **section('sidewall')),
-            belt=BeltParameters(**section('belt')),
+            sidewall=SidewallParameters(pressure_pa=checked['pressure_pa'], damping=damping, **section('sidewall')),
+            belt=BeltParameters(damping=damping, **section('belt')),
             contact=ContactParameters(**section('contact')),
             cavity=CavityParameters(**section('cavity')),
             coupling=CouplingParameters(**section('coupling')),
             surrogate=SurrogateParameters(**section('surrogate')),
+            damping=damping,
         )
 
     def to_flat(self) -> dict[str, Any]:
         """Return the flat ROS-parameter mapping of this tyre (inverse of :meth:`from_flat`)."""
         out: dict[str, Any] = {'tyre_name': self.name, 'pressure_pa': self.pressure_pa}
-        for prefix in ('sidewall', 'belt', 'contact', 'cavity', 'coupling', 'surrogate'):
+        for prefix in ('sidewall', 'belt', 'contact', 'cavity', 'coupling', 'damping', 'surrogate'):
             obj = getattr(self, prefix)
             for field, flat in _section_fields(prefix).items():
                 out[flat] = getattr(obj, field)
@@ -388,7 +462,7 @@ def _ros_parameters(document: Any, source: str, node_name: str) -> dict[str, Any
 #: serves the node and every CLI command (docs/parameters.md).
 NODE_ONLY_PARAMETERS = frozenset({
     'max_frequencies', 'cache_size', 'qos_depth', 'diagnostics_period_s', 'allow_duplicate_name', 'duplicate_check_s',
-    'executor_threads',
+    'executor_threads', 'service_queue_depth',
     'use_sim_time', 'start_type_description_service',
 })
 #: Prefixes of node-only parameter families (rclpy's QoS overrides, ``qos_overrides./topic.publisher.depth``).

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .array_types import ComplexArray, FloatArray
+from .damping import damped_modulus
 from .parameters import BeltParameters, SidewallParameters
 from .sidewall import SidewallStiffness, sidewall_stiffness_lengths, sidewall_wavenumbers
 from .wave_equation import select_positive_going, solve_wavenumbers
@@ -62,7 +63,7 @@ def modified_wavenumber(k_free: ArrayLike, k_x: ArrayLike) -> ComplexArray:
     return select_positive_going(np.sqrt(k * k - kx * kx))                   # Eq. (38a)
 
 
-def strip_shear_stiffness(k_y: ArrayLike, shear_stiffness: complex,
+def strip_shear_stiffness(k_y: ArrayLike, shear_stiffness: complex | ComplexArray,
                           width_m: float) -> tuple[ComplexArray, ComplexArray]:
     """Return the input and transfer stiffness of the strip fixed at ``y = l_y``, Eq. (48a,b).
 
@@ -77,7 +78,7 @@ def strip_shear_stiffness(k_y: ArrayLike, shear_stiffness: complex,
     k_y:
         Modified wavenumber(s), 1/m, any shape.
     shear_stiffness:
-        ``S_sy`` (complex allowed), N/m.
+        ``S_sy`` (complex allowed), N/m; a scalar or an array broadcasting against ``k_y``.
     width_m:
         ``l_y``, m.
 
@@ -105,10 +106,12 @@ def strip_shear_stiffness(k_y: ArrayLike, shear_stiffness: complex,
 def free_shear_wavenumber(sw: SidewallParameters, frequency_hz: ArrayLike) -> ComplexArray:
     """Return the side-wall's free in-plane shear wavenumber ``omega sqrt(mu_s / (S_s (1 + i eta)))``, 1/m.
 
-    The shear loss factor is ``sw.loss_factor_shear``.  Shape ``(n_freq,)``, ``Im <= 0``.
+    The shear loss factor is ``sw.loss_factor_shear`` under the damping law ``sw.damping``.
+    Shape ``(n_freq,)``, ``Im <= 0``.
     """
-    omega = 2 * np.pi * np.atleast_1d(np.asarray(frequency_hz, dtype=float))
-    s = sw.shear_stiffness_n_per_m * (1 + 1j * sw.loss_factor_shear)
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    omega = 2 * np.pi * f
+    s = damped_modulus(sw.shear_stiffness_n_per_m * (1 + 1j * sw.loss_factor_shear), f, sw.damping)
     return select_positive_going(omega * np.sqrt(sw.mass_per_area_kg_per_m2 / s))
 
 
@@ -134,9 +137,10 @@ def sidewall_circumferential_stiffness(sw: SidewallParameters, frequency_hz: Arr
     (K_0, K_T):
         Shape ``(n_freq,)``, complex, N/m^2; at 0 Hz and ``k_x = 0``, ``S_s (1 + i eta)/l_s``.
     """
-    ks = free_shear_wavenumber(sw, frequency_hz)
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    ks = free_shear_wavenumber(sw, f)
     ky = modified_wavenumber(ks, np.broadcast_to(np.asarray(belt_wavenumber_per_m, dtype=float), ks.shape))
-    s = sw.shear_stiffness_n_per_m * (1 + 1j * sw.loss_factor_shear)
+    s = damped_modulus(sw.shear_stiffness_n_per_m * (1 + 1j * sw.loss_factor_shear), f, sw.damping)
     return strip_shear_stiffness(ky, s, sw.length_m)
 
 
@@ -199,13 +203,18 @@ def dominant_belt_wavenumber(belt: BeltParameters, pressure_pa: float, frequency
     Eq. (38a) uses the real imposed wavenumber.  The belt model may supply a
     better one: every consumer accepts the wavenumber as an argument.
     """
-    omega = 2 * np.pi * np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    omega = 2 * np.pi * f
     a = belt.radius_m
     eb = 1 + 1j * belt.loss_factor_bending_shear
-    k = solve_wavenumbers(a, belt.shear_stiffness_circumferential_n_per_m * eb,
-                          pressure_pa * a * (1 + 1j * belt.loss_factor_tension), pressure_pa * a,
-                          belt.axial_stiffness_circumferential_n_per_m * (1 + 1j * belt.loss_factor_axial),
-                          belt.bending_stiffness_circumferential_n_m * eb, belt.mass_per_area_kg_per_m2,
+
+    def law(paper_value: complex, tension: bool = False) -> complex | ComplexArray:
+        return damped_modulus(paper_value, f, belt.damping, tension)
+
+    k = solve_wavenumbers(a, law(belt.shear_stiffness_circumferential_n_per_m * eb),
+                          law(pressure_pa * a * (1 + 1j * belt.loss_factor_tension), tension=True), pressure_pa * a,
+                          law(belt.axial_stiffness_circumferential_n_per_m * (1 + 1j * belt.loss_factor_axial)),
+                          law(belt.bending_stiffness_circumferential_n_m * eb), belt.mass_per_area_kg_per_m2,
                           belt.rotational_inertia_kg, omega)
     k_x: FloatArray = np.abs(k[:, 0].real)
     return k_x

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import contextlib
 import time
+import warnings
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -125,7 +126,7 @@ _HUB_FIELDS = ('total', 'contact_patch', 'free_belt', 'free_acoustic', 'forced_a
 
 def _tyre(tyre: TyreParameters, f: FloatArray) -> ComplexArray:
     """Hub force and line mobilities from one side-wall foundation (the bulk of the work)."""
-    found = beltmod.belt_foundation(tyre, np.maximum(f, beltmod.STATIC_FREQUENCY_HZ))
+    found = beltmod.belt_foundation(tyre, f)             # the ring at max(f, STATIC_FREQUENCY_HZ), as before
     h = hubforce.hub_force_transfer(tyre, f, foundation=found)
     m = beltmod.belt_line_mobilities(tyre, f, foundation=found)
     return np.stack([getattr(h, name) for name in _HUB_FIELDS]
@@ -522,7 +523,10 @@ def blas_controller() -> Any:
     if not _CONTROLLER:
         try:
             from threadpoolctl import ThreadpoolController
-        except ImportError:  # pragma: no cover - pinned in requirements.txt
+        except ImportError:  # optional: rosdep has no key for it (package.xml)
+            warnings.warn('threadpoolctl is not installed: surrogate builds and fits use the BLAS library\'s '
+                          'own thread count (pip install threadpoolctl limits them to one)', RuntimeWarning,
+                          stacklevel=2)
             _CONTROLLER.append(None)
         else:
             _CONTROLLER.append(ThreadpoolController())

@@ -74,7 +74,7 @@ def sidewall_figure_data(tyre: TyreParameters, frequency_hz: np.ndarray | None =
     # side-wall foundation (belt.belt_foundation), 0 where no belt wave travels, so that the
     # static stiffness is unchanged as Section 3.3 says.
     kb = belt_foundation(tyre, f).belt_wavenumber_per_m
-    m = sidewall_moduli(sw)
+    m = sidewall_moduli(sw).at(2 * np.pi * f)              # the damping law at f (a no-op for the paper's)
     const = normalised_constants(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
                                  m.mass_per_area, m.rotational_inertia, 2 * np.pi * f)
     ratio = amplitude_ratio_u_w(k, m.radius_m, const.zl2)

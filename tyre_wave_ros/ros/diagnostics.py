@@ -7,25 +7,47 @@ under the node's lock.  Every ``diagnostics_period_s`` a node publishes one
 something went wrong since the previous report (:meth:`Counters.new_problems`),
 else ``OK``; the values are the counters, in the order each node has always
 listed them, plus what the node adds.  :func:`publish_status` never lets an
-exception reach the executor.
+exception reach the executor.  :func:`create_diagnostics_timer` runs on the
+steady clock, so a node under ``use_sim_time`` reports before any ``/clock``
+arrives and while the simulated time stands still.
+
+:class:`RequestWatch` counts the service requests that never reached the
+node's callback (its queue was full): from ROS 2 service introspection it
+learns which client sent each request it took, and :class:`RequestGaps`
+counts the gaps in each client's sequence numbers.
 """
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.callback_groups import CallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.service import Service
+from rclpy.service_introspection import ServiceIntrospectionState
+from rclpy.timer import Timer
+from service_msgs.msg import ServiceEventInfo
 
-__all__ = ['DIAGNOSTICS_TOPIC', 'WARNING_THROTTLE_S', 'Counters', 'EstimatorCounters', 'TyreCounters',
-           'build_status', 'publish_status']
+from .qos import NO_SUBSCRIPTION_EVENTS, spectrum_qos
+
+__all__ = ['DIAGNOSTICS_TOPIC', 'MAX_TRACKED_CLIENTS', 'WARNING_THROTTLE_S', 'Counters', 'EstimatorCounters',
+           'RequestGaps', 'RequestWatch', 'TyreCounters', 'build_status', 'create_diagnostics_timer',
+           'publish_status']
 
 DIAGNOSTICS_TOPIC = '/diagnostics'
 #: Seconds between two warnings about rejected input of one kind (the count is on /diagnostics).
 WARNING_THROTTLE_S = 5.0
+#: Service clients whose last request number is remembered (least recently heard out first).
+MAX_TRACKED_CLIENTS = 10_000
+#: History depth of the service-event reader: the node drains it on every request and diagnostics period.
+EVENT_QUEUE_DEPTH = 1000
 
 
 @dataclass
@@ -62,6 +84,8 @@ class TyreCounters(Counters):
 
     requests: int = 0
     requests_failed: int = 0
+    # Requests that never reached the service callback: gaps in the clients' request sequence numbers.
+    requests_lost: int = 0
     spectra_processed: int = 0
     spectra_rejected: int = 0
     psds_processed: int = 0
@@ -73,15 +97,16 @@ class TyreCounters(Counters):
 
     @property
     def problems(self) -> int:
-        """Return the failed requests and the rejected or lost spectra and PSDs."""
-        return (self.requests_failed + self.spectra_rejected + self.psds_rejected + self.spectra_lost
-                + self.spectra_lost_reported_by_dds)
+        """Return the failed or lost requests and the rejected or lost spectra and PSDs."""
+        return (self.requests_failed + self.requests_lost + self.spectra_rejected + self.psds_rejected
+                + self.spectra_lost + self.spectra_lost_reported_by_dds)
 
     def values(self) -> dict[str, Any]:
         """Return the counts as /diagnostics lists them."""
         return {
             'requests': self.requests,
             'requests_failed': self.requests_failed,
+            'requests_lost': self.requests_lost,
             'spectra_processed': self.spectra_processed,
             'spectra_rejected': self.spectra_rejected,
             'psds_processed': self.psds_processed,
@@ -106,6 +131,8 @@ class EstimatorCounters(Counters):
     restarts_parameters: int = 0
     estimates_published: int = 0
     estimates_suppressed: int = 0
+    #: Streams forgotten after ``stream_idle_s`` without a chunk (their frame ids may start again).
+    streams_expired: int = 0
     streams: dict[str, str] = field(default_factory=dict)
 
     @property
@@ -124,6 +151,7 @@ class EstimatorCounters(Counters):
             'restarts_parameters': self.restarts_parameters,
             'estimates_published': self.estimates_published,
             'estimates_suppressed': self.estimates_suppressed,
+            'streams_expired': self.streams_expired,
             'parameter_updates': self.parameter_updates,
             'parameter_updates_rejected': self.parameter_updates_rejected,
             'streams': ', '.join(f'{k or "(no frame id)"}: {v}' for k, v in sorted(self.streams.items())),
@@ -153,3 +181,110 @@ def publish_status(node: Node, publisher: Publisher, status: Callable[[], Diagno
         publisher.publish(array)
     except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
         node.get_logger().error(f'diagnostics failed: {exc!r}', throttle_duration_sec=WARNING_THROTTLE_S)
+
+
+def create_diagnostics_timer(node: Node, period_s: float, callback: Callable[[], None]) -> Timer:
+    """Return a timer calling ``callback`` every ``period_s`` of the steady clock, whatever ``use_sim_time`` says.
+
+    A timer on the node's clock stands still under ``use_sim_time`` until a ``/clock`` arrives, and then
+    follows the simulated time (1000 times faster in a fast replay); diagnostics are about the process, so
+    they follow the wall.  The messages' stamps stay on the node's clock, as every stamp of a simulation.
+    """
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+class RequestGaps:
+    """Count the requests each service client sent that never reached the node: gaps in its sequence numbers.
+
+    A client numbers its requests 1, 2, 3, ... (the sequence numbers of its
+    request writer, named by the writer's GID).  A number more than one past
+    the client's previous one, or above 1 for a client not heard before, means
+    the requests between were lost on the way (a full request queue drops the
+    oldest waiting request).  A request lost after a client's last request
+    taken is counted when the client calls again.  At most ``max_clients``
+    clients are remembered, least recently heard out first; a forgotten
+    client is taken as new when it calls again.
+    """
+
+    def __init__(self, max_clients: int = MAX_TRACKED_CLIENTS) -> None:
+        self.max_clients = max_clients
+        self._last: OrderedDict[bytes, int] = OrderedDict()    # client GID -> last sequence number taken
+        self.lost = 0
+
+    def add(self, client_gid: bytes, sequence_number: int) -> int:
+        """Account for one request taken; return how many requests of that client were found missing before it."""
+        last = self._last.get(client_gid, 0)
+        missing = max(0, int(sequence_number) - last - 1)
+        if sequence_number > last:
+            self._last[client_gid] = int(sequence_number)
+        self._last.move_to_end(client_gid)
+        while len(self._last) > self.max_clients:
+            self._last.popitem(last=False)
+        self.lost += missing
+        return missing
+
+
+class _NeverExecuted(CallbackGroup):
+    """A callback group whose entities the executor never waits on: the node reads them itself."""
+
+    def can_execute(self, entity: Any) -> bool:
+        """Return False: no executor runs these entities."""
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        """Return False (never called, since :meth:`can_execute` is False)."""
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        """Do nothing."""
+
+
+class RequestWatch:
+    """Count the requests of ``service`` that never reached its callback, from ROS 2 service introspection.
+
+    rclpy hands a service callback neither the client nor the request's
+    sequence number, so the service publishes its events (metadata only:
+    client GID and sequence number, no contents) on
+    ``<service>/_service_event``, a hidden topic that ``ros2 service echo``
+    also reads; the node takes its own events from a reader that no executor
+    waits on (:meth:`drain`, on every request and every diagnostics period),
+    so they cost no wake-up of the executor.
+
+    Parameters
+    ----------
+    node
+        The node of the service.
+    service
+        The service whose requests are counted.
+    on_lost
+        Called with the number of requests found lost (> 0), from :meth:`drain`.
+    """
+
+    def __init__(self, node: Node, service: Service, on_lost: Callable[[int], None]) -> None:
+        qos = spectrum_qos(EVENT_QUEUE_DEPTH)
+        service.configure_introspection(node.get_clock(), qos, ServiceIntrospectionState.METADATA)
+        self.gaps = RequestGaps()
+        self._on_lost = on_lost
+        self._lock = threading.Lock()
+        self._events = node.create_subscription(service.srv_type.Event, f'{service.service_name}/_service_event',
+                                                lambda _msg: None, qos, callback_group=_NeverExecuted(),
+                                                event_callbacks=NO_SUBSCRIPTION_EVENTS)
+
+    def close(self, node: Node) -> None:
+        """Destroy the reader of the service's events (``node``: the node given at creation)."""
+        node.destroy_subscription(self._events)
+
+    def drain(self) -> None:
+        """Take every pending service event and count the gaps of the requests received."""
+        lost = 0
+        with self._lock:
+            while True:
+                with self._events.handle:
+                    taken = self._events.handle.take_message(self._events.msg_type, False)
+                if taken is None:
+                    break
+                info = taken[0].info
+                if info.event_type == ServiceEventInfo.REQUEST_RECEIVED:
+                    lost += self.gaps.add(bytes(info.client_gid), int(info.sequence_number))
+        if lost:
+            self._on_lost(lost)

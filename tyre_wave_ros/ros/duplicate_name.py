@@ -8,7 +8,12 @@ start-up :meth:`DuplicateNames.wait` looks at the ROS graph for up to
 ``/diagnostics`` counts (the graph can still list a node that has just
 stopped), and the node that started later refuses to run unless
 ``allow_duplicate_name`` is true.  While running, :meth:`DuplicateNames.refresh`
-counts them for the diagnostics and warns when the count changes.
+counts them for the diagnostics, warns when the count rises and says so when
+it is back to one.  There a twin counts while it is heard on ``/diagnostics``;
+a graph entry never heard counts only for a start-up's grace (a starting twin
+is silent until its own check is done), since a process that was killed stays
+in the graph until its DDS lease expires, tens of seconds, and the surviving
+node would go on warning about a node that has exited.
 """
 
 from __future__ import annotations
@@ -25,7 +30,11 @@ from ..model.parameters import ParameterError
 from .diagnostics import DIAGNOSTICS_TOPIC
 from .qos import NO_SUBSCRIPTION_EVENTS
 
-__all__ = ['DuplicateNames', 'instance_text', 'started_key']
+__all__ = ['KNOWN_TWIN_S', 'DuplicateNames', 'instance_text', 'started_key']
+
+#: Seconds a twin heard on /diagnostics stays known: a graph entry of a known twin that has gone silent is
+#: taken as that twin's leftover (a killed process is listed until its DDS lease expires), not as a new node.
+KNOWN_TWIN_S = 60.0
 
 
 def instance_text() -> str:
@@ -63,6 +72,8 @@ class DuplicateNames:
         self._allow = bool(node.get_parameter('allow_duplicate_name').value)
         self._period_s = float(node.get_parameter('diagnostics_period_s').value)
         self._twins: dict[str, float] = {}   # instance -> monotonic time last seen on /diagnostics
+        self._check_s = float(node.get_parameter('duplicate_check_s').value)
+        self._unheard_since: float | None = None     # since when the graph lists nodes never heard
         #: Nodes with this name at the last count (this one included).
         self.count = 1
         self._watch = node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 10,
@@ -110,11 +121,38 @@ class DuplicateNames:
         recent = time.monotonic() - 3 * self._period_s - 1.0
         return max(listed, 1 + sum(1 for seen in self._twins.values() if seen > recent))
 
+    def running(self) -> int:
+        """Return how many nodes (this one included) with the name are running, as the diagnostics report it.
+
+        The twins heard on /diagnostics in the last three diagnostics periods
+        (and a second), plus the graph's entries of the name never heard, but
+        those only for ``duplicate_check_s`` + 2 s + three periods (and a
+        second) after they appeared: as long as a starting twin stays silent.
+        """
+        node = self._node
+        now = time.monotonic()
+        me = (node.get_name(), node.get_namespace())
+        listed = sum(1 for entry in node.get_node_names_and_namespaces() if tuple(entry) == me)
+        recent_s = 3 * self._period_s + 1.0
+        heard = sum(1 for seen in self._twins.values() if now - seen <= recent_s)
+        known = sum(1 for seen in self._twins.values() if now - seen <= KNOWN_TWIN_S)
+        unheard = listed - 1 - known
+        if unheard <= 0:
+            self._unheard_since = None
+            return 1 + heard
+        if self._unheard_since is None:
+            self._unheard_since = now
+        grace_s = self._check_s + 2.0 + recent_s
+        return 1 + heard + (unheard if now - self._unheard_since <= grace_s else 0)
+
     def refresh(self) -> int:
-        """Count the nodes with the name again for the diagnostics; warn when there are several, newly."""
-        count = self.nodes_with_the_name()
-        if count > 1 and count != self.count:
+        """Count the running nodes with the name again; warn when there are more, say so when one is left."""
+        count = self.running()
+        if count > 1 and count > self.count:
             self._node.get_logger().warning(self._text(count))
+        elif count == 1 and self.count > 1:
+            self._node.get_logger().info(f'only this node named {self._node.get_fully_qualified_name()} is '
+                                         'running again (the other has exited)')
         self.count = count
         return count
 

@@ -28,8 +28,12 @@ Relative to the node's namespace unless marked absolute:
 * a bad chunk (NaN or absurd samples, zero or negative rate, empty, longer
   than ``max_chunk_samples``) is refused, warned about (throttled) and
   counted; the node keeps running and publishes nothing made from it;
+* at most :data:`MAX_STREAMS` streams at once: a refused chunk opens none,
+  and a stream without an accepted chunk for ``stream_idle_s`` (wall time)
+  is forgotten, so silent frame ids make room for new ones;
 * ``/diagnostics`` (absolute): counts of chunks, samples, refusals,
-  restarts and estimates, every ``diagnostics_period_s``.
+  restarts, expired streams and estimates, every ``diagnostics_period_s`` of
+  wall time (also under ``use_sim_time`` without a ``/clock``).
 
 Parameters have descriptors with ranges; a change is validated as a whole
 (``WelchSettings``) and applied atomically, restarting every buffer, or
@@ -41,16 +45,16 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import rclpy
+import rclpy  # noqa: F401 - the module both nodes run on; tests patch estimator_node.rclpy
 import scipy.signal  # noqa: F401 - at start-up, not at the first estimate (the import is slow)
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Header
 
@@ -61,12 +65,20 @@ from ..signal.errors import SignalError
 from ..signal.spectral import WelchSettings
 from ..signal.streaming import ChunkError, Estimate, StreamingEstimator
 from .conversions import fill_displacement
-from .diagnostics import DIAGNOSTICS_TOPIC, WARNING_THROTTLE_S, EstimatorCounters, build_status, publish_status
-from .params_file import check_bare_blocks, params_files
+from .diagnostics import (
+    DIAGNOSTICS_TOPIC,
+    WARNING_THROTTLE_S,
+    EstimatorCounters,
+    build_status,
+    create_diagnostics_timer,
+    publish_status,
+)
+from .params_file import CommandLine, check_bare_blocks, check_reaches_node, usage
 from .psd_conversions import fill_displacement_psd, samples_from_msg
 from .qos import estimator_qos
-from .settings import ESTIMATOR_SETTINGS, EstimatorSetting, declare_setting
-from .startup import prepare_process, run_node
+from .runtime import quoted
+from .settings import ESTIMATOR_SETTINGS, RCLPY_PARAMETERS, EstimatorSetting, declare_setting
+from .startup import CommandLineNode, node_main
 
 __all__ = ['ESTIMATOR_NODE_NAME', 'ESTIMATOR_SETTINGS', 'SpectrumEstimatorNode', 'build_estimator', 'estimator_qos',
            'main']
@@ -75,9 +87,17 @@ ESTIMATOR_NODE_NAME = 'spectrum_estimator_node'
 SAMPLES_TOPIC = 'contact_patch/displacement_samples'
 PSD_TOPIC = 'contact_patch/displacement_psd'
 SPECTRUM_TOPIC = 'contact_patch/displacement_spectrum'
-#: Streams (frame ids) kept at once; chunks of further frame ids are refused.
+#: Streams (frame ids) kept at once; chunks of further frame ids are refused until one has been idle for
+#: ``stream_idle_s``.
 MAX_STREAMS = 64
 _WELCH_FIELDS = ('segment_length', 'overlap', 'averages', 'window', 'detrend')
+#: What ``spectrum_estimator_node --help`` prints.
+USAGE = usage(ESTIMATOR_NODE_NAME,
+              'Welch PSD and amplitude spectrum of contact-patch displacement samples as a ROS 2 node: '
+              'contact_patch/displacement_samples -> contact_patch/displacement_psd, '
+              'contact_patch/displacement_spectrum, /diagnostics.',
+              'estimator settings (ROS 2 params YAML, e.g. config/estimator/spectrum_estimator.yaml)',
+              'segment_length:=2048', 'Settings and their ranges: docs/signal.md and "ros2 param describe".')
 
 
 def build_estimator(values: dict[str, Any]) -> StreamingEstimator:
@@ -93,14 +113,16 @@ def _to_time(stamp_ns: int) -> Time:
     return Time(sec=sec, nanosec=nanosec)
 
 
-class SpectrumEstimatorNode(Node):
+class SpectrumEstimatorNode(CommandLineNode):
     """Ring buffer + Welch per stream behind a sample topic, publishing PSDs and amplitude spectra."""
 
-    def __init__(self, params_paths: Sequence[str] = (), **kwargs: Any) -> None:
+    def __init__(self, command_line: CommandLine | None = None, **kwargs: Any) -> None:
         """Declare and check the parameters; create the topics and diagnostics.
 
-        ``params_paths``: the ``--params-file`` paths of the command line, checked by
-        :func:`~tyre_wave_ros.ros.params_file.check_bare_blocks`.
+        ``command_line``: the checked command line that ``rclpy.init`` was given
+        (:func:`~tyre_wave_ros.ros.params_file.prepare_command_line`); its params
+        files must reach this node (:func:`~tyre_wave_ros.ros.params_file.check_bare_blocks`,
+        :func:`~tyre_wave_ros.ros.params_file.check_reaches_node`).
 
         Raises
         ------
@@ -109,11 +131,13 @@ class SpectrumEstimatorNode(Node):
             an inconsistent set (e.g. a buffer above the limit), or a params file
             whose block cannot reach this node; the message names it.
         """
-        super().__init__(ESTIMATOR_NODE_NAME, **kwargs)
-        check_bare_blocks(params_paths, ESTIMATOR_NODE_NAME, self.get_namespace(), self.get_fully_qualified_name())
+        super().__init__(ESTIMATOR_NODE_NAME, command_line, **kwargs)
+        files = command_line.files if command_line is not None else []
+        check_bare_blocks(files, ESTIMATOR_NODE_NAME, self.get_namespace(), self.get_fully_qualified_name())
+        check_reaches_node(files, self.get_fully_qualified_name(), ESTIMATOR_NODE_NAME, bare_blocks=False)
         self._lock = threading.Lock()
         self._counters = EstimatorCounters()
-        unknown = sorted(set(self._parameter_overrides) - set(ESTIMATOR_SETTINGS) - {'use_sim_time'})
+        unknown = sorted(set(self._parameter_overrides) - set(ESTIMATOR_SETTINGS) - set(RCLPY_PARAMETERS))
         if unknown:
             raise ParameterError(f'unknown parameter(s) {", ".join(map(repr, unknown))} for {ESTIMATOR_NODE_NAME}; '
                                  f'known: {", ".join(ESTIMATOR_SETTINGS)}')
@@ -124,6 +148,8 @@ class SpectrumEstimatorNode(Node):
         except SignalError as exc:
             raise ParameterError(f'parameters of {ESTIMATOR_NODE_NAME}: {exc}') from None
         self._estimators: dict[str, StreamingEstimator] = {}
+        self._idle_s = float(self.get_parameter('stream_idle_s').value)
+        self._last_accepted_s: dict[str, float] = {}     # frame id -> monotonic time of its last accepted chunk
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         depth = int(self.get_parameter('qos_depth').value)
@@ -132,11 +158,13 @@ class SpectrumEstimatorNode(Node):
         self._sub = self.create_subscription(DisplacementSamples, SAMPLES_TOPIC, self._on_samples,
                                              estimator_qos(depth))
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self._timer = self.create_timer(float(self.get_parameter('diagnostics_period_s').value),
-                                        self._publish_diagnostics)
+        period_s = float(self.get_parameter('diagnostics_period_s').value)
+        self._timer = create_diagnostics_timer(self, period_s, self._publish_diagnostics)
         self.get_logger().info(f'{self._summary(self._prototype)}; {self._qualified(SAMPLES_TOPIC)} -> '
                                f'{self._qualified(PSD_TOPIC)}, {self._qualified(SPECTRUM_TOPIC)} '
-                               f'(reliable, depth {depth}); diagnostics on {DIAGNOSTICS_TOPIC}')
+                               f'(reliable, depth {depth}); up to {MAX_STREAMS} frame ids, each forgotten after '
+                               f'{self._idle_s:g} s without a chunk; diagnostics on {DIAGNOSTICS_TOPIC} every '
+                               f'{period_s:g} s of wall time')
 
     def _qualified(self, relative: str) -> str:
         return f'{self.get_namespace().rstrip("/")}/{relative}'
@@ -200,21 +228,46 @@ class SpectrumEstimatorNode(Node):
             if self._estimators:
                 self._counters.restarts_parameters += len(self._estimators)
             self._estimators = {}
+            self._last_accepted_s = {}
             self._counters.parameter_updates += 1
         self.get_logger().info(f'parameters {", ".join(p.name for p in params)} changed; buffers restarted; '
                                f'{self._summary(prototype)}')
 
     # -- samples --
-    def _estimator(self, frame_id: str) -> StreamingEstimator:
+    def _estimator(self, frame_id: str, rate_hz: float, samples_m: np.ndarray, now_s: float) -> StreamingEstimator:
+        """Return the stream of ``frame_id``, opening one for a chunk that would be accepted (caller holds the lock).
+
+        A refused chunk opens no stream, so bad chunks of ever new frame ids take no place among the
+        :data:`MAX_STREAMS`; when they are all taken, the streams idle for ``stream_idle_s`` make room.
+
+        Raises
+        ------
+        ChunkError
+            The chunk is refused, or :data:`MAX_STREAMS` streams are active.
+        """
         est = self._estimators.get(frame_id)
         if est is None:
-            if len(self._estimators) >= MAX_STREAMS:
-                raise ChunkError(f'header.frame_id {frame_id!r} would be stream {MAX_STREAMS + 1}; at most '
-                                 f'{MAX_STREAMS} frame ids are estimated at once')
             p = self._prototype
+            p.check_chunk(rate_hz, samples_m)
+            if len(self._estimators) >= MAX_STREAMS:
+                self._expire_streams(now_s)
+            if len(self._estimators) >= MAX_STREAMS:
+                raise ChunkError(f'header.frame_id {quoted(frame_id)} would be stream {MAX_STREAMS + 1}; at most '
+                                 f'{MAX_STREAMS} frame ids are estimated at once, and none has been idle for '
+                                 f'stream_idle_s = {self._idle_s:g} s yet')
             est = self._estimators[frame_id] = StreamingEstimator(p.settings, p.hop, p.gap_tolerance_samples,
                                                                   p.max_chunk_samples)
         return est
+
+    def _expire_streams(self, now_s: float) -> list[str]:
+        """Forget the streams without an accepted chunk for ``stream_idle_s``; return their frame ids (lock held)."""
+        expired = [frame for frame, last in self._last_accepted_s.items() if now_s - last > self._idle_s]
+        for frame in expired:
+            self._estimators.pop(frame, None)
+            del self._last_accepted_s[frame]
+            self._counters.streams.pop(frame, None)
+        self._counters.streams_expired += len(expired)
+        return expired
 
     def _on_samples(self, msg: DisplacementSamples) -> None:
         """Feed one chunk to its stream's estimator and publish what it completes; never raises."""
@@ -224,7 +277,9 @@ class SpectrumEstimatorNode(Node):
             with self._lock:
                 self._counters.chunks_received += 1
                 rate, samples = samples_from_msg(msg)
-                result = self._estimator(frame).push(stamp, rate, samples)
+                now_s = time.monotonic()
+                result = self._estimator(frame, rate, samples, now_s).push(stamp, rate, samples)
+                self._last_accepted_s[frame] = now_s
                 self._counters.samples_accepted += samples.size
                 if result.restart_kind == 'gap':
                     self._counters.restarts_gap += 1
@@ -287,20 +342,21 @@ class SpectrumEstimatorNode(Node):
                             'estimating')
 
     def _publish_diagnostics(self) -> None:
+        with self._lock:
+            expired = self._expire_streams(time.monotonic())
+        if expired:
+            self.get_logger().info(f'{len(expired)} stream(s) forgotten after {self._idle_s:g} s without a chunk: '
+                                   f'{", ".join(quoted(f) for f in expired[:5])}{", ..." if len(expired) > 5 else ""}',
+                                   throttle_duration_sec=WARNING_THROTTLE_S)
         publish_status(self, self._diagnostics, self.diagnostic_status)
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the estimator until SIGINT or SIGTERM; exit 0 on a clean shutdown, 2 on a bad parameter."""
-    signals = prepare_process()
-    argv = list(sys.argv if args is None else args)
+    """Run the estimator until SIGINT or SIGTERM; exit 0 on a clean shutdown, 2 on a bad start (one line on stderr).
 
-    def start() -> SpectrumEstimatorNode:
-        rclpy.init(args=argv)
-        signals.initialised()
-        return SpectrumEstimatorNode(params_paths=params_files(argv))
-
-    return run_node(ESTIMATOR_NODE_NAME, signals, start)
+    It starts and fails as ``tyre_wave_node`` does (:func:`~tyre_wave_ros.ros.startup.node_main`).
+    """
+    return node_main(ESTIMATOR_NODE_NAME, sys.argv if args is None else args, USAGE, SpectrumEstimatorNode)
 
 
 if __name__ == '__main__':

@@ -1,4 +1,4 @@
-"""Params files and the command line of ``tyre_wave_node``: read once, check, re-key for rcl.
+"""Params files and the command line of both nodes: read once, checked, in the order rcl reads them.
 
 Everything a user can get wrong at start-up is refused here, before rcl sees
 it, with one line naming the user's file (never a temporary copy), the line
@@ -7,41 +7,46 @@ and column where that applies, and what is allowed:
 * arguments outside ``--ros-args`` (``tyre_wave_node --params-file x.yaml``
   would otherwise run the default tyre) and ``-r __ns:=name`` without the
   leading slash;
-* a params file that is missing, unreadable, larger than
-  :data:`MAX_FILE_BYTES`, not UTF-8, not YAML (line and column), empty or
-  comment-only, a bare scalar, with YAML aliases, without
-  ``ros__parameters`` under a node key, with more than :data:`MAX_PARAMETERS`
-  parameters or a string longer than :data:`MAX_STRING_CHARS`;
-* a file none of whose blocks reaches this node, or whose blocks for it set
-  nothing (:func:`check_reaches_node`, called once the node knows its name).
-
-For ``spectrum_estimator_node``, :func:`check_bare_blocks` refuses a file
-keyed by the bare node name while the node runs in a namespace.
+* a params file that is missing, unreadable, not a regular file (a FIFO
+  would block the start for ever), larger than :data:`MAX_FILE_BYTES`, not
+  UTF-8, not YAML (line and column), empty or comment-only, a bare scalar,
+  with YAML aliases or tags (rcl ignores tags, so ``!bar 2.0e5`` would not
+  mean what it says), without ``ros__parameters`` under a node key, with
+  more than :data:`MAX_PARAMETERS` parameters or a string longer than
+  :data:`MAX_STRING_CHARS`;
+* a file none of whose blocks reaches the node, or whose blocks for it set
+  nothing (:func:`check_reaches_node`, called once the node knows its name);
+  for ``spectrum_estimator_node``, a block keyed by its bare name while it
+  runs in a namespace (:func:`check_bare_blocks`).
 
 Each file is read and parsed once (PyYAML's C parser where available).  rcl
 then parses the file (or its re-keyed copy) itself, as it always does.
 
-ROS applies a ``tyre_wave_node:`` block only to the node in the root
-namespace; the model library and ``tyre-wave --config`` read it in any
-namespace.  So that one file means the same tyre everywhere, a file whose
-only block for this node is keyed by the bare name (and that has no ``/**:``
-block) is handed to rcl as a copy keyed ``/**:`` (:func:`prepare_command_line`).
+Which value each parameter then gets (rcl's matching, the last value
+given wins, a bare ``tyre_wave_node:`` block in any namespace) is
+:mod:`~tyre_wave_ros.ros.precedence`; :class:`CommandLine` lists every value
+the command line gives, in rcl's order.  (A file whose only block for the node
+is keyed by the bare ``tyre_wave_node`` name, without a ``/**`` block, is
+handed to rcl as a copy keyed ``/**``: :func:`prepare_command_line`.)
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..core.safe_files import yaml_loader
+from ..core.safe_files import InputFileError, open_input_file, yaml_loader
 from ..model.parameters import MAX_PARAMETER_FILE_BYTES, NODE_NAME, ParameterError
+from .precedence import Assignment, applies, block_assignments, is_bare_key, key_matches, rule_assignment
 
 __all__ = ['MAX_FILE_BYTES', 'MAX_PARAMETERS', 'MAX_STRING_CHARS', 'CommandLine', 'ParamsFile', 'blocks_for_node',
-           'check_bare_blocks', 'check_reaches_node', 'files_defining', 'key_matches', 'non_ros_arguments',
-           'parameter_source', 'params_files', 'prepare_command_line', 'read_params_file', 'usage', 'value_text']
+           'check_bare_blocks', 'check_reaches_node', 'file_assignments', 'files_defining', 'key_matches',
+           'non_ros_arguments', 'parameter_source', 'params_files', 'prepare_command_line', 'read_params_file',
+           'usage', 'value_text']
 
 #: Largest params file read, bytes (a full tyre with comments is about 3 kB; ``ros2 param dump`` about 2 kB):
 #: the library's bound, so that every CLI command and the node accept the same files.
@@ -57,8 +62,8 @@ class ParamsFile:
     """One ``--params-file`` as the user gave it, parsed once.
 
     ``blocks`` maps each top-level node key to its flat parameters
-    (``{'sidewall.thickness_m': 0.0085, ...}``); ``rcl_path`` is the file rcl
-    is given (the user's file, or the re-keyed copy).
+    (``{'sidewall.thickness_m': 0.0085, ...}``), in the file's order;
+    ``rcl_path`` is the file rcl is given (the user's file, or the re-keyed copy).
     """
 
     path: str
@@ -69,10 +74,11 @@ class ParamsFile:
 
 @dataclass
 class CommandLine:
-    """The checked command line: ``argv`` for ``rclpy.init`` and the params files in it, in order."""
+    """The checked command line: ``argv`` for ``rclpy.init``, its params files and every value it gives, in order."""
 
     argv: list[str]
     files: list[ParamsFile]
+    assignments: list[Assignment] = field(default_factory=list)
 
     def user_path(self, text: str) -> str:
         """Return ``text`` with every re-keyed copy's path replaced by the user's path."""
@@ -82,20 +88,25 @@ class CommandLine:
         return text
 
 
-def usage() -> str:
-    """Return the ``tyre_wave_node --help`` text."""
-    return (f'usage: {NODE_NAME} [-h] --ros-args [--params-file FILE] [-p NAME:=VALUE] [-r __ns:=/NAMESPACE] '
+def usage(program: str = NODE_NAME,
+          summary: str = ('The tyre wave model as a ROS 2 node: service get_dynamic_stiffness, '
+                          'contact_patch/displacement_spectrum -> hub/force_spectrum, /diagnostics.'),
+          params_example: str = 'tyre and node parameters (ROS 2 params YAML, e.g. config/default_tyre.yaml)',
+          p_example: str = 'pressure_pa:=220000.0',
+          see_also: str = ('Parameters: "tyre-wave params" and docs/parameters.md; node settings, QoS overrides and '
+                           'diagnostics: docs/node.md.')) -> str:
+    """Return the ``--help`` text of a node executable (``tyre_wave_node`` by default)."""
+    return (f'usage: {program} [-h] --ros-args [--params-file FILE] [-p NAME:=VALUE] [-r __ns:=/NAMESPACE] '
             '[-r FROM:=TO] [--log-level LEVEL] ...\n\n'
-            'The tyre wave model as a ROS 2 node: service get_dynamic_stiffness, '
-            'contact_patch/displacement_spectrum -> hub/force_spectrum, /diagnostics.\n\n'
+            f'{summary}\n\n'
             'Every option is a ROS argument and goes after --ros-args:\n'
-            '  --params-file FILE    tyre and node parameters (ROS 2 params YAML, e.g. config/default_tyre.yaml);\n'
+            f'  --params-file FILE    {params_example};\n'
             '                        files and -p are applied in command-line order: the last value given wins\n'
-            '  -p NAME:=VALUE        one parameter, e.g. -p pressure_pa:=220000.0\n'
+            '                        (docs/parameters.md, "Which block applies")\n'
+            f'  -p NAME:=VALUE        one parameter, e.g. -p {p_example}\n'
             '  -r __ns:=/NAMESPACE   run in a namespace, e.g. -r __ns:=/front_left (absolute: starts with /)\n'
             '  -r FROM:=TO           remap a topic or service name\n\n'
-            'Parameters: "tyre-wave params" and docs/parameters.md; node settings, QoS overrides and '
-            'diagnostics: docs/node.md.\n\n'
+            f'{see_also}\n\n'
             'Environment: TYRE_WAVE_KEEP_FREED_MEMORY=0 leaves glibc malloc at its default (the node keeps '
             'freed memory for reuse; docs/node.md).\n')
 
@@ -114,17 +125,24 @@ def _ros_argument_spans(argv: Sequence[str]) -> list[tuple[int, int]]:
     return spans
 
 
-def _params_file_indices(argv: Sequence[str]) -> list[int]:
-    """Return the indices in ``argv`` of the paths that follow ``--params-file`` among the ROS arguments."""
+def _ros_options(argv: Sequence[str], names: Iterable[str]) -> list[int]:
+    """Return the indices in ``argv`` of the values that follow one of the options ``names`` among the ROS arguments."""
+    wanted = set(names)
     indices = []
     for start, end in _ros_argument_spans(argv):
-        indices += [i + 1 for i in range(start, end - 1) if argv[i] == '--params-file']
+        i = start
+        while i < end - 1:
+            if argv[i] in wanted:
+                indices.append(i + 1)
+                i += 2
+            else:
+                i += 1
     return indices
 
 
 def params_files(argv: Sequence[str]) -> list[str]:
     """Return the ``--params-file`` paths among the ROS arguments of ``argv``."""
-    return [argv[i] for i in _params_file_indices(argv)]
+    return [argv[i] for i in _ros_options(argv, ('--params-file',))]
 
 
 def non_ros_arguments(argv: Sequence[str]) -> list[str]:
@@ -134,18 +152,44 @@ def non_ros_arguments(argv: Sequence[str]) -> list[str]:
 
 
 def _check_remaps(argv: Sequence[str]) -> None:
-    for start, end in _ros_argument_spans(argv):
-        for i in range(start, end - 1):
-            if argv[i] in ('-r', '--remap'):
-                rule = argv[i + 1]
-                target = rule.split(':=', 1)[1] if ':=' in rule else None
-                if rule.split(':=', 1)[0] == '__ns' and target is not None and not target.startswith('/'):
-                    raise ParameterError(f'{argv[i]} {rule}: a namespace must be absolute; '
-                                         f'write {argv[i]} __ns:=/{target}')
+    for i in _ros_options(argv, ('-r', '--remap')):
+        rule = argv[i]
+        target = rule.split(':=', 1)[1] if ':=' in rule else None
+        if rule.split(':=', 1)[0].rsplit(':', 1)[-1] == '__ns' and target is not None and not target.startswith('/'):
+            raise ParameterError(f'{argv[i - 1]} {rule}: a namespace must be absolute; '
+                                 f'write {argv[i - 1]} {rule.split(":=", 1)[0]}:=/{target}')
 
 
 def _where(path: str, mark: Any) -> str:
     return f'{path}:{mark.line + 1}:{mark.column + 1}' if mark is not None else path
+
+
+def _tag_text(tag: str) -> str:
+    return '!!' + tag[len('tag:yaml.org,2002:'):] if tag.startswith('tag:yaml.org,2002:') else tag
+
+
+@functools.cache
+def _params_loader() -> type:
+    """Return the project's YAML loader refusing explicit tags (``!bar``, ``!!python/object``, ``!!str``).
+
+    rcl reads a tagged scalar as if the tag were not there (``!!str 5`` is the integer 5), and PyYAML's safe
+    loader cannot construct an unknown tag: neither reading means what the file says.
+    """
+    import yaml
+
+    class ParamsLoader(yaml_loader()):  # type: ignore[misc, valid-type]  # a class made at run time
+        path = ''
+
+        def compose_node(self, parent: Any, index: Any) -> Any:  # noqa: D102 (PyYAML API)
+            event = self.peek_event()
+            tag = getattr(event, 'tag', None)
+            if tag not in (None, '!') and not isinstance(event, yaml.AliasEvent):
+                raise ParameterError(f'{_where(self.path, event.start_mark)}: YAML tag {_tag_text(tag)} is not '
+                                     'allowed in a params file (ROS ignores tags, so it would not mean what it '
+                                     'says); write the plain value')
+            return super().compose_node(parent, index)
+
+    return ParamsLoader
 
 
 def _flatten(path: str, node: Any, prefix: str, out: dict[str, Any], seen: set[int], loader: Any) -> None:
@@ -177,37 +221,48 @@ def _flatten(path: str, node: Any, prefix: str, out: dict[str, Any], seen: set[i
                                  'a tyre has about 60 (see "tyre-wave params")')
 
 
-def read_params_file(path: str) -> ParamsFile:
-    """Read, parse (once) and check the structure of one params file.
-
-    Raises
-    ------
-    ParameterError
-        The file is missing, unreadable, too large, not UTF-8, not YAML, not a
-        mapping of node keys to ``ros__parameters`` mappings, empty, or has
-        too many or too long values; the message names the file (and the line
-        and column where that applies).
-    """
-    import yaml
-
+def _read_bytes(path: str) -> bytes:
+    """Return at most ``MAX_FILE_BYTES + 1`` bytes of a regular file; a FIFO or device is refused before it is read."""
     label = f'params file {path}'
     try:
-        size = os.stat(path).st_size
-        if size > MAX_FILE_BYTES:
-            raise ParameterError(f'{label}: {size / 1024:.0f} kB; at most {MAX_FILE_BYTES // 1024} kB is read '
-                                 '(a full tyre is about 3 kB)')
-        with open(path, 'rb') as stream:
+        with open_input_file(path, 'params file') as stream:
+            size = os.fstat(stream.fileno()).st_size
+            if size > MAX_FILE_BYTES:
+                raise ParameterError(f'{label}: {size / 1024:.0f} kB; at most {MAX_FILE_BYTES // 1024} kB is read '
+                                     '(a full tyre is about 3 kB)')
             data = stream.read(MAX_FILE_BYTES + 1)
+    except InputFileError as exc:
+        raise ParameterError(str(exc)) from None
     except OSError as exc:
         raise ParameterError(f'{label}: cannot read it ({exc.strerror})') from None
     if len(data) > MAX_FILE_BYTES:
         raise ParameterError(f'{label}: more than {MAX_FILE_BYTES // 1024} kB; a full tyre is about 3 kB')
+    return data
+
+
+def read_params_file(path: str, node_name: str = NODE_NAME) -> ParamsFile:
+    """Read, parse (once) and check the structure of one params file (``node_name`` is named in the refusals).
+
+    Raises
+    ------
+    ParameterError
+        The file is missing, unreadable, not a regular file, too large, not
+        UTF-8, not YAML, tagged, not a mapping of node keys to
+        ``ros__parameters`` mappings, empty, or has too many or too long
+        values; the message names the file (and the line and column where
+        that applies).
+    """
+    import yaml
+
+    label = f'params file {path}'
+    data = _read_bytes(path)
     try:
         text = data.decode('utf-8')
     except UnicodeDecodeError as exc:
         raise ParameterError(f'{label}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); '
                              'save it as UTF-8') from None
-    loader = yaml_loader()(text)
+    loader = _params_loader()(text)
+    loader.path = path
     try:
         try:
             document = loader.get_single_node()
@@ -216,7 +271,7 @@ def read_params_file(path: str) -> ParamsFile:
             raise ParameterError(f'{_where(path, exc.problem_mark)}: not valid YAML ({problem})') from None
         except yaml.YAMLError as exc:
             raise ParameterError(f'{label}: not valid YAML ({str(exc).splitlines()[0]})') from None
-        shape = f"a ROS 2 params file is a mapping '{NODE_NAME}: ros__parameters: {{name: value, ...}}'"
+        shape = f"a ROS 2 params file is a mapping '{node_name}: ros__parameters: {{name: value, ...}}'"
         if document is None:
             raise ParameterError(f'{label}: sets nothing (the file is empty or only comments); {shape}')
         if not isinstance(document, yaml.MappingNode):
@@ -230,7 +285,7 @@ def read_params_file(path: str) -> ParamsFile:
             key = str(key_node.value) if isinstance(key_node, yaml.ScalarNode) else '?'
             here = _where(path, key_node.start_mark)
             if not isinstance(key_node, yaml.ScalarNode) or not key:
-                raise ParameterError(f'{here}: a node key must be a name such as {NODE_NAME!r} or /**; {shape}')
+                raise ParameterError(f'{here}: a node key must be a name such as {node_name!r} or /**; {shape}')
             if id(block) in seen:
                 raise ParameterError(f'{_where(path, block.start_mark)}: YAML aliases (*name) are not allowed in a '
                                      'params file; write the values out')
@@ -257,15 +312,6 @@ def read_params_file(path: str) -> ParamsFile:
     return ParamsFile(path=path, blocks=blocks, text=text, rcl_path=path)
 
 
-def key_matches(key: str, fully_qualified_name: str) -> bool:
-    """Whether a params-file node key (``/**``, ``/ns/*``, ``tyre_wave_node``, ...) applies to the node, as rcl does."""
-    key = key if key.startswith('/') else '/' + key
-    # '/**' is any number (also none) of name tokens, '*' exactly one token.
-    pattern = ''.join('(/[^/]+)*' if part == '/**' else '[^/]+' if part == '*' else re.escape(part)
-                      for part in re.split(r'(/\*\*|\*)', key))
-    return re.fullmatch(pattern, fully_qualified_name) is not None
-
-
 _BARE_KEY = re.compile(rf'^(["\']?)/?{NODE_NAME}\1[ \t]*:', re.M)
 
 
@@ -283,12 +329,19 @@ def _rekeyed_copy(params: ParamsFile, index: int, directory: str) -> str:
     return copy
 
 
-def prepare_command_line(argv: Sequence[str], directory: str) -> CommandLine:
+def file_assignments(params: ParamsFile, position: int = 0) -> list[Assignment]:
+    """Return every value of a params file as an assignment (:mod:`~tyre_wave_ros.ros.precedence`), in file order."""
+    return block_assignments(params.blocks, f'params file {params.path}', position, params.rcl_path != params.path)
+
+
+def prepare_command_line(argv: Sequence[str], directory: str, program: str = NODE_NAME,
+                         rekey_bare_blocks: bool = True) -> CommandLine:
     """Check the command line and every params file in it; return what ``rclpy.init`` should get.
 
-    ``directory`` receives the re-keyed copies (see the module docstring).
-    Nothing changes in the root namespace; rcl still applies the files in
-    order and ``-p`` after them.
+    ``directory`` receives the re-keyed copies (see the module docstring; none
+    unless ``rekey_bare_blocks``).  Nothing changes in the root namespace; rcl
+    still applies the files in order and ``-p`` after them.  ``program`` names
+    the executable in the refusals.
 
     Raises
     ------
@@ -300,38 +353,51 @@ def prepare_command_line(argv: Sequence[str], directory: str) -> CommandLine:
     extra = non_ros_arguments(argv)
     if extra:
         raise ParameterError(
-            f'unexpected argument(s) {" ".join(extra)!r} outside --ros-args; every option of {NODE_NAME} is a ROS '
-            f'argument, e.g. {NODE_NAME} --ros-args --params-file config/front_left.yaml '
-            f'(see {NODE_NAME} --help)')
+            f'unexpected argument(s) {" ".join(extra)!r} outside --ros-args; every option of {program} is a ROS '
+            f'argument, e.g. {program} --ros-args --params-file FILE (see {program} --help)')
     _check_remaps(argv)
-    files = []
-    for i in _params_file_indices(argv):
-        params = read_params_file(argv[i])
-        params.rcl_path = _rekeyed_copy(params, i, directory)
-        argv[i] = params.rcl_path
-        files.append(params)
-    return CommandLine(argv=argv, files=files)
+    files: list[ParamsFile] = []
+    assignments: list[Assignment] = []
+    file_indices = set(_ros_options(argv, ('--params-file',)))
+    for i in sorted(file_indices | set(_ros_options(argv, ('-p', '--param')))):
+        if i in file_indices:
+            params = read_params_file(argv[i], program)
+            if rekey_bare_blocks:
+                params.rcl_path = _rekeyed_copy(params, i, directory)
+                argv[i] = params.rcl_path
+            files.append(params)
+            assignments += file_assignments(params, len(assignments))
+        else:
+            rule = rule_assignment(argv[i], len(assignments))
+            if rule is not None:
+                assignments.append(rule)
+    return CommandLine(argv=argv, files=files, assignments=assignments)
 
 
-def blocks_for_node(files: Sequence[ParamsFile], fully_qualified_name: str) -> list[tuple[str, dict[str, Any]]]:
-    """Return ``(file, parameters)`` of every block that reaches the node, in the order rcl applies them."""
+def blocks_for_node(files: Sequence[ParamsFile], fully_qualified_name: str,
+                    bare_node_name: str | None = NODE_NAME) -> list[tuple[str, dict[str, Any]]]:
+    """Return ``(file, parameters)`` of every block that reaches the node, in command-line order.
+
+    ``bare_node_name``: a block keyed by this bare name reaches the node in any namespace (None: as rcl says).
+    """
     out = []
     for params in files:
         for key, values in params.blocks.items():
-            bare = key in (NODE_NAME, f'/{NODE_NAME}') and params.rcl_path != params.path
-            if bare or key_matches(key, fully_qualified_name):
+            if applies(key, fully_qualified_name, bare_node_name):
                 out.append((params.path, values))
     return out
 
 
-def check_reaches_node(files: Sequence[ParamsFile], fully_qualified_name: str) -> None:
+def check_reaches_node(files: Sequence[ParamsFile], fully_qualified_name: str, node_name: str = NODE_NAME,
+                       bare_blocks: bool = True) -> None:
     """Refuse a params file of which ROS would apply nothing to this node.
 
     ROS applies a block only if its key matches the node's fully qualified
     name (``/front_left/tyre_wave_node``) or a wildcard (``/**``); a file that
     has only blocks for other nodes (``/rear_right/tyre_wave_node:`` given to
     the front-left node), or whose blocks for it are empty, would leave the
-    node on the default tyre.
+    node on its defaults.  ``bare_blocks``: a block keyed by the bare
+    ``node_name`` reaches the node in any namespace.
 
     Raises
     ------
@@ -339,24 +405,27 @@ def check_reaches_node(files: Sequence[ParamsFile], fully_qualified_name: str) -
         A file has no block, or only empty blocks, for this node.
     """
     for params in files:
-        mine = blocks_for_node([params], fully_qualified_name)
+        mine = blocks_for_node([params], fully_qualified_name, node_name if bare_blocks else None)
         keys = list(params.blocks)
         if not mine:
+            bare = f"'{node_name}:' or " if bare_blocks else ''
+            dump = ' ("tyre-wave param dump" writes files that move between namespaces)' if bare_blocks else ''
             raise ParameterError(
                 f'params file {params.path} has parameters only for {", ".join(map(repr, keys))}, none of which '
-                f'reaches this node ({fully_qualified_name}), so it would run the default tyre; key the file '
-                f"'{NODE_NAME}:' or '/**:' (any namespace), or '{fully_qualified_name}:'")
+                f'reaches this node ({fully_qualified_name}), so it would run on its defaults; key the file '
+                f"{bare}'/**:' (any namespace), or '{fully_qualified_name}:'{dump}")
         if not any(values for _, values in mine):
             raise ParameterError(f'params file {params.path} sets nothing for {fully_qualified_name} (its '
                                  "'ros__parameters' are empty); give at least one parameter")
 
 
-def check_bare_blocks(paths: Sequence[str], node_name: str, namespace: str, fully_qualified_name: str) -> None:
+def check_bare_blocks(files: Sequence[ParamsFile], node_name: str, namespace: str,
+                      fully_qualified_name: str) -> None:
     """Refuse a params file whose block is keyed with the bare node name while the node runs in a namespace.
 
     rcl applies a block ``spectrum_estimator_node:`` only to ``/spectrum_estimator_node``: in a wheel's
-    namespace the file was silently ignored and the node ran on its defaults.  (``tyre_wave_node`` re-keys
-    such a file instead, see :func:`prepare_command_line`.)
+    namespace the file was silently ignored and the node ran on its defaults.  (``tyre_wave_node`` applies
+    such a block in any namespace instead, see the module docstring.)
 
     Raises
     ------
@@ -365,11 +434,11 @@ def check_bare_blocks(paths: Sequence[str], node_name: str, namespace: str, full
     """
     if namespace in ('', '/'):
         return
-    for path in paths:
-        for key in read_params_file(path).blocks:
-            if key in (node_name, f'/{node_name}'):
+    for params in files:
+        for key in params.blocks:
+            if is_bare_key(key, node_name):
                 raise ParameterError(
-                    f'{path}: the block {key!r} applies only to /{node_name}, not to this node '
+                    f'{params.path}: the block {key!r} applies only to /{node_name}, not to this node '
                     f'{fully_qualified_name}, so none of its parameters would be used; key it '
                     f'"/**/{node_name}:" (any namespace) or "{fully_qualified_name}:"')
 

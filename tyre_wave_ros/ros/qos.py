@@ -1,7 +1,7 @@
 """QoS of the nodes' topics: the profiles, the checks of ``qos_overrides.*`` and the QoS event callbacks.
 
 The spectrum topics (and the estimator's topics) are reliable, volatile,
-keep-last ``qos_depth``; ``tyre_wave_node`` lets
+keep-last ``qos_depth``, the service keep-last ``service_queue_depth``; ``tyre_wave_node`` lets
 ``qos_overrides.<topic>.<publisher|subscription>.<policy>`` change the
 policies of :data:`QOS_OVERRIDE_POLICIES` per endpoint.  rclpy applies an
 override without looking at its value, so :func:`check_qos_overrides` refuses
@@ -35,7 +35,7 @@ from .params_file import value_text
 
 __all__ = ['NO_PUBLISHER_EVENTS', 'NO_SUBSCRIPTION_EVENTS', 'QOS_CHOICES', 'QOS_OVERRIDE_POLICIES',
            'check_qos_overrides', 'check_qos_profile', 'estimator_qos', 'override_hint', 'publisher_events',
-           'qos_options', 'qos_text', 'spectrum_qos', 'subscription_events']
+           'qos_options', 'qos_text', 'service_qos', 'spectrum_qos', 'subscription_events']
 
 #: Policies of the spectrum topics that ``qos_overrides.<topic>.<publisher|subscription>.<policy>`` may set.
 QOS_OVERRIDE_POLICIES = (QoSPolicyKind.RELIABILITY, QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH,
@@ -53,6 +53,15 @@ def spectrum_qos(depth: int) -> QoSProfile:
     """Return the QoS of the spectrum topics: reliable, volatile, keep the last ``depth`` messages."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+
+
+def service_qos(depth: int) -> QoSProfile:
+    """Return the QoS of ``get_dynamic_stiffness``: reliable, volatile, the last ``depth`` requests (and answers).
+
+    rclpy's default for services keeps 10, fewer than the requests of 20 clients calling at once: the
+    eleventh waiting request pushed the oldest out of the queue, never answered and never seen by the node.
+    """
+    return spectrum_qos(depth)
 
 
 def estimator_qos(depth: int) -> QoSProfile:

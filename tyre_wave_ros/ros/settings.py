@@ -26,12 +26,17 @@ from rclpy.parameter import Parameter
 from ..model.parameters import ParameterError, ParameterSpec
 from ..signal.spectral import DETRENDS, MAX_BUFFER_SAMPLES, WINDOWS
 
-__all__ = ['ESTIMATOR_SETTINGS', 'MAX_FREQUENCIES_LIMIT', 'NODE_SETTINGS', 'RCLPY_PARAMETERS', 'EstimatorSetting',
-           'NodeSetting', 'Setting', 'declare_setting', 'parameter_descriptor']
+__all__ = ['ESTIMATOR_SETTINGS', 'MAX_FREQUENCIES_LIMIT', 'NODE_SETTINGS', 'RCLPY_PARAMETERS', 'SERVICE_QUEUE_DEPTH',
+           'SERVICE_QUEUE_DEPTH_LIMIT', 'EstimatorSetting', 'NodeSetting', 'Setting', 'declare_setting',
+           'parameter_descriptor']
 
 #: Largest ``max_frequencies``: a cold request of the slowest quantity at this many frequencies is served
 #: within seconds and a few megabytes of working memory (docs/node.md, "Limits").
 MAX_FREQUENCIES_LIMIT = 65536
+#: Default and largest ``service_queue_depth``: rclpy's default service QoS keeps 10 requests, fewer than 20
+#: clients calling at once; a queued request holds at most ``max_frequencies`` x 8 bytes.
+SERVICE_QUEUE_DEPTH = 100
+SERVICE_QUEUE_DEPTH_LIMIT = 10_000
 #: Parameters that rclpy declares on every node (accepted in params files and dumps).
 RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
@@ -97,6 +102,12 @@ NODE_SETTINGS: dict[str, NodeSetting] = {
         1000, 'Default history depth (KEEP_LAST, RELIABLE, VOLATILE) of contact_patch/displacement_spectrum and '
               'hub/force_spectrum; qos_overrides.<topic>.<publisher|subscription>.depth overrides it per endpoint. '
               'Read-only: set it in the params file or with -p.', 1, 100_000, read_only=True),
+    'service_queue_depth': NodeSetting(
+        SERVICE_QUEUE_DEPTH, 'Requests of get_dynamic_stiffness held while the node is busy, from all clients '
+                             'together (KEEP_LAST, RELIABLE, VOLATILE; also the depth of its answers). A request '
+                             'beyond it is dropped and counted as requests_lost on /diagnostics; the default holds '
+                             '20 clients with 5 calls each in flight. Read-only.', 1, SERVICE_QUEUE_DEPTH_LIMIT,
+        read_only=True),
     'diagnostics_period_s': NodeSetting(
         1.0, 'Seconds between two DiagnosticArray messages on /diagnostics [s]. Read-only.', 0.05, 3600.0,
         read_only=True),
@@ -129,6 +140,10 @@ ESTIMATOR_SETTINGS: dict[str, EstimatorSetting] = {
         0.5, 'Largest mismatch between a chunk stamp and the expected one still taken as continuous '
              '[sample periods]; more restarts the buffer.', 0.01, 1e6),
     'max_chunk_samples': EstimatorSetting(1 << 20, 'Longest chunk accepted [samples].', 1, 1 << 26),
+    'stream_idle_s': EstimatorSetting(
+        10.0, 'Seconds of wall time without an accepted chunk after which a stream (a frame id) is forgotten, '
+              'its buffer freed and its place among the 64 streams estimated at once given to a new frame id; '
+              'a later chunk of it starts a new buffer [s]. Read-only.', 0.1, 86400.0, read_only=True),
     'qos_depth': EstimatorSetting(
         1000, 'History depth (KEEP_LAST, RELIABLE, VOLATILE) of the sample, PSD and spectrum topics. Read-only.',
         1, 100_000, read_only=True),

@@ -5,7 +5,9 @@ Offers, relative to the node's namespace unless marked absolute:
 * service ``get_dynamic_stiffness`` (``tyre_wave_interfaces/srv/GetDynamicStiffness``):
   any quantity of :mod:`tyre_wave_ros.model.quantities` at the requested
   frequencies, in request order; a bad request is answered ``success=false``
-  with a message naming the problem;
+  with a message naming the problem; ``service_queue_depth`` requests wait
+  while the node is busy, and those still dropped are counted
+  (:class:`~tyre_wave_ros.ros.diagnostics.RequestWatch`);
 * subscription ``contact_patch/displacement_spectrum``
   (``tyre_wave_interfaces/msg/DisplacementSpectrum``) and publication
   ``hub/force_spectrum`` (``tyre_wave_interfaces/msg/HubForceSpectrum``): one
@@ -18,7 +20,8 @@ Offers, relative to the node's namespace unless marked absolute:
 * subscription ``contact_patch/displacement_psd`` and publication
   ``hub/force_psd``: the same for power spectral densities;
 * ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, absolute): the tyre in
-  force, counts of requests, spectra processed and rejected, the last error;
+  force, counts of requests (answered, refused, lost), spectra processed and
+  rejected, the last error; every ``diagnostics_period_s`` of wall time;
 * one ROS parameter per tyre parameter of the schema
   (:data:`tyre_wave_ros.model.parameters.PARAMETER_SPECS`), each with a
   descriptor giving its unit and range, plus the node settings of
@@ -42,7 +45,6 @@ It adds no physics: every number comes from the model library.
 from __future__ import annotations
 
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Sequence
@@ -54,8 +56,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import ParameterNotDeclaredException
-from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 
 from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSpectrum, HubForcePsd, HubForceSpectrum
 from tyre_wave_interfaces.srv import GetDynamicStiffness
@@ -65,15 +67,22 @@ from ..model.cache import LruCache
 from ..model.evaluation import HubForceCache
 from ..model.hubforce import hub_force_spectrum
 from ..model.parameters import NODE_NAME, ParameterError, TyreParameters
-from ..process.shutdown_signals import ShutdownSignals
 from ..signal.errors import SignalError
 from ..signal.force_psd import hub_force_psd
 from .conversions import SpectrumError, check_frequencies, displacement_from_msg, fill_complex, fill_hub_force, to_field
-from .diagnostics import DIAGNOSTICS_TOPIC, WARNING_THROTTLE_S, TyreCounters, build_status, publish_status
+from .diagnostics import (
+    DIAGNOSTICS_TOPIC,
+    WARNING_THROTTLE_S,
+    RequestWatch,
+    TyreCounters,
+    build_status,
+    create_diagnostics_timer,
+    publish_status,
+)
 from .duplicate_name import DuplicateNames, instance_text
 from .evaluation import EVALUATION_CHUNK, HUB_FORCE_PARTS, cached, evaluate_checked, transfer_checked
 from .executors import executor_for
-from .params_file import CommandLine, check_reaches_node, non_ros_arguments, prepare_command_line, usage, value_text
+from .params_file import CommandLine, check_reaches_node, usage, value_text
 from .psd_conversions import displacement_psd_from_msg, fill_hub_force_psd
 from .qos import (
     NO_PUBLISHER_EVENTS,
@@ -82,12 +91,13 @@ from .qos import (
     publisher_events,
     qos_options,
     qos_text,
+    service_qos,
     spectrum_qos,
     subscription_events,
 )
 from .runtime import ECHO_LIMIT, TEXT_LIMIT, Refused, SequenceGaps, clip, first_non_finite, quoted
 from .settings import MAX_FREQUENCIES_LIMIT, NODE_SETTINGS
-from .startup import EXIT_OK, prepare_process, refusals_by_ros, run_node, stderr_kept_on_success
+from .startup import CommandLineNode, node_main
 from .surrogate_service import SurrogateService
 from .tyre_parameters import (
     ParameterSources,
@@ -109,7 +119,7 @@ PSD_INPUT_TOPIC = 'contact_patch/displacement_psd'
 PSD_OUTPUT_TOPIC = 'hub/force_psd'
 
 
-class TyreWaveNode(Node):
+class TyreWaveNode(CommandLineNode):
     """The tyre model behind a service and a spectrum topic pair, with validated, atomically applied parameters."""
 
     def __init__(self, command_line: CommandLine | None = None, **kwargs: Any) -> None:
@@ -132,43 +142,62 @@ class TyreWaveNode(Node):
             block that reaches this node, a QoS override is invalid, or
             another node with this name is running; the message names it.
         """
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, command_line, bare_blocks=True, **kwargs)
         started = time.monotonic()
         instance = instance_text()      # who started first, if two nodes with one name meet
+        self._prepare(command_line)
+        self._tyre = declare_parameters(self, self._parameter_overrides, self._sources)
+        self._load_settings()
+        self._names = DuplicateNames(self, instance, self._status_name())
+        self._names.wait(started)
+        self._serve()
+
+    def _prepare(self, command_line: CommandLine | None) -> None:
+        """Check that the params files reach this node; create the lock, counters and callback groups."""
         files = command_line.files if command_line is not None else []
         check_reaches_node(files, self.get_fully_qualified_name())
-        self._sources = ParameterSources(files, self.get_fully_qualified_name())
+        self._sources = ParameterSources(files, self.get_fully_qualified_name(), self.parameter_origins)
         self._lock = threading.Lock()
         self._counters = TyreCounters()
         self._gaps = SequenceGaps()
         # One group each: a long service request never holds up spectra (and the reverse); spectra stay in order.
         self._service_group = MutuallyExclusiveCallbackGroup()
         self._spectrum_group = MutuallyExclusiveCallbackGroup()
-        self._tyre = declare_parameters(self, self._parameter_overrides, self._sources)
+
+    def _load_settings(self) -> None:
+        """Take the frequency limit and empty caches from the declared parameters; check the QoS overrides."""
         self._max_frequencies = int(self.get_parameter('max_frequencies').value)
         self._new_caches()
         check_qos_overrides(self._parameter_overrides, self._spectrum_endpoints(), self._sources.of)
-        self._names = DuplicateNames(self, instance, self._status_name())
-        self._names.wait(started)
+
+    def _serve(self) -> None:
+        """Start the surrogate worker, create the endpoints, parameter callbacks and diagnostics; log the start.
+
+        Raises
+        ------
+        ParameterError
+            The params files or the command line name a parameter the node does not have.
+        """
         self._surrogates = SurrogateService(self.get_logger())   # built on a worker thread; exact until ready
         self._surrogates.rebuild(self._tyre)
         self._create_endpoints(int(self.get_parameter('qos_depth').value))
         check_unknown_overrides(self._parameter_overrides, self._parameters, self._sources,
                                 ((self._subscription.topic_name, 'subscription'),
-                                 (self._publisher.topic_name, 'publisher')))
+                                 (self._publisher.topic_name, 'publisher')), self._spectrum_endpoints())
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10,
                                                   event_callbacks=NO_PUBLISHER_EVENTS)
-        self._diagnostics_timer = self.create_timer(float(self.get_parameter('diagnostics_period_s').value),
-                                                    self._publish_diagnostics)
+        self._diagnostics_timer = create_diagnostics_timer(
+            self, float(self.get_parameter('diagnostics_period_s').value), self._publish_diagnostics)
         self.get_logger().info(
             f'loaded tyre {self._tyre.summary()}; service {self._service.service_name} '
-            f'(GetDynamicStiffness, {len(quantities.names())} quantities); '
+            f'(GetDynamicStiffness, {len(quantities.names())} quantities, {qos_text(self._service.qos_profile)}); '
             f'{self._subscription.topic_name} ({qos_text(self._subscription.qos_profile)}) '
             f'-> {self._publisher.topic_name} ({qos_text(self._publisher.qos_profile)}); '
             f'{self._psd_subscription.topic_name} -> {self._psd_publisher.topic_name}; '
-            f'diagnostics on {DIAGNOSTICS_TOPIC}')
+            f'diagnostics on {DIAGNOSTICS_TOPIC} every {self.get_parameter("diagnostics_period_s").value:g} s '
+            'of wall time')
         if self._names.count > 1:
             self.get_logger().warning(self._names.text())
 
@@ -180,29 +209,39 @@ class TyreWaveNode(Node):
                 self.resolve_topic_name(PSD_OUTPUT_TOPIC): 'publisher'}
 
     def _create_endpoints(self, depth: int) -> None:
-        """Create the service and the four spectrum endpoints (``depth``: their default history depth).
+        """Create the service and the four spectrum endpoints (``depth``: the spectra's default history depth).
+
+        The service keeps ``service_queue_depth`` requests and answers; the requests it still drops are
+        counted (:class:`~tyre_wave_ros.ros.diagnostics.RequestWatch`).
 
         Event handlers: only the incompatible-QoS warnings of the spectrum endpoints and the input's
         message-lost count; rclpy's defaults (incompatible QoS and type on every endpoint) would each be a
         waitable the executor checks on every wake-up, i.e. on every request and spectrum.
         """
         self._service = self.create_service(GetDynamicStiffness, SERVICE_NAME, self._on_get_dynamic_stiffness,
+                                            qos_profile=service_qos(int(self.get_parameter('service_queue_depth')
+                                                                        .value)),
                                             callback_group=self._service_group)
-        self._publisher = self.create_publisher(HubForceSpectrum, OUTPUT_TOPIC, spectrum_qos(depth),
-                                                event_callbacks=publisher_events(self, OUTPUT_TOPIC),
-                                                qos_overriding_options=qos_options())
+        self._requests = RequestWatch(self, self._service, self._on_requests_lost)
+        self._publisher = self._output_publisher(HubForceSpectrum, OUTPUT_TOPIC, spectrum_qos(depth),
+                                                 event_callbacks=publisher_events(self, OUTPUT_TOPIC),
+                                                 qos_overriding_options=qos_options())
         self._subscription = self.create_subscription(
             DisplacementSpectrum, INPUT_TOPIC, self._on_spectrum, spectrum_qos(depth),
             callback_group=self._spectrum_group,
             event_callbacks=subscription_events(self, INPUT_TOPIC, message_lost=self._on_message_lost),
             qos_overriding_options=qos_options())
-        self._psd_publisher = self.create_publisher(HubForcePsd, PSD_OUTPUT_TOPIC, spectrum_qos(depth),
-                                                    event_callbacks=publisher_events(self, PSD_OUTPUT_TOPIC),
-                                                    qos_overriding_options=qos_options())
+        self._psd_publisher = self._output_publisher(HubForcePsd, PSD_OUTPUT_TOPIC, spectrum_qos(depth),
+                                                     event_callbacks=publisher_events(self, PSD_OUTPUT_TOPIC),
+                                                     qos_overriding_options=qos_options())
         self._psd_subscription = self.create_subscription(DisplacementPsd, PSD_INPUT_TOPIC, self._on_psd,
                                                           spectrum_qos(depth), callback_group=self._spectrum_group,
                                                           event_callbacks=subscription_events(self, PSD_INPUT_TOPIC),
                                                           qos_overriding_options=qos_options())
+
+    def _output_publisher(self, msg_type: type, topic: str, qos: Any, **kwargs: Any) -> Publisher:
+        """Create the publisher of one output topic (the managed node makes them lifecycle publishers)."""
+        return self.create_publisher(msg_type, topic, qos, **kwargs)
 
     def destroy_node(self) -> None:
         """Stop the surrogate worker (a running build stops within one round of samples), then destroy the node."""
@@ -277,6 +316,7 @@ class TyreWaveNode(Node):
     def _on_get_dynamic_stiffness(self, request: GetDynamicStiffness.Request,
                                   response: GetDynamicStiffness.Response) -> GetDynamicStiffness.Response:
         """Answer one request; never raises (errors and non-finite results come back as success=false)."""
+        self._count_lost_requests()
         with self._lock:   # one snapshot: a parameter update during the evaluation does not mix tyres
             tyre, max_count, cache = self._tyre, self._max_frequencies, self._service_cache
             self._counters.requests += 1
@@ -303,6 +343,25 @@ class TyreWaveNode(Node):
         fill_complex(response.value, values)
         response.unit = unit
         return response
+
+    def _count_lost_requests(self) -> None:
+        """Count the requests that never reached the callback (gaps in the clients' numbers); never raises."""
+        try:
+            self._requests.drain()
+        except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
+            self.get_logger().error(f'{SERVICE_NAME}: counting lost requests failed: {exc!r}',
+                                    throttle_duration_sec=WARNING_THROTTLE_S)
+
+    def _on_requests_lost(self, lost: int) -> None:
+        depth = self._service.qos_profile.depth
+        with self._lock:
+            self._counters.requests_lost += lost
+            self._counters.last_problem = (f'{lost} request(s) lost before the node took them (more waiting at '
+                                           f'once than service_queue_depth = {depth})')
+        self.get_logger().warning(f'{self._service.service_name}: {lost} request(s) lost before the node took them: '
+                                  f'more clients waiting at once than service_queue_depth = {depth} (further '
+                                  'warnings throttled; counts on /diagnostics)',
+                                  throttle_duration_sec=WARNING_THROTTLE_S)
 
     def _refuse_request(self, response: GetDynamicStiffness.Response, reason: str) -> GetDynamicStiffness.Response:
         self._count_failure('request', reason)
@@ -412,6 +471,7 @@ class TyreWaveNode(Node):
 
     def diagnostic_status(self) -> DiagnosticStatus:
         """Return the node's current DiagnosticStatus (tyre, counts, cache use, last error)."""
+        self._count_lost_requests()
         with self._lock:
             c = self._counters
             tyre, hub_cache, service_cache = self._tyre, self._hub_cache, self._service_cache
@@ -445,34 +505,11 @@ class TyreWaveNode(Node):
         publish_status(self, self._diagnostics, self.diagnostic_status)
 
 
-def _start(argv: list[str], tmp: str, signals: ShutdownSignals) -> TyreWaveNode:
-    """Check the command line, initialise rclpy and construct the node; every refusal is a ParameterError.
-
-    ``tmp`` receives the re-keyed params files; ``signals`` is told once rclpy's signal handlers are
-    installed (from then on a signal shuts the context down instead of raising KeyboardInterrupt).
-    """
-    command_line = prepare_command_line(argv, tmp)
-    with refusals_by_ros(signals, command_line.user_path):
-        with stderr_kept_on_success():      # rcl logs its own "Failed to parse global arguments" line
-            rclpy.init(args=command_line.argv)
-        signals.initialised()
-        return TyreWaveNode(command_line)
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM; exit 0 on a clean shutdown, 2 on a bad start (one line on stderr)."""
-    argv = list(sys.argv if args is None else args)
-    if {'-h', '--help'} & set(non_ros_arguments(argv)):
-        print(usage(), end='')
-        return EXIT_OK
-    signals = prepare_process()
-    try:
-        with tempfile.TemporaryDirectory(prefix='tyre_wave_node_params_') as tmp:
-            return run_node(NODE_NAME, signals, lambda: _start(argv, tmp, signals),
-                            executor=lambda node: executor_for(int(node.get_parameter('executor_threads').value)),
-                            cut_short=lambda: signals.signalled.is_set() or not rclpy.ok())
-    except KeyboardInterrupt:
-        return EXIT_OK                                # interrupted before or after rclpy
+    return node_main(NODE_NAME, sys.argv if args is None else args, usage(), TyreWaveNode,
+                     executor=lambda node: executor_for(int(node.get_parameter('executor_threads').value)),
+                     cut_short=lambda signals: signals.signalled.is_set() or not rclpy.ok(), rekey_bare_blocks=True)
 
 
 if __name__ == '__main__':

@@ -14,8 +14,8 @@ tyre atomically or changes nothing.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
@@ -36,14 +36,19 @@ SPEC_NAMES = frozenset(s.name for s in PARAMETER_SPECS)
 
 @dataclass(frozen=True)
 class ParameterSources:
-    """Where the node's parameter overrides came from: its params files (in order) and its name."""
+    """Where the node's parameter overrides came from: its params files (in order), its name, each value's origin.
+
+    ``origins`` maps a parameter to the source of the value it got
+    (:attr:`~tyre_wave_ros.ros.startup.CommandLineNode.parameter_origins`).
+    """
 
     files: Sequence[ParamsFile]
     fully_qualified_name: str
+    origins: Mapping[str, str] = field(default_factory=dict)
 
     def of(self, name: str) -> str:
         """Return where parameter ``name`` came from: ``params file X`` or the command line."""
-        return parameter_source(self.files, self.fully_qualified_name, name)
+        return self.origins.get(name) or parameter_source(self.files, self.fully_qualified_name, name)
 
     def text(self) -> str:
         """Return ``params file a.yaml, b.yaml``, or ``parameters`` without files."""
@@ -93,11 +98,13 @@ def declare_parameters(node: Node, overrides: dict[str, Parameter], sources: Par
 
 
 def check_unknown_overrides(overrides: Iterable[str], declared: Iterable[str], sources: ParameterSources,
-                            qos_endpoints: Iterable[tuple[str, str]]) -> None:
+                            qos_endpoints: Iterable[tuple[str, str]], own_topics: Iterable[str] = ()) -> None:
     """Refuse parameters from the command line that neither the node nor rclpy declared (typos).
 
     ``qos_endpoints`` are the ``(topic, 'publisher' | 'subscription')`` whose QoS may be overridden,
-    named in the hint when an unknown parameter is a ``qos_overrides.*`` one.
+    named in the hint when an unknown parameter is a ``qos_overrides.*`` one.  ``own_topics`` are the
+    resolved names of every topic with QoS overrides: overrides of the same topics in another namespace
+    (a dump of another wheel's node) get one short line saying how to re-key them.
 
     Raises
     ------
@@ -108,10 +115,47 @@ def check_unknown_overrides(overrides: Iterable[str], declared: Iterable[str], s
     if not unknown:
         return
     where = sorted({sources.of(n) for n in unknown})
+    qos_endpoints = list(qos_endpoints)
+    moved = _moved_qos_overrides(unknown, list(own_topics) or [topic for topic, _ in qos_endpoints],
+                                 sources.fully_qualified_name)
+    if moved:
+        raise ParameterError(moved.format(where='; '.join(where)))
     hint = override_hint(qos_endpoints) if any(n.startswith('qos_overrides.') for n in unknown) else ''
     raise ParameterError(f'{"; ".join(where)}: unknown parameter(s) {", ".join(map(repr, unknown))} for '
                          f'{sources.fully_qualified_name}; run "tyre-wave params" for the tyre parameters, '
                          f'docs/node.md for the node settings{hint}')
+
+
+def _qos_topic(name: str) -> str | None:
+    """Return the topic of a ``qos_overrides.<topic>.<publisher|subscription>.<policy>`` name, else None."""
+    head, sep, _ = name.rpartition('.')
+    topic, dot, kind = head.rpartition('.')
+    return topic[len('qos_overrides.'):] if sep and dot and name.startswith('qos_overrides./') and \
+        kind in ('publisher', 'subscription') else None
+
+
+def _moved_qos_overrides(unknown: Sequence[str], topics: Sequence[str], fully_qualified_name: str) -> str:
+    """Return the refusal of QoS overrides that name this node's topics in another namespace, or ''.
+
+    A ``ros2 param dump`` names each topic resolved (``/contact_patch/displacement_spectrum``), so the dump
+    of one wheel's node given to another wheel's holds overrides of topics this node does not have.  The
+    text has a ``{where}`` field for the file(s).
+    """
+    namespace = fully_qualified_name.rpartition('/')[0]
+    relative = [t[len(namespace) + 1:] for t in topics if t.startswith(namespace + '/')]
+    foreign = {_qos_topic(n) for n in unknown}
+    if None in foreign or not relative or foreign & set(topics):
+        return ''
+    others = {t.rpartition('/' + r)[0] or '/' for t in foreign if t for r in relative if t.endswith('/' + r)}
+    if len(others) != 1 or any(not any(t.endswith('/' + r) for r in relative) for t in foreign if t):
+        return ''
+    other = others.pop()
+    if other == (namespace or '/'):
+        return ''
+    example = f'{namespace}/{relative[0]}'
+    return (f'{{where}}: its {len(unknown)} qos_overrides are for the topics of namespace {other}, not of this '
+            f'node\'s {namespace or "/"}; delete them or re-key them (qos_overrides.{example}...); '
+            '"tyre-wave param dump" writes files that move between namespaces')
 
 
 def tyre_values(node: Node, changes: Sequence[Parameter] = ()) -> dict[str, Any]:

@@ -169,19 +169,26 @@ def belt_foundation(tyre: TyreParameters, frequency_hz: ArrayLike) -> BeltFounda
     (docs/reconstruction_choices.md).  The circumferential stiffness K_c is the
     edge-sheared strip of Section 3 (:func:`.strip.sidewall_circumferential_stiffness`),
     with the same belt wavenumber unless the model is ``plain``.
+
+    The ring is evaluated at ``max(f, STATIC_FREQUENCY_HZ)``.  With the paper's damping law so
+    is the side-wall; with the causal law the side-wall (which solves 0 Hz exactly) and the
+    ring's moduli are evaluated at the requested frequencies, so that at 0 Hz the moduli, and
+    with them the static stiffness, are real (the causal loss factor at 1e-3 Hz is not 0).
     """
-    f = np.maximum(np.atleast_1d(np.asarray(frequency_hz, dtype=float)), STATIC_FREQUENCY_HZ)
+    f_requested = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    f = np.maximum(f_requested, STATIC_FREQUENCY_HZ)
     sw = tyre.sidewall
-    ring = ring_properties(tyre.belt, sw)
+    f_sw = f_requested if sw.damping.causal else f
+    ring = ring_properties(tyre.belt, sw).at(f_requested)
     b = tyre.belt.width_m
     zero = np.zeros_like(f)
-    k_free = sidewall_wavenumbers(sw, f)                            # roots of Eq. (2), once for every model
-    plain = sidewall_pair(sw, f, 'plain', zero, k_free)
+    k_free = sidewall_wavenumbers(sw, f_sw)                         # roots of Eq. (2), once for every model
+    plain = sidewall_pair(sw, f_sw, 'plain', zero, k_free)
     k_x = dominant_belt_wavenumber(ring, f, 2 * plain[0] / b, 2 * plain[2] / b)
     results = {'plain': plain}
     for model in (tyre.coupling.belt_sidewall_stiffness, tyre.coupling.hub_sidewall_stiffness):
         if model not in results:
-            results[model] = sidewall_pair(sw, f, model, k_x, k_free)
+            results[model] = sidewall_pair(sw, f_sw, model, k_x, k_free)
     on_belt = results[tyre.coupling.belt_sidewall_stiffness]
     on_hub = results[tyre.coupling.hub_sidewall_stiffness]
     return BeltFoundation(on_belt[0], on_belt[2], on_hub[1], on_hub[3], k_x)

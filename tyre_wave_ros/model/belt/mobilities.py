@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..array_types import ComplexArray, FloatArray
+from ..damping import damped_modulus
 from ..parameters import TyreParameters
 from .foundation import BeltFoundation, belt_foundation
 from .response import ring_forced_response
@@ -107,12 +108,16 @@ def belt_point_mobilities(tyre: TyreParameters, frequency_hz: ArrayLike, m_max: 
         foundation = belt_foundation(tyre, f)
     bt, sw = tyre.belt, tyre.sidewall
     b = bt.width_m
-    ring0 = ring_properties(bt, sw)
+    ring0 = ring_properties(bt, sw).at(f)                        # the damping law on this grid
+
+    def law(paper_value: complex, tension: bool = False) -> complex | ComplexArray:
+        return damped_modulus(paper_value, f, bt.damping, tension)
+
     eta_bs = 1 + 1j * bt.loss_factor_bending_shear
-    b_z = bt.bending_stiffness_transverse_n_m * eta_bs
-    s_z = bt.shear_modulus_transverse_pa * bt.thickness_m * eta_bs
-    n_z = sw.pressure_pa * sw.radius_m * (1 + 1j * bt.loss_factor_tension)        # Table 3: N_z = P l_s/(2 theta_s)
-    h_twist = np.sqrt(bt.bending_stiffness_circumferential_n_m * bt.bending_stiffness_transverse_n_m) * eta_bs
+    b_z = law(bt.bending_stiffness_transverse_n_m * eta_bs)
+    s_z = law(bt.shear_modulus_transverse_pa * bt.thickness_m * eta_bs)
+    n_z = law(sw.pressure_pa * sw.radius_m * (1 + 1j * bt.loss_factor_tension), tension=True)  # Table 3: N_z = P a_s
+    h_twist = law(np.sqrt(bt.bending_stiffness_circumferential_n_m * bt.bending_stiffness_transverse_n_m) * eta_bs)
     z = offset_fraction * b
     iw = 1j * 2.0 * np.pi * f
     y_in = np.zeros(f.shape, dtype=complex)
@@ -130,8 +135,10 @@ def belt_point_mobilities(tyre: TyreParameters, frequency_hz: ArrayLike, m_max: 
         y_in = y_in + phi2 / b * iw * r.w_m[:, 0]
         y_tr = y_tr + phi2 / b * iw * r.w_m[:, 1]
         # k = 0 breathing frequency of mode m (static foundation): mu w**2 = A/a**2 - P/a + k_r
-        k_static = (edge * 2.0 * foundation.radial_input[0] / b + extra).real
-        om2 = (ring0.axial_n_per_m.real / ring0.radius_m ** 2 - ring0.pressure_pa / ring0.radius_m
+        first = (np.ravel(x)[0] for x in (extra, ring0.axial_n_per_m))   # at the first frequency (causal law: arrays)
+        extra_0, axial_0 = next(first), next(first)
+        k_static = (edge * 2.0 * foundation.radial_input[0] / b + extra_0).real
+        om2 = (axial_0.real / ring0.radius_m ** 2 - ring0.pressure_pa / ring0.radius_m
                + k_static) / ring0.mass_per_area_kg_per_m2
         cut_on.append(np.sqrt(max(om2, 0.0)) / (2 * np.pi))
     return BeltPointMobilities(f, y_in, y_tr, np.array(cut_on))

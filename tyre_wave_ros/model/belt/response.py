@@ -78,6 +78,7 @@ def ring_forced_response(ring: RingProperties, frequency_hz: ArrayLike, theta_ra
         "infinite belt" behaviour above 300 Hz.
     """
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    ring = ring.at(f)                                                # the damping law on this grid
     theta = np.atleast_1d(np.asarray(theta_rad, dtype=float))
     k_r = np.broadcast_to(np.asarray(k_r, dtype=complex), f.shape)
     k_c = np.broadcast_to(np.asarray(k_c, dtype=complex), f.shape)
@@ -199,6 +200,7 @@ def ring_forced_response_fourier(ring: RingProperties, frequency_hz: ArrayLike,
     if load not in ('radial', 'tangential'):
         raise ValueError(f"load must be 'radial' or 'tangential', not {load!r}")
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    ring = ring.at(f)                                                # the damping law on this grid
     omega = angular_frequency(f, STATIC_FREQUENCY_HZ)
     k_r = np.broadcast_to(np.asarray(k_r, dtype=complex), f.shape)
     k_c = np.broadcast_to(np.asarray(k_c, dtype=complex), f.shape)
@@ -261,6 +263,7 @@ def free_belt_waves(ring: RingProperties, frequency_hz: ArrayLike, k_r: ArrayLik
     if edge_condition not in ('clamped', 'pinned'):
         raise ValueError(f"edge_condition must be 'clamped' or 'pinned', not {edge_condition!r}")
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    ring = ring.at(f)                                                # the damping law on this grid
     k_r = np.broadcast_to(np.asarray(k_r, dtype=complex), f.shape)
     k_c = np.broadcast_to(np.asarray(k_c, dtype=complex), f.shape)
     k = wavenumbers(ring, f, k_r, k_c)

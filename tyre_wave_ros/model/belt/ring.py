@@ -2,10 +2,19 @@
 
 The ring equations are those of the package docstring (:mod:`tyre_wave_ros.model.belt`);
 the side-wall foundation enters as the stiffnesses per area ``k_r``, ``k_c``.
+
+Damping: with the paper's law the lossy properties are complex numbers; with the causal law
+(``damping.law: causal``, :mod:`..damping`) they depend on frequency, and
+:meth:`RingProperties.at` binds them to the frequency grid of a solution (arrays ``(n,)``,
+like the foundation ``k_r``, ``k_c``).  Every function here that takes ``frequency_hz``
+binds an unbound ring to it; the grid is the *requested* one, so that at 0 Hz the moduli
+take their static, real values even where the structure is evaluated at
+:data:`STATIC_FREQUENCY_HZ`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -14,7 +23,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..array_types import ComplexArray, FloatArray
-from ..parameters import BeltParameters, SidewallParameters
+from ..damping import damped_modulus
+from ..parameters import PAPER_DAMPING, BeltParameters, DampingParameters, SidewallParameters
 from ..wave_equation import angular_frequency
 
 __all__ = [
@@ -56,18 +66,50 @@ class RingProperties:
     cross_twist_n_per_m : complex
         Extra ``w''`` coefficient of a cross-belt mode (``2 H k_m**2``,
         :func:`belt_point_mobilities`); 0 for the one-dimensional (m = 0) belt,
-        which is the whole of the paper's Eq. (2) model.
+        which is the whole of the paper's Eq. (2) model.  Set by the caller under the
+        damping law (an array on the ring's grid for a bound causal ring).
+    damping : DampingParameters
+        The damping law of the lossy properties.
+    paper_moduli : tuple or None
+        The paper's (shear, tension, axial, bending) once :meth:`at` has bound the
+        fields to a frequency grid (causal law); None otherwise.
     """
 
     radius_m: float
-    shear_n_per_m: complex
-    tension_n_per_m: complex
-    axial_n_per_m: complex
-    bending_n_m: complex
+    shear_n_per_m: complex | ComplexArray
+    tension_n_per_m: complex | ComplexArray
+    axial_n_per_m: complex | ComplexArray
+    bending_n_m: complex | ComplexArray
     pressure_pa: float
     mass_per_area_kg_per_m2: float
     rotational_inertia_kg: float
-    cross_twist_n_per_m: complex = 0.0
+    cross_twist_n_per_m: complex | ComplexArray = 0.0
+    damping: DampingParameters = PAPER_DAMPING
+    paper_moduli: tuple[complex, complex, complex, complex] | None = None
+
+    def at(self, frequency_hz: ArrayLike) -> RingProperties:
+        """Return the ring with its lossy properties at ``frequency_hz`` (Hz, shape ``(n,)``) of the damping law.
+
+        The paper's law, or a ring already bound to ``n`` frequencies: ``self``.  The causal law:
+        a copy whose shear, tension, axial and bending are ``(n,)`` arrays (real at 0 Hz).
+        """
+        if not self.damping.causal:
+            return self
+        f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+        if self.paper_moduli is not None and np.shape(self.shear_n_per_m) == f.shape:
+            return self
+        paper = self.paper_moduli or (complex(self.shear_n_per_m), complex(self.tension_n_per_m),
+                                      complex(self.axial_n_per_m), complex(self.bending_n_m))
+        shear, tension, axial, bending = (np.asarray(damped_modulus(x, f, self.damping, tension=i == 1),
+                                                     dtype=complex) for i, x in enumerate(paper))
+        return dataclasses.replace(self, shear_n_per_m=shear, tension_n_per_m=tension, axial_n_per_m=axial,
+                                   bending_n_m=bending, paper_moduli=paper)
+
+    def moduli(self, ndim: int) -> tuple[complex | ComplexArray, ...]:
+        """Return (shear, tension, axial, bending, cross twist) ready to broadcast on ``ndim`` axes, frequency first."""
+        return tuple(x if np.ndim(x) == 0 else np.reshape(x, np.shape(x) + (1,) * (ndim - 1))
+                     for x in (self.shear_n_per_m, self.tension_n_per_m, self.axial_n_per_m, self.bending_n_m,
+                               self.cross_twist_n_per_m))
 
 
 def belt_tension_n_per_m(belt: BeltParameters, sidewall: SidewallParameters) -> float:
@@ -100,7 +142,10 @@ def belt_tension_n_per_m(belt: BeltParameters, sidewall: SidewallParameters) -> 
 
 
 def ring_properties(belt: BeltParameters, sidewall: SidewallParameters) -> RingProperties:
-    """Return the complex per-width ring properties of ``belt`` (Table 3 reading of docs/parameters.md)."""
+    """Return the complex per-width ring properties of ``belt`` (Table 3 reading of docs/parameters.md).
+
+    The paper's values, with the damping law ``belt.damping`` (bound by :meth:`RingProperties.at`).
+    """
     eta_bs = belt.loss_factor_bending_shear
     return RingProperties(
         radius_m=belt.radius_m,
@@ -111,6 +156,7 @@ def ring_properties(belt: BeltParameters, sidewall: SidewallParameters) -> RingP
         pressure_pa=sidewall.pressure_pa,
         mass_per_area_kg_per_m2=belt.mass_per_area_kg_per_m2,
         rotational_inertia_kg=belt.rotational_inertia_kg,
+        damping=belt.damping,
     )
 
 
@@ -119,9 +165,9 @@ def _diagonals(ring: RingProperties, omega: FloatArray, k_r: ComplexArray,
                k_c: ComplexArray) -> tuple[complex | NDArray[np.complexfloating[Any, Any]], ...]:
     """Constant and D**2 coefficients of the diagonal of the ring operator (see :func:`ring_matrix`)."""
     a = ring.radius_m
-    s, n, ax, b = ring.shear_n_per_m, ring.tension_n_per_m, ring.axial_n_per_m, ring.bending_n_m
+    s, n, ax, b, twist = ring.moduli(np.ndim(omega))
     mw2 = ring.mass_per_area_kg_per_m2 * omega ** 2
-    p1 = s + n + ring.cross_twist_n_per_m                          # radial, D**2 w (F')
+    p1 = s + n + twist                                             # radial, D**2 w (F')
     p0 = -ax / a ** 2 + ring.pressure_pa / a - k_r + mw2           # -N_d/a, P w/a, foundation, inertia
     q1 = ax                                                        # tangential, D**2 u (N_d')
     q0 = mw2 - k_c
@@ -152,7 +198,7 @@ def ring_matrix(ring: RingProperties, omega: ArrayLike, d: ArrayLike,
     """
     omega, d, k_r, k_c = np.broadcast_arrays(np.asarray(omega), np.asarray(d), np.asarray(k_r), np.asarray(k_c))
     a = ring.radius_m
-    s, n, ax, b = ring.shear_n_per_m, ring.tension_n_per_m, ring.axial_n_per_m, ring.bending_n_m
+    s, n, ax, b, _ = ring.moduli(omega.ndim)
     p1, p0, q1, q0, r1, r0, _, _ = _diagonals(ring, omega, k_r, k_c)
     out = np.zeros(omega.shape + (3, 3), dtype=complex)
     out[..., 0, 0] = p1 * d ** 2 + p0
@@ -230,6 +276,7 @@ def wavenumbers(ring: RingProperties, frequency_hz: ArrayLike,
     Sorted by increasing ``|k|``.  For a purely real ``k**2 > 0`` (no damping) the
     root with ``Re k > 0`` is returned.
     """
+    ring = ring.at(frequency_hz)
     omega = angular_frequency(np.atleast_1d(frequency_hz), STATIC_FREQUENCY_HZ)
     k2 = cubic_roots(dispersion_coefficients(ring, omega, k_r, k_c))
     k = np.sqrt(k2.astype(complex))
@@ -247,6 +294,7 @@ def wave_ratios(ring: RingProperties, frequency_hz: ArrayLike, k: ComplexArray,
     the backward wave ``exp(+i k c)`` has both ratios with the opposite sign
     (cf. Eq. 9 and the diagonal matrix A_p of Eq. 10).
     """
+    ring = ring.at(frequency_hz)
     omega = angular_frequency(np.atleast_1d(frequency_hz), STATIC_FREQUENCY_HZ)[..., None]
     k_r = np.asarray(k_r)[..., None] if np.ndim(k_r) else k_r
     k_c = np.asarray(k_c)[..., None] if np.ndim(k_c) else k_c
@@ -262,8 +310,9 @@ def state_columns(ring: RingProperties, k: ComplexArray, ratio_u: ComplexArray, 
     u = sign * ratio_u
     b = sign * ratio_b
     w = np.ones_like(k)
-    f = ((ring.shear_n_per_m + ring.tension_n_per_m + ring.cross_twist_n_per_m) * d * w
-         - ring.shear_n_per_m * b - ring.tension_n_per_m * u / a)
-    nd = ring.axial_n_per_m * (d * u + w / a)
-    m = ring.bending_n_m * (d * b + w / a ** 2)
+    shear, tension, axial, bending, twist = ring.moduli(k.ndim)       # bound causal ring: (n, 1) on (n, 3)
+    f = ((shear + tension + twist) * d * w
+         - shear * b - tension * u / a)
+    nd = axial * (d * u + w / a)
+    m = bending * (d * b + w / a ** 2)
     return np.stack([w, u, b, f, nd, m], axis=-2)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..array_types import BoolArray, ComplexArray, FloatArray
-from .moduli import SidewallModuli, end_transforms, rotation_row
+from .moduli import SidewallModuli, as_complex, end_transforms, rotation_row
 
 __all__ = [
     'BLOCK_CHUNK_FREQUENCIES',
@@ -140,13 +140,14 @@ def wave_blocks(m: SidewallModuli, omega: FloatArray, k: ComplexArray,
 def wave_blocks_t(m: SidewallModuli, omega: FloatArray, kt: ComplexArray, krt: ComplexArray | None,
                   vertical_only: bool) -> WaveBlocks:
     """:func:`wave_blocks` with the roots laid out ``(3, n)`` (contiguous rows)."""
+    m = m.at(omega)                          # the damping law at omega: (n,) moduli broadcast on the (3, n) layout
     a = m.radius_m
     # Constants of Eq. (2) as in normalised_constants, and the ratios of amplitude_ratio_u_w and
     # bending_slope_ratio, in the (3, n) layout of the blocks.
     aw2 = a * omega
     aw2 *= aw2
-    bend = complex(m.bending)
-    zl2 = aw2 * (m.mass_per_area / complex(m.axial))
+    bend = as_complex(m.bending)
+    zl2 = aw2 * (m.mass_per_area / as_complex(m.axial))
     r_bar = a ** 2 * m.shear / bend
     rzs = r_bar - aw2 * (m.rotational_inertia / bend)                          # R - z_s^2
     z = kt * a if krt is None else krt * a

@@ -9,6 +9,7 @@ rows of Eqs. (18)-(20) and the :class:`SidewallStiffness` result.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -16,14 +17,17 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..array_types import ComplexArray, FloatArray
-from ..parameters import SidewallParameters
+from ..damping import damped_modulus_omega
+from ..parameters import PAPER_DAMPING, DampingParameters, SidewallParameters
 from ..wave_equation import WaveConstants, angular_frequency, normalised_constants
 
 __all__ = [
     'SidewallModuli',
     'SidewallStiffness',
+    'as_complex',
     'checked_frequencies',
     'end_transforms',
+    'per_frequency',
     'rotation_row',
     'sidewall_moduli',
     'wave_constants',
@@ -73,14 +77,21 @@ class SidewallStiffness:
 
 @dataclass(frozen=True)
 class SidewallModuli:
-    """Complex moduli and geometry of a side-wall (lossy values, SI units)."""
+    """Complex moduli and geometry of a side-wall (lossy values, SI units).
+
+    With the paper's law (``damping.law: loss_factor``) the four lossy moduli are complex numbers,
+    the same at every frequency.  With the causal law they depend on frequency: the fields
+    hold the paper's values until :meth:`at` binds them to the angular frequencies of a
+    solution, where they become arrays of shape ``(n,)``; every solution path calls
+    :meth:`at` with its own frequencies (a no-op for the paper's law).
+    """
 
     radius_m: float
     length_m: float
-    shear: complex          # S_s (1 + i eta_shear), N/m
-    bending: complex        # B_s (1 + i eta_bending), N m
-    axial: complex          # A_s (1 + i eta_axial), N/m
-    tension: complex        # N_s (1 + i eta_tension), N/m
+    shear: complex | ComplexArray          # S_s (1 + i eta_shear), N/m
+    bending: complex | ComplexArray        # B_s (1 + i eta_bending), N m
+    axial: complex | ComplexArray          # A_s (1 + i eta_axial), N/m
+    tension: complex | ComplexArray        # N_s (1 + i eta_tension), N/m
     pressure_radius: float  # P a_s, N/m
     mass_per_area: float    # mu_s, kg/m^2
     rotational_inertia: float  # I_s = mu_s t_s^2/12, kg
@@ -90,13 +101,53 @@ class SidewallModuli:
     belt_end_rotational_stiffness: float
     hub_end_condition: str
     hub_end_rotational_stiffness: float
+    damping: DampingParameters = PAPER_DAMPING
+    #: The paper's (shear, bending, axial, tension) once the fields are bound to frequencies by :meth:`at`.
+    paper_moduli: tuple[complex, complex, complex, complex] | None = None
+
+    def at(self, omega: ArrayLike) -> SidewallModuli:
+        """Return the moduli at the angular frequencies ``omega`` (rad/s, shape ``(n,)``) of the damping law.
+
+        The paper's law: ``self``.  The causal law (:func:`.damping.damped_modulus_omega`): a copy
+        whose shear, bending, axial and tension are ``(n,)`` arrays (real at ``omega = 0``),
+        always computed from the paper's values, so binding a bound copy again is safe.
+        """
+        if not self.damping.causal:
+            return self
+        paper = self.paper_moduli or (complex(self.shear), complex(self.bending), complex(self.axial),
+                                      complex(self.tension))
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        shear, bending, axial, tension = (np.asarray(damped_modulus_omega(x, w, self.damping, tension=i == 3),
+                                                     dtype=complex) for i, x in enumerate(paper))
+        return dataclasses.replace(self, shear=shear, bending=bending, axial=axial, tension=tension,
+                                   paper_moduli=paper)
+
+
+def per_frequency(value: complex | ComplexArray, ndim: int) -> complex | ComplexArray:
+    """Return a modulus ready to broadcast against arrays of ``ndim`` axes whose first axis is frequency.
+
+    A scalar (the paper's law) is returned as it is; an ``(n,)`` array (the causal law, bound by
+    :meth:`SidewallModuli.at`) gets ``ndim - 1`` trailing axes of length 1.
+    """
+    if np.ndim(value) == 0:
+        return value
+    out: ComplexArray = np.reshape(value, np.shape(value) + (1,) * (ndim - 1))
+    return out
+
+
+def as_complex(value: complex | ComplexArray) -> complex | ComplexArray:
+    """``complex(value)`` for a scalar modulus, the complex array for a bound one."""
+    if np.ndim(value) == 0:
+        return complex(value)
+    return np.asarray(value, dtype=complex)
 
 
 def sidewall_moduli(sw: SidewallParameters, length_m: float | None = None) -> SidewallModuli:
-    """Return the complex moduli of ``sw`` (loss factors from the schema).
+    """Return the complex moduli of ``sw`` (loss factors from the schema), the paper's values.
 
     ``length_m`` overrides the arc length in the boundary problem only (radius,
     angles and wavenumbers unchanged); used by the width-fluctuation average.
+    ``sw.damping`` travels with them: :meth:`SidewallModuli.at` applies its law.
     """
     return SidewallModuli(
         radius_m=sw.radius_m,
@@ -114,6 +165,7 @@ def sidewall_moduli(sw: SidewallParameters, length_m: float | None = None) -> Si
         belt_end_rotational_stiffness=sw.belt_end_rotational_stiffness_n_per_rad,
         hub_end_condition=sw.hub_end_condition,
         hub_end_rotational_stiffness=sw.hub_end_rotational_stiffness_n_per_rad,
+        damping=sw.damping,
     )
 
 
@@ -133,6 +185,7 @@ def checked_frequencies(frequency_hz: ArrayLike) -> tuple[FloatArray, FloatArray
 
 def wave_constants(m: SidewallModuli, omega: FloatArray) -> WaveConstants:
     """Return the non-dimensional constants of Eq. (2) of the side-wall at ``omega`` (rad/s)."""
+    m = m.at(omega)
     return normalised_constants(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
                                 m.mass_per_area, m.rotational_inertia, omega)
 
@@ -149,8 +202,8 @@ def end_transforms(m: SidewallModuli) -> tuple[FloatArray, FloatArray]:
     return phi1, phi2
 
 
-def rotation_row(condition: str, spring: float, bending: complex, beta: ComplexArray, dbeta: ComplexArray,
-                 end: str) -> ComplexArray:
+def rotation_row(condition: str, spring: float, bending: complex | ComplexArray, beta: ComplexArray,
+                 dbeta: ComplexArray, end: str) -> ComplexArray:
     """Row of the rotational boundary condition from the ``beta`` and ``beta'`` rows.
 
     The paper's moment at the ends is ``M = B_s beta'`` (Eq. 18).  An elastic

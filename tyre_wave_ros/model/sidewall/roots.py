@@ -17,7 +17,7 @@ from ..array_types import ComplexArray, FloatArray
 from ..parameters import SidewallParameters
 from ..wave_equation import LOSSLESS_RTOL
 from .blocks import BLOCK_CHUNK_FREQUENCIES
-from .moduli import SidewallModuli, checked_frequencies, sidewall_moduli
+from .moduli import SidewallModuli, as_complex, checked_frequencies, sidewall_moduli
 
 __all__ = ['plain_roots', 'sidewall_wavenumbers']
 
@@ -56,8 +56,9 @@ def plain_roots(m: SidewallModuli, omega: FloatArray) -> ComplexArray:
     ``1e-12 |k|``), labelled as :func:`.wave_equation.order_roots` does.  It agrees with
     :func:`.wave_equation.solve_wavenumbers` to about 1e-15 relative.
     """
+    m = m.at(omega)                                                           # the damping law at omega
     a = m.radius_m
-    axial, bend = complex(m.axial), complex(m.bending)
+    axial, bend = as_complex(m.axial), as_complex(m.bending)
     s_bar, n_bar, pa = m.shear / axial, m.tension / axial, m.pressure_radius / axial
     r_bar = a * a * m.shear / bend
     sn = s_bar + n_bar

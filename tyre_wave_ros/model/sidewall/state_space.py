@@ -9,6 +9,7 @@ check of the wave solution.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -21,6 +22,7 @@ from .moduli import (
     SidewallStiffness,
     checked_frequencies,
     end_transforms,
+    per_frequency,
     rotation_row,
     sidewall_moduli,
 )
@@ -40,6 +42,7 @@ def state_space_matrix(m: SidewallModuli, omega: ArrayLike) -> ComplexArray:
     """
     omega = np.atleast_1d(omega)
     n = omega.size
+    m = m.at(omega)                                                            # the damping law at omega
     a, s, b, ax, nt, pr = m.radius_m, m.shear, m.bending, m.axial, m.tension, m.pressure_radius
     mw2 = m.mass_per_area * omega ** 2
     iw2 = m.rotational_inertia * omega ** 2
@@ -62,16 +65,27 @@ def state_space_matrix(m: SidewallModuli, omega: ArrayLike) -> ComplexArray:
 
 
 def _state_rows(m: SidewallModuli) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
-    """Return boundary rows at s=0 (3,6), at s=l_s (3,6) and force rows (2,6) on the state."""
+    """Return boundary rows at s=0 (3,6), at s=l_s (3,6) and force rows (2,6) on the state.
+
+    With moduli bound to ``n`` frequencies (the causal law) the rows that hold a modulus are
+    ``(n, 6)`` and the results ``(n, 3, 6)``, ``(n, 3, 6)`` and ``(n, 2, 6)``.
+    """
     e = np.eye(6, dtype=complex)
     w, dw, u, du, beta, dbeta = e
-    r0 = np.stack([w, u, rotation_row(m.belt_end_condition, m.belt_end_rotational_stiffness, m.bending,
-                                      beta, dbeta, 'belt')])
-    rl = np.stack([rotation_row(m.hub_end_condition, m.hub_end_rotational_stiffness, m.bending,
-                                beta, dbeta, 'hub'), w, u])
+    shear, tension, axial, bending = (per_frequency(x, 2) for x in (m.shear, m.tension, m.axial, m.bending))
+
+    def stack(rows: list[Any]) -> ComplexArray:
+        shape = np.broadcast_shapes(*(np.shape(r) for r in rows))
+        out: ComplexArray = np.stack([np.broadcast_to(r, shape) for r in rows], axis=-2)
+        return out
+
+    r0 = stack([w, u, rotation_row(m.belt_end_condition, m.belt_end_rotational_stiffness, bending,
+                                   beta, dbeta, 'belt')])
+    rl = stack([rotation_row(m.hub_end_condition, m.hub_end_rotational_stiffness, bending,
+                             beta, dbeta, 'hub'), w, u])
     a = m.radius_m
-    forces = np.stack([m.shear * (dw - beta) + m.tension * (dw - u / a),        # Eqs. (25)-(27)
-                       m.axial * (du + w / a)])                                 # Eq. (29)
+    forces = stack([shear * (dw - beta) + tension * (dw - u / a),              # Eqs. (25)-(27)
+                    axial * (du + w / a)])                                      # Eq. (29)
     return r0, rl, forces
 
 
@@ -103,6 +117,7 @@ def state_space_solution(m: SidewallModuli, f: FloatArray, omega: FloatArray,
     SidewallSingularError
         ``n_sub`` not given and the block matrix would exceed :data:`STATE_SPACE_MAX_BYTES`.
     """
+    m = m.at(omega)                                                            # the damping law at omega
     mat = state_space_matrix(m, omega)
     ls = m.length_m
     if n_sub is None:

@@ -242,8 +242,9 @@ def _stiffness_lengths(sw: SidewallParameters, frequency_hz: ArrayLike, lengths_
             if plain_group:
                 # Plain roots of solve_wavenumbers: these rows are ill-conditioned and amplify the
                 # rounding of the roots, so they get exactly the roots of the reference solver.
-                k_bad = solve_wavenumbers(m.radius_m, m.shear, m.tension, m.pressure_radius, m.axial, m.bending,
-                                          m.mass_per_area, m.rotational_inertia, omega[c])
+                mc = m.at(omega[c])                                          # the damping law at these rows
+                k_bad = solve_wavenumbers(mc.radius_m, mc.shear, mc.tension, mc.pressure_radius, mc.axial,
+                                          mc.bending, mc.mass_per_area, mc.rotational_inertia, omega[c])
                 kr_bad = None if krt is None else k_bad                     # plain rows: ratios at the roots
             else:
                 assert kt is not None                                       # rows with substituted roots

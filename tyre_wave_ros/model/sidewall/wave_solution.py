@@ -19,7 +19,7 @@ import numpy as np
 from ..array_types import ComplexArray, FloatArray
 from ..wave_equation import amplitude_ratio_u_w, bending_slope_ratio
 from .errors import SINGULAR_RCOND, WARN_RCOND, SidewallConditioningWarning, SidewallSingularError
-from .moduli import SidewallModuli, end_transforms, rotation_row, wave_constants
+from .moduli import SidewallModuli, end_transforms, per_frequency, rotation_row, wave_constants
 
 __all__ = ['solve_guarded', 'wave_matrices', 'wave_stiffness']
 
@@ -34,6 +34,8 @@ def wave_matrices(m: SidewallModuli, omega: FloatArray, k: ComplexArray, k_ratio
     each row its own arc length instead of ``m.length_m``.
     """
     n = k.shape[0]
+    m = m.at(omega)                                                            # the damping law at omega
+    shear, tension, axial, bending = (per_frequency(x, 2) for x in (m.shear, m.tension, m.axial, m.bending))
     a, ls = m.radius_m, (m.length_m if lengths_m is None else np.asarray(lengths_m, dtype=float)[:, None])
     const = wave_constants(m, omega)
     kr = k if k_ratio is None else k_ratio
@@ -53,20 +55,20 @@ def wave_matrices(m: SidewallModuli, omega: FloatArray, k: ComplexArray, k_ratio
     dbeta = e * d_a * d_a                                                      # beta', the same for a and b
     put(bmat, 0, 1.0, alpha)                                                   # Eq. (16): w(0)
     put(bmat, 1, amp, -amp * alpha)                                            # Eq. (17): u(0)
-    put(bmat, 2, rotation_row(m.belt_end_condition, m.belt_end_rotational_stiffness, m.bending, beta_a, dbeta,
+    put(bmat, 2, rotation_row(m.belt_end_condition, m.belt_end_rotational_stiffness, bending, beta_a, dbeta,
                                'belt'),
-        rotation_row(m.belt_end_condition, m.belt_end_rotational_stiffness, m.bending, beta_b, dbeta,
+        rotation_row(m.belt_end_condition, m.belt_end_rotational_stiffness, bending, beta_b, dbeta,
                       'belt') * alpha)                                         # Eq. (18)
-    put(bmat, 3, rotation_row(m.hub_end_condition, m.hub_end_rotational_stiffness, m.bending, beta_a, dbeta,
+    put(bmat, 3, rotation_row(m.hub_end_condition, m.hub_end_rotational_stiffness, bending, beta_a, dbeta,
                                'hub') * alpha,
-        rotation_row(m.hub_end_condition, m.hub_end_rotational_stiffness, m.bending, beta_b, dbeta,
+        rotation_row(m.hub_end_condition, m.hub_end_rotational_stiffness, bending, beta_b, dbeta,
                       'hub'))                                                  # Eqs. (19)-(20)
     put(bmat, 4, alpha, 1.0)                                                   # Eq. (21): w(l_s) = 0
     put(bmat, 5, amp * alpha, -amp)                                            # Eq. (22): u(l_s) = 0
     # Forces per width, Eqs. (28) and (29) (corrected signs, see module docstring):
     #   F = (S (1 - E_p) + N_s) dw/ds - (N_s / a_s) u,   N = A_s (du/ds + w / a_s)
-    f_a = (m.shear * (1.0 - e) + m.tension) * d_a - (m.tension / a) * amp     # Eq. (28), K_pa row 1 (Eq. 32)
-    n_a = m.axial * (d_a * amp + 1.0 / a)                                      # Eq. (29), K_pa row 2 (Eq. 32)
+    f_a = (shear * (1.0 - e) + tension) * d_a - (tension / a) * amp           # Eq. (28), K_pa row 1 (Eq. 32)
+    n_a = axial * (d_a * amp + 1.0 / a)                                        # Eq. (29), K_pa row 2 (Eq. 32)
     f_b, n_b = -f_a, n_a                                                       # K_pb: D and A_p both change sign
     # End forces in the Cartesian frame: rows (F_y1, F_z1) = -Phi_1 K_p L_ps(0) and
     # (F_y2, F_z2) = Phi_2 K_p L_ps(l_s), Eqs. (33)-(34), folded here so one product gives both.
