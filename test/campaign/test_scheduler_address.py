@@ -87,6 +87,7 @@ def _timed(*args: str) -> tuple[str, float]:
     return error_line(result), time.monotonic() - start
 
 
+@pytest.mark.long
 @pytest.mark.parametrize('listener', ['silent', 'banner'], indirect=True)
 def test_a_tcp_server_that_is_not_dask_is_named_so(listener, bag, measured, tmp_path):
     for command in (['campaign', str(bag), '--out', str(tmp_path / 'out')],

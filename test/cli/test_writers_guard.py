@@ -121,6 +121,7 @@ def test_force_psd_out_never_overwrites_its_psd_csv_or_config(tmp_path, capsys):
     assert cli('force-psd', '--psd-csv', psd, '--out', tmp_path / 'elsewhere') == 0    # beside it: fine
 
 
+@pytest.mark.long
 def test_figures_never_overwrite_their_config(tmp_path, capsys):
     d = tmp_path / 'D'
     d.mkdir()

@@ -38,6 +38,7 @@ def test_model_layer_imports_no_ros():
     assert not offenders, offenders
 
 
+@pytest.mark.long
 def test_mypy_clean():
     """Mypy with mypy.ini (strict for core, process, model, signal), from the venv, as make lint runs it."""
     mypy = BIN / 'mypy'
