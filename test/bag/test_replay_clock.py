@@ -9,7 +9,7 @@ import pytest
 from helpers.bag import cli, make_bag, read_topic
 from helpers.node import RosClient
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.long]
 
 INPUT = '/contact_patch/displacement_spectrum'
 

@@ -18,7 +18,7 @@ from helpers.bag import make_bag, run_cli
 from helpers.outputs import cli_command, error_line, run_limited, snapshot, tmpfs, wait_for
 from helpers.paths import DEFAULT_CONFIG, REPO
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.long]
 
 EXACT = ('-p', 'surrogate.enabled:=false')
 

@@ -23,6 +23,9 @@ from helpers.bag import cli, make_bag, run_cli
 from helpers.outputs import cli_command, error_line, run_limited, snapshot, tmpfs, wait_for, write_samples_csv
 from helpers.paths import DEFAULT_CONFIG, REPO
 
+#: Over 10 s in all: make test leaves it to .ci/run (and make test-all).
+pytestmark = pytest.mark.long
+
 
 @dataclass(frozen=True)
 class Writer:

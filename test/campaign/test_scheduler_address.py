@@ -23,6 +23,9 @@ from helpers.bag import make_bag, run_cli
 from helpers.outputs import error_line
 from tyre_wave_ros.campaign import engine
 
+#: Over 10 s in all: make test leaves it to .ci/run (and make test-all).
+pytestmark = pytest.mark.long
+
 #: Seconds within which a wrong address must be named: the probe's wait for a silent peer plus start-up.
 PROMPT_S = engine.PROBE_TIMEOUT_S + 15.0
 

@@ -24,7 +24,7 @@ from tyre_wave_ros.model.parameters import default_tyre, dump_tyre_yaml
 from tyre_wave_ros.model.prediction_bands import QuantityResponse, monte_carlo_bands, run_monte_carlo
 from tyre_wave_ros.model.uncertainty import uncertainty_yaml
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.long]
 
 BIN = Path(sys.executable).parent
 HUB = 'hub_force_per_displacement'

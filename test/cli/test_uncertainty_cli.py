@@ -27,6 +27,9 @@ from tyre_wave_ros.cli.main import main
 from tyre_wave_ros.model import load_tyre_yaml, quantities
 from tyre_wave_ros.model.uncertainty import UNCERTAINTY_BLOCK, read_uncertainty
 
+#: Over 10 s in all: make test leaves it to .ci/run (and make test-all).
+pytestmark = pytest.mark.long
+
 HUB = 'hub_force_per_displacement'
 FRONT_LEFT = REPO / 'config' / 'front_left.yaml'
 PAIR = ['pressure_pa', 'sidewall.shear_modulus_pa']

@@ -38,6 +38,9 @@ from tyre_wave_ros.model.uncertainty import (
     uncertainty_yaml,
 )
 
+#: Over 10 s in all: make test leaves it to .ci/run (and make test-all).
+pytestmark = pytest.mark.long
+
 SIDEWALL = 'sidewall_vertical_input'
 HUB = 'hub_force_per_displacement'
 PAIR = ['pressure_pa', 'sidewall.shear_modulus_pa']

@@ -14,7 +14,7 @@ import pytest
 
 from helpers.node import RosClient
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.long]
 
 NS = '/dup_warning'
 PERIOD_S = 0.2

@@ -18,7 +18,7 @@ from helpers.estimator import EstimatorProcess
 from helpers.node import RosClient
 from helpers.paths import BIN, REPO
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.long]
 
 EXE = 'spectrum_estimator_node'
 

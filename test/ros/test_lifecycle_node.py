@@ -21,6 +21,9 @@ import pytest
 from helpers.node import NO_SURROGATE, RosClient, SpectrumLink, managed_node, qualified
 from helpers.paths import BIN, DEFAULT_CONFIG, REPO
 
+#: Over 10 s in all: make test leaves it to .ci/run (and make test-all).
+pytestmark = pytest.mark.long
+
 NODE = 'tyre_wave_node'
 FREQUENCIES_HZ = [5.0, 40.0, 120.0]
 

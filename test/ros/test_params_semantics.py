@@ -27,7 +27,7 @@ import yaml
 from helpers.node import RosClient, qualified
 from helpers.paths import BIN, DEFAULT_CONFIG, REPO
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.long]
 
 #: Values of a double that ``str()`` writes without a dot (``1e-05``): YAML 1.1 reads them as strings.
 NO_DOT_VALUES = (1e-05, 2e-05, 5e-05, 1e-06, 1e-07, 1e-08, 1e-10, 1e+16, 2e+16)

@@ -15,7 +15,7 @@ import pytest
 from helpers.estimator import EstimatorProcess
 from helpers.node import RosClient, stop_process
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.long]
 
 PERIOD_S = 0.2
 
