@@ -19,6 +19,9 @@ from tyre_wave_ros.bag import BagError
 from tyre_wave_ros.bag.replay import load_replay_messages
 from tyre_wave_ros.bag.typestore import DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, typestore
 
+#: Over 10 s in all: make test leaves it to .ci/run (and make test-all).
+pytestmark = pytest.mark.long
+
 INPUT = '/contact_patch/displacement_spectrum'
 MEASURED = '/hub/force_spectrum_measured_synthetic'
 

@@ -15,6 +15,9 @@ import pytest
 from helpers.bag import make_bag
 from helpers.outputs import run_limited
 
+#: Over 10 s in all: make test leaves it to .ci/run (and make test-all).
+pytestmark = pytest.mark.long
+
 
 @pytest.fixture(scope='module')
 def bags(tmp_path_factory):

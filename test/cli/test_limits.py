@@ -24,6 +24,9 @@ from helpers.bag import make_bag
 from helpers.outputs import cli_command
 from helpers.paths import REPO
 
+#: Over 10 s in all: make test leaves it to .ci/run (and make test-all).
+pytestmark = pytest.mark.long
+
 #: Seconds a refusal may take: starting Python and parsing, on a loaded machine.
 PROMPT_S = 30.0
 #: Address space of each run, bytes: a refusal needs a fraction; the old code's billion starts needed 23 GB.

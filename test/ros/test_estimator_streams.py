@@ -20,7 +20,7 @@ import pytest
 from helpers.estimator import EstimatorProcess, samples_message, stamp_of
 from helpers.node import RosClient, qualified, status_values, stop_process
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.long]
 
 NS = '/streams_test'
 RATE_HZ = 4096.0
