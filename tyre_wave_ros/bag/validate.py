@@ -34,7 +34,6 @@ counted, with a warning naming the bag, topic and message index;
 from __future__ import annotations
 
 import contextlib
-import sqlite3
 import sys
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -42,7 +41,7 @@ from typing import Any
 
 from rosbags.typesys.store import Typestore
 
-from ..core.errors import short_reason
+from ..core.outputs import WRITE_ERRORS, write_failed
 from ..model.evaluation import HubForceCache
 from ..model.parameters import TyreParameters
 from ..ros.conversions import SpectrumError
@@ -155,10 +154,8 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                                    limits=prediction_bands(result) if prediction_bands else None)
             staging.commit([p.name for p in written])
             committed = True
-        except (OSError, sqlite3.Error) as exc:
-            reason = getattr(exc, 'strerror', None) or short_reason(exc, 200)
-            raise BagError(f'bag {bag_path}: cannot write the results into {out_dir} ({reason}); '
-                           'nothing was changed there') from None
+        except WRITE_ERRORS as exc:
+            raise BagError(f'bag {bag_path}: {write_failed(exc, out_dir)}') from None
         finally:
             if not committed:
                 with contextlib.suppress(Exception):

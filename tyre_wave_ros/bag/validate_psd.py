@@ -27,8 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.errors import short_reason
-from ..core.outputs import WRITE_ERRORS
+from ..core.outputs import WRITE_ERRORS, write_failed
 from ..model.parameters import TyreParameters
 from ..ros.conversions import SpectrumError
 from ..ros.psd_conversions import HUB_FORCE_PSD_FIELDS, displacement_psd_from_msg, hub_force_psd_from_msg
@@ -181,9 +180,7 @@ def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | 
             staging.commit([p.name for p in written])
             committed = True
         except WRITE_ERRORS as exc:
-            reason = getattr(exc, 'strerror', None) or short_reason(exc, 200)
-            raise BagError(f'bag {bag_path}: cannot write the results into {out_dir} ({reason}); '
-                           'nothing was changed there') from None
+            raise BagError(f'bag {bag_path}: {write_failed(exc, out_dir)}') from None
         finally:
             if not committed:
                 with contextlib.suppress(Exception):
