@@ -105,7 +105,9 @@ def run_clients(service_name: str, clients: int, calls: int, barrier: Path, time
         barrier.touch()
         results = []
         for proc in procs:
-            out, _ = proc.communicate(timeout=10 * calls * timeout_s + 60)
+            # A client's own worst case: 60 s for discovery, then up to 10 sends per call of timeout_s each;
+            # plus a minute for Python and rclpy to start on a loaded machine.
+            out, _ = proc.communicate(timeout=60 + 10 * calls * timeout_s + 60)
             assert proc.returncode == 0, out
             results.append(json.loads(out.strip().splitlines()[-1]))
         return results
