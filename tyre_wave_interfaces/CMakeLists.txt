@@ -27,6 +27,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DisplacementSamples.msg"
   "msg/DisplacementPsd.msg"
   "msg/HubForcePsd.msg"
+  "msg/HubForceSamples.msg"
   "srv/GetDynamicStiffness.srv"
   DEPENDENCIES std_msgs
 )

@@ -12,6 +12,10 @@
 # node's coupling.include_circumferential_term parameter is true.
 # total_level_db = 10 log10(total_n2_per_hz / 1 N^2/Hz), for plotting tools;
 #   -inf where the total is 0.
+# total_level_db_lower, total_level_db_upper (added fields): the uncertainty band of
+#   total_level_db at the two-sided confidence band_confidence, by the delta method on
+#   the fitted covariance; empty (and band_confidence 0) unless the node's
+#   uncertainty.file parameter is set (docs/uncertainty.md).
 std_msgs/Header header
 float64[] frequencies_hz
 float64[] total_n2_per_hz
@@ -21,3 +25,6 @@ float64[] free_acoustic_n2_per_hz
 float64[] forced_acoustic_n2_per_hz
 float64[] circumferential_n2_per_hz
 float64[] total_level_db
+float64[] total_level_db_lower
+float64[] total_level_db_upper
+float64 band_confidence

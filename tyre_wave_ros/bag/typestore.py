@@ -40,6 +40,7 @@ __all__ = [
     'DISPLACEMENT_SPECTRUM',
     'FLOAT64_MULTI_ARRAY',
     'HUB_FORCE_PSD',
+    'HUB_FORCE_SAMPLES',
     'HUB_FORCE_SPECTRUM',
     'MESSAGE_FILES',
     'find_msg_dir',
@@ -57,11 +58,13 @@ HUB_FORCE_SPECTRUM = f'{PACKAGE}/msg/HubForceSpectrum'
 DISPLACEMENT_SAMPLES = f'{PACKAGE}/msg/DisplacementSamples'
 DISPLACEMENT_PSD = f'{PACKAGE}/msg/DisplacementPsd'
 HUB_FORCE_PSD = f'{PACKAGE}/msg/HubForcePsd'
+HUB_FORCE_SAMPLES = f'{PACKAGE}/msg/HubForceSamples'
 FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
 
 #: The message files registered, in dependency order.
 MESSAGE_FILES = ('ComplexSpectrum.msg', 'DisplacementSpectrum.msg', 'HubForceSpectrum.msg',
-                 'DisplacementSamples.msg', 'DisplacementPsd.msg', 'HubForcePsd.msg')
+                 'DisplacementSamples.msg', 'DisplacementPsd.msg', 'HubForcePsd.msg',
+                 'HubForceSamples.msg')
 
 _CHECKOUT_MSG_DIR = Path(__file__).resolve().parents[2] / PACKAGE / 'msg'
 
