@@ -28,7 +28,7 @@ caller stores them before it asks for the next batch.
 from __future__ import annotations
 
 import struct
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
@@ -138,7 +138,8 @@ class BatchPredictor:
         at = layout.position if layout is not None and layout.supported else {}
         wanted = ('frequencies_hz', 'displacement_m.real', 'displacement_m.imag')
         self.enabled = (encoder.fast and len(at) == 3 and all(k in at for k in wanted))
-        self.rows = tuple(at.get(k) for k in wanted)
+        #: The rows of the three arrays in a decoded block (meaningful only when ``enabled``).
+        self.rows: tuple[int, int, int] = cast('tuple[int, int, int]', tuple(at.get(k, -1) for k in wanted))
         out = encoder.layout.position if encoder.fast else {}
         self.out_rows = (out.get('frequencies_hz'), [out.get(f'{f}.real') for f, _ in HUB_FORCE_FIELDS],
                          [out.get(f'{f}.imag') for f, _ in HUB_FORCE_FIELDS])
@@ -166,6 +167,7 @@ class BatchPredictor:
         """
         if not self.enabled or not items:
             return {}
+        assert self.layout is not None                  # enabled: a supported layout
         heads, blocks = [], []
         n = frame_bytes = None
         decode = self.layout.decode_block
@@ -182,6 +184,7 @@ class BatchPredictor:
             blocks.append(block)
         if not blocks:
             return {}
+        assert n is not None and frame_bytes is not None
         f_row, re_row, im_row = self.rows
         x = _gather_complex(blocks, re_row, im_row)                        # (m, n) copies
         re, im = x.real, x.imag
@@ -310,6 +313,7 @@ class BatchPredictor:
         rows = (at.get('frequencies_hz'), at.get('total_n.real'), at.get('total_n.imag'))
         if not items or None in rows or len(at) != 1 + 2 * len(HUB_FORCE_FIELDS):
             return {}
+        assert layout is not None                       # a supported layout: ``at`` is not empty
         heads, blocks = [], []
         n = None
         decode = layout.decode_block
@@ -326,7 +330,8 @@ class BatchPredictor:
             blocks.append(block)
         if not blocks:
             return {}
-        f_row, re_row, im_row = rows
+        assert n is not None
+        f_row, re_row, im_row = cast('tuple[int, int, int]', rows)
         re = _gather(blocks, re_row)
         energy = re * re
         im = _gather(blocks, im_row)
