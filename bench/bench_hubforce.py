@@ -1,17 +1,18 @@
-"""Benchmark (not a test): hub-force transfer, all components, cold and warm cache; new vs landed side-wall.
+"""Benchmark (not a test): the exact hub-force transfer, new against landed, as ratios measured in one run.
 
-Targets (quiet machine): cold <= 100 ms at 2048 frequencies and warm <= 1 ms; cold exact transfer at
-1024 frequencies (0-3 kHz) <= 25 ms and at least 2x faster than with the landed side-wall.  Run:
-``python bench/bench_hubforce.py [--config config/default_tyre.yaml] [--repeat 7] [--rounds 15]``.
-Cold = a fresh :class:`HubForceCache` per call (the full model: side-wall
-stiffness for the belt and the hub, belt wavenumbers, free-belt waves,
-acoustics); warm = a repeated ``get`` on the same tyre and grid, plus the
-component-wise multiplication by a displacement spectrum.
+Run: ``python bench/bench_hubforce.py [--config config/default_tyre.yaml] [--pairs 7] [--repeat 20] [--json FILE]``.
 
-A/B: the same cold call with the landed side-wall path (:mod:`helpers.sidewall_reference`
-substituted for ``belt.foundation.sidewall_pair``), alternating with the new one round by round, so that the
-load of a shared machine hits both; the ratio is the median of the per-round ratios, and the
-largest relative difference of every component is printed.
+The landed path is :mod:`helpers.exact_reference` (one side-wall block solve per arc length of the
+width average, 3x3 products row by row), substituted for the live functions while it runs; the two
+alternate pair by pair (:mod:`ratio`, process CPU time).  Printed, each with min/median/max:
+
+* one small request (1, 4, 16 frequencies in 10 Hz-1 kHz): the call, new / landed;
+* its fixed cost: the call's time minus its frequencies' share of one vectorised call at
+  ``--big`` frequencies 0-3 kHz (the issue's floor: the same frequencies in one vectorised call),
+  new / landed, and the new fixed cost in ms (issue 28's target: <= 1 ms) and in frequency-equivalents
+  of the vectorised call;
+* the vectorised call's time per frequency at ``--big`` frequencies, new / landed;
+* the largest relative difference of any component between the two (they compute the same numbers).
 """
 
 from __future__ import annotations
@@ -25,100 +26,99 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))     # the test helpers: the reference
-
-from helpers import sidewall_reference  # noqa: E402
-from tyre_wave_ros.model import load_tyre_yaml  # noqa: E402
-from tyre_wave_ros.model.belt import belt_foundation, foundation  # noqa: E402
-from tyre_wave_ros.model.evaluation import HubForceCache  # noqa: E402
-from tyre_wave_ros.model.hubforce import HubForceTransfer, hub_force_spectrum, hub_force_transfer  # noqa: E402
-
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / 'test'))     # the test helpers: the landed reference
+
+from ratio import MIN_PAIRS, Comparison, add_ratio_arguments, compare, write_json  # noqa: E402
+
+from helpers.exact_reference import landed_exact  # noqa: E402
+from tyre_wave_ros.model import load_tyre_yaml  # noqa: E402
+from tyre_wave_ros.model.hubforce import HubForceTransfer, hub_force_transfer  # noqa: E402
 
 
-def _time(fn, repeat: int) -> list[float]:
-    out = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return out
-
-
-def _landed_transfer(tyre, f) -> HubForceTransfer:
-    """Return the hub-force transfer with the landed side-wall path (roots per call, LAPACK per length)."""
-    new = foundation.sidewall_pair
-    foundation.sidewall_pair = sidewall_reference.sidewall_pair_reference
-    try:
+def _landed(tyre, f) -> HubForceTransfer:
+    with landed_exact():
         return hub_force_transfer(tyre, f)
-    finally:
-        foundation.sidewall_pair = new
 
 
-def ab_exact(tyre, n: int, rounds: int) -> None:
-    """Print the cold exact transfer at ``n`` frequencies in 0-3 kHz, new and landed side-wall alternating."""
-    f = np.linspace(0.0, 3000.0, n)
-    new, old = hub_force_transfer(tyre, f), _landed_transfer(tyre, f)
-    t_new, t_old, ratio, cpu_new, cpu_old = [], [], [], [], []
-    for _ in range(rounds):
-        c0, t0 = time.process_time(), time.perf_counter()
-        hub_force_transfer(tyre, f)
-        c1, t1 = time.process_time(), time.perf_counter()
-        _landed_transfer(tyre, f)
-        c2, t2 = time.process_time(), time.perf_counter()
-        t_new.append(t1 - t0)
-        t_old.append(t2 - t1)
-        ratio.append((t2 - t1) / (t1 - t0))
-        cpu_new.append(c1 - c0)
-        cpu_old.append(c2 - c1)
-    diff = max(float(np.max(np.abs(getattr(new, fl.name) - getattr(old, fl.name))
-                            / np.maximum(np.abs(getattr(old, fl.name)), 1e-300)))
-               for fl in fields(HubForceTransfer) if fl.name != 'frequency_hz')
-    med_new, med_old = statistics.median(t_new), statistics.median(t_old)
-    print(f'cold exact transfer, {n} frequencies 0-3 kHz, {rounds} rounds alternating new / landed side-wall:')
-    print(f'  new    median {med_new * 1e3:8.2f} ms  min {min(t_new) * 1e3:8.2f} ms  = {med_new / n * 1e6:.2f} us per '
-          f'frequency (target <= 25 ms on a quiet machine: {"ok" if med_new <= 0.025 else "MISSED"})')
-    print(f'  landed median {med_old * 1e3:8.2f} ms  min {min(t_old) * 1e3:8.2f} ms  = {med_old / n * 1e6:.2f} us per '
-          'frequency')
-    print(f'  speed-up (median of per-round ratios) {statistics.median(ratio):.2f} x (target >= 2); '
-          f'largest relative difference of any component {diff:.1e}')
-    print(f'  process CPU time: new median {statistics.median(cpu_new) * 1e3:.2f} ms, landed '
-          f'{statistics.median(cpu_old) * 1e3:.2f} ms (less sensitive to other jobs on a shared machine)')
+def _repeated(fn, repeat: int):
+    def run() -> None:
+        for _ in range(repeat):
+            fn()
+    return run
+
+
+def largest_difference(tyre, f) -> float:
+    new, old = hub_force_transfer(tyre, f), _landed(tyre, f)
+    worst = 0.0
+    for fl in fields(HubForceTransfer):
+        if fl.name in ('frequency_hz', 'includes_circumferential'):
+            continue
+        a, b = getattr(new, fl.name), getattr(old, fl.name)
+        ok = np.abs(b) > 0
+        worst = max(worst, float(np.max(np.abs(a[ok] - b[ok]) / np.abs(b[ok]), initial=0.0)))
+    return worst
+
+
+def fixed_cost(tyre, n: int, big: np.ndarray, pairs: int, repeat: int) -> tuple[Comparison, Comparison, list[float]]:
+    """Alternate new and landed: ``repeat`` calls at n frequencies, then one call at ``big``; per pair.
+
+    Returns the small-call comparison, the fixed-cost comparison (call minus n times the per-frequency
+    time of the big call, each side its own) and the new fixed costs in big-call frequency-equivalents.
+    """
+    f = np.linspace(10.0, 1000.0, n)
+    sides = {'new': hub_force_transfer, 'landed': _landed}
+    times: dict[str, dict[str, list[float]]] = {s: {'small': [], 'big': []} for s in sides}
+    for k in range(pairs + 1):                                             # one untimed warm-up pair
+        for side, fn in sides.items():
+            t0 = time.process_time()
+            for _ in range(repeat):
+                fn(tyre, f)
+            t1 = time.process_time()
+            fn(tyre, big)
+            t2 = time.process_time()
+            if k:
+                times[side]['small'].append((t1 - t0) / repeat)
+                times[side]['big'].append(t2 - t1)
+    fixed = {s: [small - n * b / big.size for small, b in zip(t['small'], t['big'], strict=True)]
+             for s, t in times.items()}
+    small = Comparison(f'exact call, {n} frequencies', 'new', 'landed', tuple(times['new']['small']),
+                       tuple(times['landed']['small']))
+    fixed_c = Comparison(f'fixed cost per call, {n} frequencies (call - its share of a {big.size}-frequency call)',
+                         'new', 'landed', tuple(fixed['new']), tuple(fixed['landed']))
+    per_f = [fx / (b / big.size) for fx, b in zip(fixed['new'], times['new']['big'], strict=True)]
+    return small, fixed_c, per_f
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--config', default=str(REPO / 'config' / 'default_tyre.yaml'))
-    parser.add_argument('--repeat', type=int, default=7)
-    parser.add_argument('--n', type=int, default=2048)
-    parser.add_argument('--rounds', type=int, default=15)
+    parser.add_argument('--repeat', type=int, default=20, help='calls per timed small request (default 20)')
+    parser.add_argument('--big', type=int, default=4096, help='frequencies of the vectorised call (default 4096)')
+    parser.add_argument('--rounds', type=int, help='alias of --pairs')
+    add_ratio_arguments(parser)
     args = parser.parse_args()
+    pairs = max(MIN_PAIRS, args.rounds or args.pairs)
     tyre = load_tyre_yaml(args.config)
-    ab_exact(tyre, 1024, args.rounds)
-    f = np.linspace(0.0, 2000.0, args.n)
-    x = np.full(args.n, 1e-4 + 0j)
-    HubForceCache().get(tyre, f)                       # import and first-call overheads out of the way
-
-    cold = _time(lambda: HubForceCache().get(tyre, f), args.repeat)
-    cache = HubForceCache()
-    cache.get(tyre, f)
-    warm = _time(lambda: cache.get(tyre, f), args.repeat * 100)
-    warm_spec = _time(lambda: hub_force_spectrum(cache.get(tyre, f), x), args.repeat * 100)
-    print(f'hub-force transfer, all components, {args.n} frequencies (0-2000 Hz), tyre {args.config}')
-    cases = (('cold', cold, 0.100), ('warm get', warm, 0.001), ('warm get + spectrum', warm_spec, 0.001))
-    for name, t, target in cases:
-        med = statistics.median(t)
-        print(f'  {name:22s} median {med * 1e3:9.3f} ms  min {min(t) * 1e3:9.3f} ms  max {max(t) * 1e3:9.3f} ms '
-              f' (n={len(t)}, target <= {target * 1e3:g} ms: {"ok" if med <= target else "MISSED"})')
-    # Breakdown of the cold time: the side-wall stiffness (colleague's modules, called by belt_foundation)
-    # against the rest (belt waves, integrals, acoustics).
-    found = _time(lambda: belt_foundation(tyre, f), args.repeat)
-    print(f'  of which side-wall stiffness + belt wavenumber (belt_foundation): median '
-          f'{statistics.median(found) * 1e3:.3f} ms')
-    for model in ('belt_wavenumber', 'plain'):
-        other = tyre.replace(coupling__belt_sidewall_stiffness=model, coupling__hub_sidewall_stiffness=model)
-        t = _time(lambda other=other: HubForceCache().get(other, f), args.repeat)
-        print(f'  cold with coupling.*_sidewall_stiffness = {model!r}: median {statistics.median(t) * 1e3:.3f} ms')
+    big = np.linspace(0.0, 3000.0, args.big)
+    out = []
+    for n in (1, 4, 16):
+        small, fixed, per_f = fixed_cost(tyre, n, big, pairs, args.repeat)
+        out += [small, fixed]
+        print(small.line())
+        print(fixed.line())
+        lo, mid, hi = fixed.subject_span_s
+        print(f'  new fixed cost {mid * 1e3:.3f} ms (min {lo * 1e3:.3f}, max {hi * 1e3:.3f}; issue 28 target <= 1 ms) '
+              f'= {statistics.median(per_f):.0f} frequencies of the vectorised call')
+    vec = compare(f'vectorised exact call, {big.size} frequencies 0-3 kHz', lambda: hub_force_transfer(tyre, big),
+                  lambda: _landed(tyre, big), pairs=pairs, timer=time.process_time, subject_name='new',
+                  floor_name='landed')
+    out.append(vec)
+    print(vec.line())
+    grids = [np.array([0.0]), np.array([0.0, 1e-3, 80.0]), np.linspace(10.0, 1000.0, 16), big]
+    print(f'largest relative difference new / landed, any component (0 Hz to 3 kHz): '
+          f'{max(largest_difference(tyre, g) for g in grids):.1e}')
+    write_json(out, args.json)
 
 
 if __name__ == '__main__':

@@ -1,27 +1,29 @@
-"""Benchmark: the four side-wall stiffnesses on 4096 frequencies: fast path vs landed path vs a per-frequency loop.
+"""Benchmark: the side-wall stiffnesses, fast path against the landed paths and a per-frequency loop, as ratios.
 
 Run from the repository root::
 
-    python bench/bench_sidewall.py [config.yaml]
+    python bench/bench_sidewall.py [config.yaml] [--pairs 7] [--json FILE]
 
-Three implementations of the same numbers run in one process:
+Implementations of the same numbers, timed in alternating pairs in one process (:mod:`ratio`,
+process CPU time, min/median/max and the median of the per-pair ratios):
 
 * ``new``: :func:`~tyre_wave_ros.model.sidewall.sidewall_stiffness_matrices` (roots once, closed-form
-  3x3 block (Schur) solves, guarded LAPACK only where the block guard cannot certify);
-* ``landed``: :mod:`helpers.sidewall_reference` (the previous implementation, kept for
-  tests and benchmarks: roots per call, one guarded LAPACK 6x6 solve per frequency);
+  3x3 block (Schur) solves, the lengths of the width average batched into one solve for short grids,
+  guarded LAPACK only where the block guard cannot certify);
+* ``landed``: :mod:`helpers.sidewall_reference` (roots per call, one guarded LAPACK 6x6 solve per
+  frequency);
+* ``unbatched``: :mod:`helpers.exact_reference` (block solves, one per arc length of the width average);
 * ``loop``: for each frequency, ``np.roots`` on Eq. (2), root selection, the 6x6 boundary matrix of
   Eq. (23) built entry by entry and ``np.linalg.solve``.
 
-``new`` and ``landed`` are timed alternately (so load changes on a shared machine hit both), the
-ratio is the median of the per-round ratios.  The same is done for the width-fluctuation average
-(nine arc lengths, Section 3.3) with a belt wavenumber, which is what the full tyre evaluates.
-Not a test: no assertion on timing.  The printed target (<= 2 us per frequency) is for a quiet
-machine; the ratio against ``landed`` is what compares across machines.
+Compared: the four stiffnesses at 4096 frequencies 0.1 Hz - 10 kHz (new / landed, new / loop) and the
+nine-length width average with a belt wavenumber at 1024 and at 4 frequencies (new / landed, new /
+unbatched), with the largest relative difference of each.  Not a test: no assertion on timing.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -31,7 +33,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))     # the test helpers: the reference
 
+from ratio import add_ratio_arguments, compare, write_json  # noqa: E402
+
 from helpers import sidewall_reference as landed  # noqa: E402
+from helpers.exact_reference import landed_exact  # noqa: E402
 from tyre_wave_ros.model import load_tyre_yaml  # noqa: E402
 from tyre_wave_ros.model.averaging import width_averaged_stiffness  # noqa: E402
 from tyre_wave_ros.model.sidewall import sidewall_moduli, sidewall_stiffness_matrices  # noqa: E402
@@ -99,74 +104,60 @@ def landed_path(sw, frequency_hz):
     return np.stack([k.vertical_input, k.vertical_transfer, k.horizontal_input, k.horizontal_transfer], axis=1)
 
 
-def alternate(fn_new, fn_old, rounds):
-    """Time two functions alternately.
-
-    Returns (median new, median old, median ratio old/new, min new, min old) in s, and the median
-    ratio of process CPU times (less sensitive to other jobs on a shared machine).
-    """
-    t_new, t_old, ratio, cpu_ratio = [], [], [], []
-    for _ in range(rounds):
-        c0, t0 = time.process_time(), time.perf_counter()
-        fn_new()
-        c1, t1 = time.process_time(), time.perf_counter()
-        fn_old()
-        c2, t2 = time.process_time(), time.perf_counter()
-        t_new.append(t1 - t0)
-        t_old.append(t2 - t1)
-        ratio.append((t2 - t1) / (t1 - t0))
-        cpu_ratio.append((c2 - c1) / max(c1 - c0, 1e-9))
-    return (float(np.median(t_new)), float(np.median(t_old)), float(np.median(ratio)), min(t_new), min(t_old),
-            float(np.median(cpu_ratio)))
+def _rel(new: np.ndarray, old: np.ndarray) -> float:
+    return float(np.max(np.abs(new - old) / np.abs(old)))
 
 
-def best_of(fn, repeat):
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, result
+def _averaged(sw, f, k_x, unbatched: bool = False):
+    if unbatched:
+        with landed_exact():
+            return width_averaged_stiffness(sw, f, k_x)
+    return width_averaged_stiffness(sw, f, k_x)
 
 
 def main() -> None:
     root = Path(__file__).resolve().parents[1]
-    cfg = Path(sys.argv[1]) if len(sys.argv) > 1 else root / 'config' / 'paper_table1_sidewall.yaml'
-    sw = load_tyre_yaml(cfg).sidewall
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('config', nargs='?', default=str(root / 'config' / 'paper_table1_sidewall.yaml'))
+    add_ratio_arguments(parser)
+    args = parser.parse_args()
+    sw = load_tyre_yaml(args.config).sidewall
+    pairs = args.pairs
     f = np.geomspace(0.1, 1e4, 4096)
-    vectorised(sw, f[:16])                           # warm-up (imports, caches)
-    landed_path(sw, f[:16])
-    n = f.size
-    med_new, med_old, ratio, min_new, min_old, cpu = alternate(lambda: vectorised(sw, f), lambda: landed_path(sw, f),
-                                                               21)
     r_vec, r_landed = vectorised(sw, f), landed_path(sw, f)
-    t_loop, r_loop = best_of(lambda: loop_baseline(sw, f), 3)
-    err = np.max(np.abs(r_vec - r_loop) / np.abs(r_loop))
-    err_landed = np.max(np.abs(r_vec - r_landed) / np.abs(r_landed))
-    print(f'config: {cfg.name}, {n} log-spaced frequencies 0.1 Hz - 10 kHz, four stiffnesses')
-    print(f'new        : median {med_new * 1e3:8.2f} ms = {med_new / n * 1e6:7.3f} us per frequency '
-          f'(min {min_new / n * 1e6:.3f} us; 21 rounds alternating with landed; target <= 2 us)')
-    print(f'landed     : median {med_old * 1e3:8.2f} ms = {med_old / n * 1e6:7.3f} us per frequency '
-          f'(min {min_old / n * 1e6:.3f} us)')
-    print(f'speed-up new vs landed (median of per-round ratios): {ratio:6.2f} x (CPU time: {cpu:.2f} x)')
-    print(f'loop       : {t_loop * 1e3:8.2f} ms  = {t_loop / n * 1e6:7.3f} us per frequency (best of 3)')
-    print(f'speed-up new vs loop: {t_loop / min_new:8.1f} x (best against best)')
-    print(f'max relative difference new vs loop: {err:.2e}; new vs landed: {err_landed:.2e}')
-    # The full tyre's side-wall: nine width-fluctuation lengths with a belt wavenumber (Section 3.3).
-    fa = np.linspace(1.0, 3000.0, 1024)
-    k_x = np.where(fa > 50.0, 10.0 + fa / 100.0, 0.0)
-    new_avg = lambda: width_averaged_stiffness(sw, fa, k_x)              # noqa: E731
-    old_avg = lambda: landed.width_averaged_stiffness_reference(sw, fa, k_x)  # noqa: E731
-    new_avg()
-    old_avg()
-    med_new, med_old, ratio, min_new, _, cpu = alternate(new_avg, old_avg, 11)
-    a, b = new_avg(), old_avg()
-    err = max(float(np.max(np.abs(x - y) / np.abs(y).max(axis=(1, 2))[:, None, None]))
-              for x, y in ((a.input_n_per_m2, b.input_n_per_m2), (a.transfer_n_per_m2, b.transfer_n_per_m2)))
-    print('width average, 9 lengths, belt wavenumber, 1024 frequencies 1 Hz - 3 kHz:')
-    print(f'  new median {med_new * 1e3:.2f} ms ({med_new / fa.size * 1e6:.2f} us per frequency, min '
-          f'{min_new * 1e3:.2f} ms), landed {med_old * 1e3:.2f} ms, speed-up {ratio:.2f} x '
-          f'(CPU time {cpu:.2f} x), max relative difference {err:.1e}')
+    r_loop = loop_baseline(sw, f)
+    print(f'config: {Path(args.config).name}; largest relative difference, 4096 frequencies: new / loop '
+          f'{_rel(r_vec, r_loop):.1e}, new / landed {_rel(r_vec, r_landed):.1e}')
+    out = [compare('four stiffnesses, 4096 log-spaced frequencies 0.1 Hz - 10 kHz', lambda: vectorised(sw, f),
+                   lambda: landed_path(sw, f), pairs=pairs, timer=time.process_time, subject_name='new',
+                   floor_name='landed'),
+           compare('four stiffnesses, 4096 log-spaced frequencies 0.1 Hz - 10 kHz', lambda: vectorised(sw, f),
+                   lambda: loop_baseline(sw, f), pairs=5, timer=time.process_time, subject_name='new',
+                   floor_name='loop')]
+    for n, repeat in ((1024, 1), (4, 50)):
+        fa = np.linspace(1.0, 3000.0, n)
+        k_x = np.where(fa > 50.0, 10.0 + fa / 100.0, 0.0)
+        a = _averaged(sw, fa, k_x)
+        for b, name in ((landed.width_averaged_stiffness_reference(sw, fa, k_x), 'landed'),
+                        (_averaged(sw, fa, k_x, unbatched=True), 'unbatched')):
+            err = max(float(np.max(np.abs(x - y) / np.abs(y).max(axis=(1, 2))[:, None, None]))
+                      for x, y in ((a.input_n_per_m2, b.input_n_per_m2), (a.transfer_n_per_m2, b.transfer_n_per_m2)))
+            print(f'width average, {n} frequencies: largest relative difference new / {name} {err:.1e}')
+
+        def many(fn, fa=fa, k_x=k_x, repeat=repeat):
+            return lambda: [fn(fa, k_x) for _ in range(repeat)]
+
+        label = f'width average, 9 lengths, belt wavenumber, {n} frequencies 1 Hz - 3 kHz' + (
+            f' ({repeat} calls)' if repeat > 1 else '')
+        out.append(compare(label, many(lambda g, k: _averaged(sw, g, k)),
+                           many(lambda g, k: landed.width_averaged_stiffness_reference(sw, g, k)), pairs=pairs,
+                           timer=time.process_time, subject_name='new', floor_name='landed'))
+        out.append(compare(label, many(lambda g, k: _averaged(sw, g, k)),
+                           many(lambda g, k: _averaged(sw, g, k, unbatched=True)), pairs=pairs,
+                           timer=time.process_time, subject_name='new', floor_name='unbatched'))
+    for c in out:
+        print(c.line())
+    write_json(out, args.json)
 
 
 if __name__ == '__main__':

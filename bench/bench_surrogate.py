@@ -7,14 +7,24 @@ frequencies in 0.5 Hz - 3 kHz for every quantity: max relative error, and whethe
 bound held; and the time to evaluate a new 1024-frequency grid, surrogate against exact, in the
 same process (ratio).
 
-Usage: ``.venv/bin/python bench/bench_surrogate.py [--quick] [--random N] [--json FILE]``.
-Targets: max relative error <= 1e-6, the bound holds everywhere, build <= 2 s.
+Then ratios, each of alternating pairs in one run (:mod:`ratio`, process CPU time, min/median/max),
+for the default tyre: one quantity (``hub_force_per_displacement``) at a new sorted grid of 65 536
+frequencies (the service's path) against the landed evaluation (:mod:`helpers.surrogate_reference`)
+and against a floor, ``scipy.interpolate.PPoly`` (compiled) on the same panels in the local power
+basis; the same at 65 536 unsorted frequencies; the six hub-force components at 65 536 sorted
+frequencies against the landed evaluation; the build of the ``tyre`` family with
+``SAMPLE_CHUNK`` exact samples per call against the landed 256.
+
+Usage: ``.venv/bin/python bench/bench_surrogate.py [--quick] [--random N] [--pairs P] [--json FILE]``
+(``--json`` writes the accuracy rows and the ratio comparisons).
+Targets: max relative error <= 1e-6, the bound holds everywhere.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import platform
 import sys
 import time
@@ -24,7 +34,12 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / 'test'))     # the test helpers: the landed evaluation
 
+from ratio import add_ratio_arguments, compare  # noqa: E402
+from scipy.interpolate import PPoly  # noqa: E402
+
+from helpers.surrogate_reference import evaluate_columns_reference  # noqa: E402
 from tyre_wave_ros.model import (  # noqa: E402
     ParameterError,
     default_tyre,
@@ -100,16 +115,89 @@ def run(name: str, tyre, n_check: int) -> dict:
     return row
 
 
+def power_basis(fam: sg.FamilySurrogate, column: int) -> PPoly:
+    """Return the panels of ``column`` (smooth form) as a PPoly in the local power basis ``(f - a_i)**j``."""
+    c = fam.coefficients[:, :, column]                                            # (p, K) Chebyshev in x
+    k = c.shape[1]
+    mono = np.zeros((k, k))                                                       # a = mono @ c (powers of x)
+    mono[0, 0] = 1.0
+    mono[1, 1] = 1.0
+    for j in range(2, k):
+        mono[1:, j] = 2.0 * mono[:-1, j - 1]
+        mono[:, j] -= mono[:, j - 2]
+    a = c @ mono.T                                                                # (p, K)
+    binom = np.array([[math.comb(j, i) * (-1.0) ** (j - i) if j >= i else 0.0 for j in range(k)]
+                      for i in range(k)])
+    scale = 2.0 / np.diff(fam.edges_hz)                                          # x = scale (f - a_i) - 1
+    b = (a @ binom.T) * scale[:, None] ** np.arange(k)                            # (p, K) powers of f - a_i
+    return PPoly(np.ascontiguousarray(b[:, ::-1].T), fam.edges_hz)
+
+
+def ratios(pairs: int) -> list:
+    """Surrogate evaluation and build, new against landed and the PPoly floor (module docstring)."""
+    tyre = default_tyre()
+    with sg.single_blas_thread():
+        built = sg.build_surrogate(tyre, families=('tyre',))
+    fam = built.families['tyre']
+    top = fam.max_frequency_hz
+    rng = np.random.default_rng(9)
+    sorted_f = np.sort(rng.uniform(0.0, top, 65536))
+    unsorted_f = rng.uniform(0.0, top, 65536)
+    floor = power_basis(fam, 0)
+    new_value = built.try_evaluate('hub_force_per_displacement', sorted_f)[0]
+    ref = evaluate_columns_reference(fam, sorted_f, (0,))[0][:, 0]
+    print(f'65 536 sorted frequencies: largest relative difference new / landed '
+          f'{np.max(np.abs(new_value - ref) / np.abs(ref)):.1e}, PPoly floor / landed '
+          f'{np.max(np.abs(floor(sorted_f) - ref) / np.abs(ref)):.1e}')
+    out = [
+        compare('one quantity, 65 536 sorted frequencies (service path)',
+                lambda: built.try_evaluate('hub_force_per_displacement', sorted_f),
+                lambda: evaluate_columns_reference(fam, sorted_f, (0,)), pairs=pairs, timer=time.process_time,
+                subject_name='new', floor_name='landed'),
+        compare('one quantity, 65 536 sorted frequencies (service path)',
+                lambda: built.try_evaluate('hub_force_per_displacement', sorted_f), lambda: floor(sorted_f),
+                pairs=pairs, timer=time.process_time, subject_name='new', floor_name='PPoly floor'),
+        compare('landed evaluation against the floor, 65 536 sorted frequencies',
+                lambda: evaluate_columns_reference(fam, sorted_f, (0,)), lambda: floor(sorted_f),
+                pairs=pairs, timer=time.process_time, subject_name='landed', floor_name='PPoly floor'),
+        compare('one quantity, 65 536 unsorted frequencies',
+                lambda: built.try_evaluate('hub_force_per_displacement', unsorted_f),
+                lambda: evaluate_columns_reference(fam, unsorted_f, (0,)), pairs=pairs, timer=time.process_time,
+                subject_name='new', floor_name='landed'),
+        compare('six hub-force components, 65 536 sorted frequencies', lambda: built.hub_force_transfer(sorted_f),
+                lambda: evaluate_columns_reference(fam, sorted_f, range(6)), pairs=pairs, timer=time.process_time,
+                subject_name='new', floor_name='landed'),
+    ]
+    chunk = sg.SAMPLE_CHUNK
+
+    def build(samples: int) -> None:
+        sg.SAMPLE_CHUNK = samples
+        try:
+            with sg.single_blas_thread():
+                sg.build_family(sg.FAMILIES['tyre'], tyre, top, tyre.surrogate.tolerance)
+        finally:
+            sg.SAMPLE_CHUNK = chunk
+
+    out.append(compare(f'build of the tyre family, {chunk} against 256 exact samples per call',
+                       lambda: build(chunk), lambda: build(256), pairs=max(5, pairs // 2), timer=time.process_time,
+                       subject_name=f'chunk {chunk}', floor_name='chunk 256'))
+    for c in out:
+        print(c.line(), flush=True)
+    return out
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='2000 check frequencies instead of 20 000')
     parser.add_argument('--random', type=int, default=2, help='number of random tyres (default 2)')
-    parser.add_argument('--json', help='write the results to this file')
+    add_ratio_arguments(parser)
     args = parser.parse_args()
     rows = [run(name, t, 2000 if args.quick else 20000) for name, t in tyres(args.random).items()]
     print(f'{platform.node()}: python {platform.python_version()}; timings vary with the load of the machine')
+    comparisons = ratios(args.pairs)
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1))
+        Path(args.json).write_text(json.dumps({'tyres': rows, 'ratios': [c.as_dict() for c in comparisons]},
+                                              indent=1))
     return 0
 
 

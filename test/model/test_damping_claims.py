@@ -252,7 +252,9 @@ def claim_rows() -> list[tuple[str, str, str]]:
             f'{np.ptp(stiff) / stiff.mean():.3f}')
         h = hf.hub_force_transfer(td, fh)
         h0 = hf.hub_force_transfer(td, [0.0]).total[0]
-        put('Eq. 49 static hub force H(0), N/m (real for a causal system)', f'{h0.real:.6g} {h0.imag:+.3g}i')
+        # an imaginary part below 1e-12 of |H(0)| is rounding (it moves with the order of the sums): shown as 0
+        h0_imag = h0.imag if abs(h0.imag) > 1e-12 * abs(h0) else 0.0
+        put('Eq. 49 static hub force H(0), N/m (real for a causal system)', f'{h0.real:.6g} {h0_imag:+.3g}i')
         comps = np.abs([h.contact_patch, h.free_belt, h.free_acoustic, h.forced_acoustic])
         put('Fig. 21 share of 1-1000 Hz where the contact zone is largest', f'{np.mean(np.argmax(comps, 0) == 0):.2f}')
         put('Fig. 21 free acoustic peak, Hz (claim 230)', f'{fh[np.argmax(np.abs(h.free_acoustic))]:.0f}')

@@ -32,6 +32,16 @@ compliance.  The side-wall root 2 is ``~ omega`` at 0 Hz: ``k_2 / f`` is
 interpolated likewise.  Any other quantity that passes through zero inside the
 band gets an uncertified panel there and is served exactly.
 
+Evaluation: Clenshaw's recurrence per frequency (coefficients gathered per frequency).  A long
+sorted grid (a service request) is cut into rows of :data:`ROW_FREQUENCIES` consecutive
+frequencies instead, each row on one panel, and the panel's polynomial in the monomial basis of
+``x`` is summed by Horner's rule on all rows at once (no per-frequency gather, one buffer, real
+and imaginary parts as two real planes); the few rows across a panel edge go through Clenshaw.
+The monomial form is used on a panel only where its rounding (a bound from the monomial
+coefficients, relative to the panel's smallest modulus) is below :data:`HORNER_ROUNDING_SHARE` of
+the panel's certified bound for every quantity asked for, so the certificate stands as built; the
+rows of other panels go through Clenshaw too.
+
 This module knows nothing of threads: :func:`build_surrogate` is a plain,
 deterministic function of the tyre (the node decides when and where to run
 it, with one BLAS thread: :func:`single_blas_thread`).
@@ -249,12 +259,40 @@ def _clenshaw(c: ComplexArray, x: FloatArray) -> ComplexArray:
     return out
 
 
+#: Frequencies from which :meth:`FamilySurrogate.panels` checks whether a grid is sorted (then looks the
+#: panel edges up in the grid instead of each frequency in the edges).
+_SORTED_LOOKUP_MIN = 64
+
 _NODES = _lobatto(DEGREE)
 _COEF = _coefficient_matrix(DEGREE)
 _CHECK_X = np.cos(np.pi * (np.asarray(CHECK_POINTS) + 0.5) / DEGREE)
 _CHECK_T = _chebyshev_rows(_CHECK_X, DEGREE).T
 #: A dense set of points per panel where the interpolant's smallest modulus is looked for (anti-resonances).
 _DENSE_T = _chebyshev_rows(np.cos(np.linspace(0.0, np.pi, 8 * DEGREE + 1)), DEGREE).T
+
+#: Sorted grids of at least this many frequencies are evaluated in panel rows by Horner's rule (module text).
+ROWS_MIN_FREQUENCIES = 2048
+#: Consecutive frequencies per row of that layout: enough that the rows are few, few enough that rows
+#: across a panel edge (served by Clenshaw) are rare.
+ROW_FREQUENCIES = 16
+#: Largest share of a panel's certified bound that the rounding of the monomial form may take (module text).
+HORNER_ROUNDING_SHARE = 1e-2
+_EPS = float(np.finfo(float).eps)
+
+
+def _monomial_matrix(n: int) -> FloatArray:
+    """Return ``M`` with ``a = M @ c`` the monomial coefficients (powers of x) of a Chebyshev series c (exact)."""
+    m = np.zeros((n + 1, n + 1))
+    m[0, 0] = 1.0
+    if n:
+        m[1, 1] = 1.0
+    for k in range(2, n + 1):                      # T_k = 2 x T_(k-1) - T_(k-2)
+        m[1:, k] = 2.0 * m[:-1, k - 1]
+        m[:, k] -= m[:, k - 2]
+    return m
+
+
+_MONO = _monomial_matrix(DEGREE)
 
 
 @dataclass(frozen=True)
@@ -291,6 +329,10 @@ class FamilySurrogate:
     #: column (gathered along the panels) or ``(p, K, q)`` for several, and the bounds as ``(p, q)``.
     _layouts: dict[tuple[int, ...], tuple[ComplexArray, FloatArray]] = field(
         default_factory=dict, init=False, repr=False, compare=False)
+    #: Per column tuple: the monomial coefficients as real planes ``(K, 2 q, p)`` and the panels ``(p,)``
+    #: where their rounding is small enough (:data:`HORNER_ROUNDING_SHARE`) (filled on first use).
+    _monomials: dict[tuple[int, ...], tuple[FloatArray, BoolArray]] = field(
+        default_factory=dict, init=False, repr=False, compare=False)
     #: Panel centres, inverse half-widths (set from ``edges_hz``) and whether every panel is certified.
     _centres_hz: FloatArray = field(init=False, repr=False, compare=False)
     _inverse_half_widths_per_hz: FloatArray = field(init=False, repr=False, compare=False)
@@ -313,7 +355,13 @@ class FamilySurrogate:
         """Panel index of each frequency; -1 outside the band or in an uncertified panel."""
         f = np.asarray(frequency_hz, dtype=float)
         last = self.certified.size - 1
-        idx = np.searchsorted(self.edges_hz, f, side='right') - 1
+        if f.ndim == 1 and f.size >= _SORTED_LOOKUP_MIN and bool(np.all(f[1:] >= f[:-1])):
+            # A sorted grid (NaN fails the test): the edges are looked up in f, and each run of
+            # frequencies between two edges gets its panel at once; the same indices as below.
+            starts = np.searchsorted(f, self.edges_hz, side='left')
+            idx = np.repeat(np.arange(-1, self.edges_hz.size), np.diff(starts, prepend=0, append=f.size))
+        else:
+            idx = np.searchsorted(self.edges_hz, f, side='right') - 1
         np.minimum(idx, last, out=idx)                 # the band's upper edge belongs to the last panel
         if self._all_certified and f.size and f.min() >= 0.0 and f.max() <= self.edges_hz[-1]:
             return idx                                 # (a NaN fails both comparisons: the general path)
@@ -339,12 +387,37 @@ class FamilySurrogate:
         ``panels`` may pass ``self.panels(frequency_hz)`` when the caller has it already.
         """
         f = np.asarray(frequency_hz, dtype=float)
+        cols = tuple(int(c) for c in columns)
+        if panels is None and self.covers_sorted(f):
+            values, bounds = self._evaluate_rows(f, cols)
+            return self._with_zeros(f, cols, values), bounds
         idx = self.panels(f) if panels is None else panels
         if np.any(idx < 0):
             i = int(np.argmax(idx < 0))
             raise SurrogateError(f'frequency {float(f[i]):g} Hz is not covered by the certified surrogate '
                                  f'(band 0-{self.max_frequency_hz:g} Hz, surrogate.max_frequency_hz)')
-        cols = tuple(int(c) for c in columns)
+        values, bounds = self._evaluate_clenshaw(f, idx, cols)
+        return self._with_zeros(f, cols, values), bounds
+
+    def covers_sorted(self, frequency_hz: FloatArray) -> bool:
+        """Whether ``frequency_hz`` is a sorted 1-D grid of at least :data:`ROWS_MIN_FREQUENCIES` on certified panels.
+
+        Such a grid is evaluated in rows (module text) without a per-frequency panel lookup.
+        """
+        f = frequency_hz
+        return bool(f.ndim == 1 and f.size >= ROWS_MIN_FREQUENCIES and self._all_certified and f[0] >= 0.0
+                    and f[-1] <= self.edges_hz[-1] and np.all(f[1:] >= f[:-1]))
+
+    def _with_zeros(self, f: FloatArray, cols: tuple[int, ...], values: ComplexArray) -> ComplexArray:
+        """Apply the zero factors (:class:`Family`) of ``cols`` to smooth values ``(m, q)``, in place."""
+        for j, column in enumerate(cols):
+            if self.zeros[column][0]:
+                values[:, j] = _from_smooth(self.zeros, f, values[:, j], column)
+        return values
+
+    def _evaluate_clenshaw(self, f: FloatArray, idx: IntArray,
+                           cols: tuple[int, ...]) -> tuple[ComplexArray, FloatArray]:
+        """Smooth values ``(m, q)`` (zero factors not applied) by Clenshaw per frequency, and the largest bounds."""
         x = f - self._centres_hz[idx]
         x *= self._inverse_half_widths_per_hz[idx]
         np.minimum(x, 1.0, out=x)
@@ -357,22 +430,82 @@ class FamilySurrogate:
             layout = self._layouts.setdefault(cols, (coef, np.ascontiguousarray(self.bound[:, list(cols)])))
         coef, bound = layout
         if len(cols) == 1:
-            smooth = _clenshaw(np.take(coef, idx, axis=1), x)[None, :]                 # (1, m)
+            smooth = _clenshaw(np.take(coef, idx, axis=1), x)[:, None]                 # (m, 1)
         else:
             # A gather of (K, q) complex per frequency, then one real batched product (m, 1, K) @ (m, K, 2q),
             # the complex values as float pairs: faster for several columns than einsum('km,mkq->mq') and
             # than Clenshaw on (q, m) rows.
             t = _chebyshev_rows(x, DEGREE).T                                         # (m, K)
-            values = np.matmul(t[:, None, :], np.take(coef, idx, axis=0).view(float))[:, 0, :].view(complex)
-            smooth = values.T                                                        # (q, m) view
-        for j, column in enumerate(cols):
-            smooth[j] = _from_smooth(self.zeros, f, smooth[j], column)
-        return smooth.T, np.max(bound[idx], axis=0)
+            smooth = np.matmul(t[:, None, :], np.take(coef, idx, axis=0).view(float))[:, 0, :].view(complex)
+        return smooth, np.max(bound[idx], axis=0)
+
+    def _monomial(self, cols: tuple[int, ...]) -> tuple[FloatArray, BoolArray]:
+        """Return the monomial planes ``(K, 2 q, p)`` of ``cols`` and the panels where their rounding is small."""
+        if cols in self._monomials:
+            return self._monomials[cols]
+        c = self.coefficients[:, :, list(cols)]                                     # (p, K, q)
+        a = np.einsum('jk,pkq->pjq', _MONO, c)
+        # Rounding of the conversion (K-term sums) and of Horner's rule (2 n operations per plane), |x| <= 1,
+        # per real plane, times 2 for the complex modulus; compared relative to the smallest modulus of the
+        # interpolant on the panel (the scale of its bound).
+        rounding = 2.0 * _EPS * ((DEGREE + 1) * np.einsum('jk,pkq->pq', np.abs(_MONO), np.abs(c))
+                                 + 2 * DEGREE * np.sum(np.abs(a), axis=1))
+        smallest = np.min(np.abs(np.einsum('dk,pkq->pdq', _DENSE_T, c)), axis=1)
+        with np.errstate(invalid='ignore'):
+            ok = np.all(rounding <= HORNER_ROUNDING_SHARE * self.bound[:, list(cols)] * smallest, axis=1)
+        planes = np.ascontiguousarray(np.stack([a.real, a.imag], axis=-1).reshape(a.shape[:2] + (-1,))
+                                      .transpose(1, 2, 0))
+        return self._monomials.setdefault(cols, (planes, ok))
+
+    def _evaluate_rows(self, f: FloatArray, cols: tuple[int, ...]) -> tuple[ComplexArray, FloatArray]:
+        """Smooth values ``(m, q)`` at ``f`` (:meth:`covers_sorted`) by Horner's rule on rows, and the largest bounds.
+
+        Consecutive frequencies fill rows of ``L =`` :data:`ROW_FREQUENCIES`, laid out ``(L, R)`` so
+        that every step of Horner's rule is one product and one sum over whole planes ``(2 q, L, R)``
+        with each row's coefficients broadcast along L.  A row whose frequencies are not all on one
+        panel (at most one per panel edge), a row on a panel where the monomial form's rounding is not
+        small enough (:meth:`_monomial`) and the last ``m mod L`` frequencies go through Clenshaw.
+        """
+        mono, panel_ok = self._monomial(cols)
+        n_row = ROW_FREQUENCIES
+        n = f.size // n_row
+        full = n * n_row
+        last = self.certified.size - 1
+        ends = np.searchsorted(self.edges_hz, np.stack([f[:full:n_row], f[n_row - 1:full:n_row]]), side='right') - 1
+        np.minimum(ends, last, out=ends)                # the band's upper edge belongs to the last panel
+        first = ends[0]                                                               # (R,) panel of each row
+        whole = (first == ends[1]) & panel_ok[first]
+        x = np.ascontiguousarray(f[:full].reshape(n, n_row).T)                        # (L, R)
+        x -= self._centres_hz[first]
+        x *= self._inverse_half_widths_per_hz[first]
+        np.minimum(x, 1.0, out=x)
+        np.maximum(x, -1.0, out=x)
+        a = np.take(mono, first, axis=2)                                              # (K, 2 q, R)
+        b = np.empty((a.shape[1],) + x.shape)                                         # (2 q, L, R)
+        b[...] = a[-1][:, None, :]
+        for k in range(a.shape[0] - 2, -1, -1):
+            b *= x
+            b += a[k][:, None, :]
+        values = np.empty((f.size, len(cols)), dtype=complex)
+        for j in range(len(cols)):                       # back to the order of f, plane by plane
+            column = values[:full, j]
+            column.real.reshape(n, n_row)[...] = b[2 * j].T
+            column.imag.reshape(n, n_row)[...] = b[2 * j + 1].T
+        bound = self.bound[:, list(cols)]
+        bounds = np.max(bound[first], axis=0)
+        rest = np.concatenate([(np.flatnonzero(~whole)[:, None] * n_row + np.arange(n_row)).reshape(-1),
+                               np.arange(full, f.size)])
+        if rest.size:
+            f_rest = f[rest]
+            idx = np.minimum(np.searchsorted(self.edges_hz, f_rest, side='right') - 1, last)
+            values[rest], rest_bounds = self._evaluate_clenshaw(f_rest, idx, cols)
+            np.maximum(bounds, rest_bounds, out=bounds)
+        return values, bounds
 
 
 #: Exact samples evaluated at once during a build; between two chunks the build may be cancelled or paused
 #: (the node pauses it while it computes an exact answer: both compete for the GIL on one process).
-SAMPLE_CHUNK = 256
+SAMPLE_CHUNK = 1024
 
 
 def _fit_panels(family: Family, tyre: TyreParameters, a: FloatArray, b: FloatArray,
@@ -490,8 +623,8 @@ class TyreSurrogate:
             return None
         surrogate = self.families[fam[0]]
         f = np.asarray(frequency_hz, dtype=float)
-        idx = surrogate.panels(f)
-        if np.any(idx < 0):
+        idx = None if surrogate.covers_sorted(f) else surrogate.panels(f)
+        if idx is not None and np.any(idx < 0):
             return None
         values, bounds = surrogate.evaluate_columns(f, (fam[1],), panels=idx)
         return values[:, 0], float(bounds[0])
@@ -500,8 +633,10 @@ class TyreSurrogate:
         """Return the hub-force components from the surrogate, or None if a frequency is not covered."""
         f = np.atleast_1d(np.asarray(frequency_hz, dtype=float)).reshape(-1)
         fam = self.families.get('tyre')
-        idx = fam.panels(f) if fam is not None else None
-        if fam is None or idx is None or np.any(idx < 0):
+        if fam is None:
+            return None
+        idx = None if fam.covers_sorted(f) else fam.panels(f)
+        if idx is not None and np.any(idx < 0):
             return None
         values, _ = fam.evaluate_columns(f, range(len(_HUB_FIELDS)), panels=idx)
         parts = {name: values[:, i] for i, name in enumerate(_HUB_FIELDS)}

@@ -254,7 +254,8 @@ def cubic_roots(coeffs: ComplexArray) -> ComplexArray:
         for _ in range(3):
             f = ((y + a2) * y + a1) * y + a0
             df = (3 * y + 2 * a2) * y + a1
-            y = y - np.where(df != 0, f / np.where(df != 0, df, 1.0), 0.0)
+            nonzero_df = df != 0
+            y = y - np.where(nonzero_df, f / np.where(nonzero_df, df, 1.0), 0.0)
         return y
     y = newton(y)
     scale = np.abs(y) ** 3 + np.abs(a2) * np.abs(y) ** 2 + np.abs(a1) * np.abs(y) + np.abs(a0)
@@ -283,6 +284,9 @@ def wavenumbers(ring: RingProperties, frequency_hz: ArrayLike,
     flip = (k.imag > 0) | ((k.imag == 0) & (k.real < 0))
     k = np.where(flip, -k, k)
     order = np.argsort(np.abs(k), axis=-1)
+    if k.ndim == 2:                                  # (n, 3): plain indexing, the same as take_along_axis
+        ordered: ComplexArray = k[np.arange(k.shape[0])[:, None], order]
+        return ordered
     return np.take_along_axis(k, order, axis=-1)
 
 

@@ -17,7 +17,7 @@ those roots, as these ill-conditioned rows amplify any rounding of the roots).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -30,6 +30,7 @@ __all__ = [
     'BLOCK_RCOND_LIMIT',
     'WaveBlocks',
     'block_stiffness',
+    'tile_blocks',
     'wave_blocks',
     'wave_blocks_t',
 ]
@@ -45,13 +46,24 @@ BLOCK_RCOND_LIMIT = 1e-6
 BLOCK_CHUNK_FREQUENCIES = 1024
 
 
+#: Up to this many columns (frequencies times arc lengths) :func:`_mul3` multiplies whole blocks in one
+#: broadcast call per term; above it, row by row into buffers (fewer temporaries).  Same numbers.
+_SMALL_COLUMNS = 256
+
+
 def _mul3(a: ComplexArray, b: ComplexArray) -> ComplexArray:
     """Product of 3x3 blocks ``a`` (k, 3, ...) and ``b`` (3, m, ...) laid out entry-first, shape (k, m, ...).
 
-    ``a0 b0 + a1 b1 + a2 b2`` summed left to right, one output row at a time into preallocated
-    buffers (an (...) entry times a (m, ...) row of ``b``: cheaper for numpy than the one-call
-    broadcast ``a[:, 0, None] * b[0]``).  Same numbers.
+    ``a0 b0 + a1 b1 + a2 b2`` summed left to right: for many columns one output row at a time into
+    preallocated buffers (an (...) entry times a (m, ...) row of ``b``: cheaper for numpy than the
+    one-call broadcast ``a[:, 0, None] * b[0]``), for few columns (:data:`_SMALL_COLUMNS`) that
+    broadcast (fewer Python-level calls).  Same numbers.
     """
+    if a.shape[-1] <= _SMALL_COLUMNS:         # few frequencies: whole-block products, fewer calls, same sums
+        small: ComplexArray = a[:, 0, None] * b[0]
+        small += a[:, 1, None] * b[1]
+        small += a[:, 2, None] * b[2]
+        return small
     out = np.empty((a.shape[0], b.shape[1]) + a.shape[2:], dtype=np.result_type(a, b))
     tmp = np.empty(b.shape[1:], dtype=out.dtype)
     b0, b1, b2 = b[0], b[1], b[2]
@@ -254,9 +266,22 @@ _PROBE_TOP = (1.0, -1.0, 1.0)
 _PROBE_BOTTOM = (-1.0, -1.0, 1.0)
 
 
-def block_stiffness(blocks: WaveBlocks, length_m: float) -> tuple[ComplexArray, ComplexArray, FloatArray, BoolArray]:
+def tile_blocks(blocks: WaveBlocks, copies: int) -> WaveBlocks:
+    """Return ``blocks`` with every array repeated ``copies`` times along its frequency (last) axis.
+
+    Column ``j n + i`` is frequency ``i`` of ``blocks``: with the arc lengths repeated the same way
+    (``np.repeat(lengths, n)``), one :func:`block_stiffness` call solves several lengths at once.
+    """
+    if copies == 1:
+        return blocks
+    return WaveBlocks(*(np.concatenate([getattr(blocks, fl.name)] * copies, axis=-1) for fl in fields(WaveBlocks)))
+
+
+def block_stiffness(blocks: WaveBlocks,
+                    length_m: float | FloatArray) -> tuple[ComplexArray, ComplexArray, FloatArray, BoolArray]:
     """Solve Eq. (23) by blocks for the arc length ``length_m`` (m) at the ``n`` frequencies of ``blocks``.
 
+    ``length_m`` is one length or one per column ``(n,)`` (see :func:`tile_blocks`).
     Returns ``k_in``, ``k_tr`` of shape (2, 2, n) (force row, input column, frequency; (1, 1, n) for
     blocks built with ``vertical_only``), the
     reciprocal condition estimate (n,) of :func:`solve_guarded` (same row scaling, same probe) and a
@@ -274,7 +299,7 @@ def block_stiffness(blocks: WaveBlocks, length_m: float) -> tuple[ComplexArray, 
         np.multiply(b.amp, alpha, out=rd[2])
         # Row scales of solve_guarded (largest |Re| + |Im| per row of the 6x6 matrix), for the probe:
         # Q D = [alpha; -A_p alpha; rb_b alpha] and R D share their w and u rows' moduli.
-        rd_max = _rowmax3(np.moveaxis(_mag(rd), 1, 0))                         # (3, n) over the roots
+        rd_max = _rowmax3(_mag(rd).transpose(1, 0, 2))                         # (3, n) over the roots
         sc = np.maximum(b.p_rowmax[1], rd_max[2])                              # u rows (top and bottom)
         sw0 = np.maximum(1.0, rd_max[1])                                       # w rows (top and bottom)
         s_top2 = np.maximum(b.p_rowmax[2], _rowmax3(_mag(b.qb * alpha)))       # belt rotation row

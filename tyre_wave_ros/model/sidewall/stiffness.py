@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike
 from ..array_types import ComplexArray
 from ..parameters import SidewallParameters
 from ..wave_equation import solve_wavenumbers
-from .blocks import BLOCK_CHUNK_FREQUENCIES, block_stiffness, wave_blocks_t
+from .blocks import BLOCK_CHUNK_FREQUENCIES, block_stiffness, tile_blocks, wave_blocks_t
 from .errors import WARN_RCOND
 from .moduli import SidewallStiffness, checked_frequencies, sidewall_moduli
 from .roots import plain_roots
@@ -100,7 +100,8 @@ def sidewall_stiffness_lengths(sw: SidewallParameters, frequency_hz: ArrayLike, 
     roots those of ``sw``: the roots of Eq. (2) do not depend on the arc length of the boundary
     problem (only the phases ``alpha_p = exp(-i k_p l)`` of Eq. 4 do), so they are computed once
     (or taken from ``free_wavenumbers`` / ``wavenumbers``), and so are the length-independent
-    blocks of Eq. (23).
+    blocks of Eq. (23); a short grid solves as many lengths in one block pass as fit in a chunk
+    (:func:`.blocks.tile_blocks`), which gives the same numbers as one pass per length.
 
     Method: block elimination of Eq. (23) with closed-form 3x3 inverses (:mod:`.blocks`).  A result
     is used where it is certified: the belt-end block is well conditioned (1-norm condition
@@ -216,10 +217,18 @@ def _stiffness_lengths(sw: SidewallParameters, frequency_hz: ArrayLike, lengths_
         sl = slice(start, start + block_chunk)
         kt_c = plain_roots(m, om_dyn[sl]) if kt is None else kt[:, sl]      # kt is None: plain_only
         blocks = wave_blocks_t(m, om_dyn[sl], kt_c, None if krt is None else krt[:, sl], vertical_only)
-        for li, length in enumerate(lengths):
-            ki, kt_, _, ok[li, sl] = block_stiffness(blocks, float(length))
-            kd_in[li, sl, :nr, :nr] = ki.transpose(2, 0, 1)
-            kd_tr[li, sl, :nr, :nr] = kt_.transpose(2, 0, 1)
+        nc = kt_c.shape[1]
+        # Several lengths per block solve (columns length-major) while they fit in one chunk: a
+        # short grid pays the Python-level cost of one solve, not of one per length.  Same numbers.
+        group = max(1, min(n_len, block_chunk // max(nc, 1)))
+        for l0 in range(0, n_len, group):
+            g = min(group, n_len - l0)
+            tiled = tile_blocks(blocks, g)
+            ki, kt_, _, ok_g = block_stiffness(tiled, np.repeat(lengths[l0:l0 + g], nc) if g > 1
+                                               else float(lengths[l0]))
+            ok[l0:l0 + g, sl] = ok_g.reshape(g, nc)
+            kd_in[l0:l0 + g, sl, :nr, :nr] = ki.reshape(nr, nr, g, nc).transpose(2, 3, 0, 1)
+            kd_tr[l0:l0 + g, sl, :nr, :nr] = kt_.reshape(nr, nr, g, nc).transpose(2, 3, 0, 1)
     if nd == n:
         k_in, k_tr = kd_in, kd_tr
     else:
