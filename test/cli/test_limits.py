@@ -56,8 +56,13 @@ def cases(paths: dict[str, Path]) -> dict[tuple[str, str], tuple[list[str], str]
     """``{(subcommand, option): (argv, text the error must hold)}`` with an absurd value for each option."""
     bag, measured, out = str(paths['bag']), paths['measured'], str(paths['root'] / 'never')
     workers = '--workers', '64'
+    cleat = ['--height-mm', '10', '--length-mm', '20', '--speed-kmh', '30']      # each repeated below wins (last)
     return {
         ('fit', '--starts'): (_fit(measured, '--starts', '1000000000'), 'expected a whole number <= 10000'),
+        **{('cleat', option): (['cleat', *cleat, option, '1e300', '--out', out], f'{option} 1e+300 is not allowed')
+           for option in ('--height-mm', '--length-mm', '--speed-kmh', '--sample-rate-hz', '--pad-s')},
+        ('modes', '--max-frequency-hz'): (['modes', '--max-frequency-hz', '1e300'],
+                                          '--max-frequency-hz 1e+300 is not allowed'),
         ('fit', '--max-evaluations'): (_fit(measured, '--max-evaluations', '1000000000'),
                                        'expected a whole number <= 100000'),
         ('fit', '--workers'): (_fit(measured, '--starts', '2', *workers), 'per CPU'),

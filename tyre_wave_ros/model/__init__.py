@@ -7,7 +7,9 @@ width average (:mod:`.strip`, :mod:`.averaging`, Section 3), the belt ring on
 its side-wall foundation (:mod:`.belt`, Part 1 as reconstructed), the cavity
 (:mod:`.cavity`, Appendix A), the hub force (:mod:`.hubforce`, Section 4), the
 damping laws (:mod:`.damping`: the paper's loss factor or a causal one), the
-certified surrogate (:mod:`.surrogate`), the named quantities and their
+certified surrogate (:mod:`.surrogate`), the time domain (:mod:`.fir`,
+:mod:`.time_domain`: the streaming hub-force filter; :mod:`.rational`: the
+modes), the named quantities and their
 evaluation (:mod:`.quantities`, :mod:`.evaluation`) and the fits to
 measurements (:mod:`.fitting`, :mod:`.multistart`).
 

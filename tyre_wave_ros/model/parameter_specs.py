@@ -262,6 +262,14 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
        'Certified maximum relative error of the surrogate (coefficient tail x 8 and exact checks '
        'between nodes, relative to the smallest modulus on the panel); panels are split until met.',
        1.0e-12, 1.0e-2),
+    # --- time domain (model/time_domain.py, docs/time_domain.md; not physics: how the time domain is built) ---
+    _f('time_domain.max_frequency_hz', 3000.0, 'Hz',
+       'Upper end of the band 0..max on which the streaming hub-force filter (and the rational model of '
+       'tyre-wave modes) is certified against the exact causal transfer; a filter certifies at most 0.8 x '
+       'half its sample rate.', 1.0, 20000.0),
+    _f('time_domain.tolerance', 1.0e-3, '-',
+       'Certified maximum relative error of the time-domain models on their band, relative to the total hub '
+       'force at each frequency.', 1.0e-9, 0.1),
 )
 
 #: Every spec by its flat name, in schema order.

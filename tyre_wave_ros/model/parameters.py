@@ -63,6 +63,7 @@ __all__ = [
     'ParameterSpec',
     'SidewallParameters',
     'SurrogateParameters',
+    'TimeDomainParameters',
     'TyreParameters',
     'flatten_parameters',
     'dump_tyre_yaml',
@@ -293,6 +294,18 @@ class SurrogateParameters:
 
 
 @dataclass(frozen=True)
+class TimeDomainParameters:
+    """Band and tolerance of the certified time-domain models (:mod:`.time_domain`); no effect on the physics."""
+
+    max_frequency_hz: float = 3000.0
+    tolerance: float = 1.0e-3
+
+    def __post_init__(self) -> None:
+        """Validate every field."""
+        _checked(TimeDomainParameters, self, 'time_domain')
+
+
+@dataclass(frozen=True)
 class TyreParameters:
     """A whole tyre: side-wall, belt, contact patch, cavity, coupling choices and damping law.
 
@@ -309,6 +322,7 @@ class TyreParameters:
     coupling: CouplingParameters
     surrogate: SurrogateParameters = SurrogateParameters()
     damping: DampingParameters = PAPER_DAMPING
+    time_domain: TimeDomainParameters = TimeDomainParameters()
 
     def __post_init__(self) -> None:
         """Hand the damping law to the side-wall and belt, certify it and check the consistency between sections."""
@@ -394,12 +408,14 @@ class TyreParameters:
             coupling=CouplingParameters(**section('coupling')),
             surrogate=SurrogateParameters(**section('surrogate')),
             damping=damping,
+            time_domain=TimeDomainParameters(**section('time_domain')),
         )
 
     def to_flat(self) -> dict[str, Any]:
         """Return the flat ROS-parameter mapping of this tyre (inverse of :meth:`from_flat`)."""
         out: dict[str, Any] = {'tyre_name': self.name, 'pressure_pa': self.pressure_pa}
-        for prefix in ('sidewall', 'belt', 'contact', 'cavity', 'coupling', 'damping', 'surrogate'):
+        for prefix in ('sidewall', 'belt', 'contact', 'cavity', 'coupling', 'damping', 'surrogate',
+                       'time_domain'):
             obj = getattr(self, prefix)
             for field, flat in _section_fields(prefix).items():
                 out[flat] = getattr(obj, field)
@@ -462,7 +478,7 @@ def _ros_parameters(document: Any, source: str, node_name: str) -> dict[str, Any
 #: serves the node and every CLI command (docs/parameters.md).
 NODE_ONLY_PARAMETERS = frozenset({
     'max_frequencies', 'cache_size', 'qos_depth', 'diagnostics_period_s', 'allow_duplicate_name', 'duplicate_check_s',
-    'executor_threads', 'service_queue_depth',
+    'executor_threads', 'service_queue_depth', 'uncertainty.file', 'uncertainty.confidence',
     'use_sim_time', 'start_type_description_service',
 })
 #: Prefixes of node-only parameter families (rclpy's QoS overrides, ``qos_overrides./topic.publisher.depth``).
