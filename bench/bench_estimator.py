@@ -51,7 +51,7 @@ BIN = Path(sys.executable).parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'test'))          # the test helpers: the landed estimator
 
-from ratio import Comparison, add_ratio_arguments, compare, write_json  # noqa: E402
+from ratio import MIN_PAIRS, Comparison, add_ratio_arguments, compare, write_json  # noqa: E402
 
 from helpers.streaming_reference import StreamingEstimatorReference  # noqa: E402
 from tyre_wave_ros.signal import StreamingEstimator, WelchSettings, window_values  # noqa: E402
@@ -185,8 +185,32 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def floor_node_main(depth: int) -> int:
+    """Run the floor of the node's CPU: a minimal rclpy node taking the same chunks and doing nothing with them."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+
+    from tyre_wave_interfaces.msg import DisplacementSamples
+    from tyre_wave_ros.ros.qos import estimator_qos
+
+    rclpy.init()
+    node = Node('spectrum_estimator_node', namespace='/bench', start_parameter_services=False)
+    node.create_subscription(DisplacementSamples, '/bench/contact_patch/displacement_samples', lambda msg: None,
+                             estimator_qos(depth))
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
 def bench_node(wheels: int, rate_hz: float, seconds: float, chunk: int, speed: float = 1.0,
-               depth: int = 1000) -> dict:
+               depth: int = 1000, floor: bool = False) -> dict:
+    """Feed the node (``floor``: the minimal node of :func:`floor_node_main`) in real time; return the counts."""
     import rclpy
     from builtin_interfaces.msg import Time
     from diagnostic_msgs.msg import DiagnosticArray
@@ -199,9 +223,10 @@ def bench_node(wheels: int, rate_hz: float, seconds: float, chunk: int, speed: f
 
     log = Path(tempfile.mkstemp(prefix='bench_estimator_', suffix='.log')[1])
     exe = BIN / 'spectrum_estimator_node'
-    proc = subprocess.Popen([str(exe), '--ros-args', '-r', '__ns:=/bench', '-p', 'diagnostics_period_s:=0.2',
-                             '-p', f'qos_depth:={depth}'],
-                            stdout=log.open('wb'), stderr=subprocess.STDOUT)
+    command = ([sys.executable, __file__, '--role', 'floor', '--qos-depth', str(depth)] if floor else
+               [str(exe), '--ros-args', '-r', '__ns:=/bench', '-p', 'diagnostics_period_s:=0.2',
+                '-p', f'qos_depth:={depth}'])
+    proc = subprocess.Popen(command, stdout=log.open('wb'), stderr=subprocess.STDOUT)
     rclpy.init()
     node = Node('bench_estimator_client', start_parameter_services=False)
     ex = SingleThreadedExecutor()
@@ -244,14 +269,14 @@ def bench_node(wheels: int, rate_hz: float, seconds: float, chunk: int, speed: f
                 pub.publish(msg)
         sent_s = time.monotonic() - start
         expected = 1 + (samples - 18432) // 2048
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and sum(received.values()) < wheels * expected:
+        deadline = time.monotonic() + (0.5 if floor else 20)
+        while time.monotonic() < deadline and (floor or sum(received.values()) < wheels * expected):
             ex.spin_once(timeout_sec=0.05)
         lag = time.monotonic() - start - (seconds / speed if speed > 0 else sent_s)
         cpu = _cpu_seconds(proc.pid) - cpu0
         diags.clear()
         values = {}
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + (0 if floor else 5)
         while time.monotonic() < deadline and not values:
             ex.spin_once(timeout_sec=0.05)
             for s in diags:
@@ -272,6 +297,29 @@ def bench_node(wheels: int, rate_hz: float, seconds: float, chunk: int, speed: f
         log.unlink(missing_ok=True)
 
 
+def node_ratio_main(args: argparse.Namespace) -> int:
+    """Alternate node and floor runs (one untimed pair first); print the ratio of CPU per recorded second."""
+    if args.pairs < MIN_PAIRS:
+        raise SystemExit(f'bench: --pairs {args.pairs}; a ratio needs at least {MIN_PAIRS}')
+    node_cpu, floor_cpu = [], []
+    with contextlib.ExitStack() as stack:
+        reserve_domain(stack)
+        for k in range(args.pairs + 1):
+            for floor, cpu in ((False, node_cpu), (True, floor_cpu)):
+                r = bench_node(args.wheels, args.rate_hz, args.seconds, args.chunk, args.speed, args.qos_depth,
+                               floor=floor)
+                if k:
+                    cpu.append(r['node_cpu_per_recorded_s'])
+                if not floor and r['psd_received'] != r['psd_expected']:
+                    print(f'  node run {k}: {r["psd_received"]} of {r["psd_expected"]} PSDs received', flush=True)
+    comparison = Comparison(f'estimator node CPU per recorded second, {args.wheels} wheels x {args.rate_hz:g} Hz, '
+                            f'chunks of {args.chunk}', 'spectrum_estimator_node', 'minimal node',
+                            tuple(node_cpu), tuple(floor_cpu))
+    print(comparison.line() + ' (CPU time per recorded second)', flush=True)
+    write_json([comparison], args.json)
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=10.0)
@@ -284,8 +332,16 @@ def main() -> int:
     parser.add_argument('--library-only', action='store_true', help='leave out the node over DDS')
     parser.add_argument('--ratio-seconds', type=float, default=60.0,
                         help='recorded seconds of the one stream of the library / floor ratio (default 60)')
+    parser.add_argument('--node-ratio', action='store_true',
+                        help="only the node's CPU per recorded second against a minimal rclpy node taking the same "
+                             'chunks, in alternating runs of --seconds each (--pairs pairs)')
+    parser.add_argument('--role', choices=('floor',), help=argparse.SUPPRESS)
     add_ratio_arguments(parser)
     args = parser.parse_args()
+    if args.role == 'floor':
+        return floor_node_main(args.qos_depth)
+    if args.node_ratio:
+        return node_ratio_main(args)
     print(f'{args.wheels} wheels x {args.rate_hz:g} Hz, chunks of {args.chunk} samples, {args.seconds:g} s; '
           f'machine: {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f} (timings vary with other load)')
     write_json(bench_ratios(args.rate_hz, args.ratio_seconds, args.chunk, args.pairs), args.json)

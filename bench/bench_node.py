@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))     # ratio.py
 BIN = Path(sys.executable).parent
 CONFIG = REPO / 'config' / 'default_tyre.yaml'
 #: Extra node arguments for A/B runs, e.g. BENCH_NODE_ARGS='-p surrogate.enabled:=false'.
@@ -161,6 +162,81 @@ def bench_service(client: Client, quantity: str, warm_calls: int, cold_calls: di
     return rows
 
 
+def bench_floor_ratio(client: Client, quantity: str, sizes: tuple[int, ...], pairs: int,
+                      calls: int) -> list:
+    """Node with a new grid every call against a minimal server returning a stored answer, alternating rounds.
+
+    The floor is ``bench_service_clients.py``'s server (same ``.srv``, same service QoS) holding the node's
+    answer at the size, in a process of its own; both are called by this client with the same QoS.  A round
+    is ``calls`` calls to one side; rounds alternate node, floor, ... (one untimed pair first); the comparison
+    is of the rounds' p50 (``ratio.Comparison``: min/median/max and the median per-pair ratio).
+    """
+    import statistics
+
+    from ratio import MIN_PAIRS, Comparison
+
+    from tyre_wave_interfaces.srv import GetDynamicStiffness
+    from tyre_wave_ros.ros.qos import service_qos
+    from tyre_wave_ros.ros.settings import SERVICE_QUEUE_DEPTH
+
+    if pairs < MIN_PAIRS:
+        raise SystemExit(f'bench: --pairs {pairs}; a ratio needs at least {MIN_PAIRS}')
+    script = Path(__file__).resolve().parent / 'bench_service_clients.py'
+    qos = service_qos(SERVICE_QUEUE_DEPTH)
+    node_cli = client.node.create_client(GetDynamicStiffness, '/get_dynamic_stiffness', qos_profile=qos)
+    floor_cli = client.node.create_client(GetDynamicStiffness, '/floor/get_dynamic_stiffness', qos_profile=qos)
+    comparisons = []
+    counter = 0
+    for n in sizes:
+        floor = subprocess.Popen([sys.executable, str(script), '--role', 'floor', '--floor-frequencies', str(n)],
+                                 stdout=subprocess.PIPE, text=True)
+        try:
+            assert floor.stdout is not None and floor.stdout.readline().strip() == 'ready'
+            for cli in (node_cli, floor_cli):
+                if not cli.wait_for_service(timeout_sec=30.0):
+                    raise SystemExit(f'bench: no {cli.srv_name} within 30 s')
+            end = time.monotonic() + 1.0          # the servers' answer writers match this client a moment later
+            while time.monotonic() < end:
+                client.executor.spin_once(timeout_sec=0.05)
+            base = np.geomspace(10.0, 2000.0, n)
+
+            def round_p50(cli, new_grid: bool, base: np.ndarray = base, n: int = n) -> float:
+                nonlocal counter
+                times = []
+                for _ in range(calls):
+                    counter += 1
+                    grid = base * (1.0 + 1e-9 * counter) if new_grid else base
+                    request = GetDynamicStiffness.Request(frequencies_hz=grid.tolist(), quantity=quantity)
+                    t0 = time.perf_counter()
+                    future = cli.call_async(request)
+                    while not future.done() and time.perf_counter() - t0 < 60.0:
+                        client.executor.spin_once(timeout_sec=0.05)
+                    if not future.done() or not future.result().success:
+                        raise SystemExit(f'bench: {cli.srv_name} failed at {n} frequencies')
+                    times.append(time.perf_counter() - t0)
+                return statistics.median(times)
+
+            for label, new_grid in ((f'service p50, new {n}-frequency grid', True),
+                                    (f'service p50, repeated {n}-frequency grid', False)):
+                node_s, floor_s = [], []
+                for k in range(pairs + 1):
+                    a, b = round_p50(node_cli, new_grid), round_p50(floor_cli, False)
+                    if k:
+                        node_s.append(a)
+                        floor_s.append(b)
+                comparison = Comparison(label, 'tyre_wave_node', 'minimal server', tuple(node_s), tuple(floor_s))
+                print(comparison.line(), flush=True)
+                comparisons.append(comparison)
+        finally:
+            floor.send_signal(signal.SIGINT)
+            try:
+                floor.wait(10)
+            except subprocess.TimeoutExpired:
+                floor.kill()
+                floor.wait()
+    return comparisons
+
+
 def bench_throughput(client: Client, node_pid: int, rates: list[float], seconds: float) -> list[dict]:
     from builtin_interfaces.msg import Time
 
@@ -266,6 +342,37 @@ def bench_throughput(client: Client, node_pid: int, rates: list[float], seconds:
     return rows
 
 
+def floor_ratio_main(args: argparse.Namespace) -> int:
+    """Run only :func:`bench_floor_ratio` (``--floor-ratio``)."""
+    from ratio import write_json
+
+    sizes = tuple(args.floor_ratio) or (1024, 65536)
+    load_before = os.getloadavg()[0]
+    with contextlib.ExitStack() as stack:
+        domain = reserve_domain(stack)
+        log = Path(tempfile.mkstemp(prefix='tyre_wave_bench_node_', suffix='.log')[1])
+        proc = start_node(log)
+        client = Client()
+        try:
+            surrogate_s = wait_for_surrogate(client, 60.0)
+            comparisons = bench_floor_ratio(client, args.quantity or 'hub_force_per_displacement', sizes,
+                                            args.pairs, args.calls)
+        finally:
+            client.close()
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        log.unlink(missing_ok=True)
+    print(f'\ntyre_wave_node against a minimal server: {platform.node()}, {os.cpu_count()} cores, ROS_DOMAIN_ID '
+          f'{domain} (LOCALHOST); surrogate ready after {surrogate_s}; 1-minute load average before / after: '
+          f'{load_before:.2f} / {os.getloadavg()[0]:.2f}')
+    write_json(comparisons, args.json)
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--quick', action='store_true', help='fewer calls and shorter runs')
@@ -275,7 +382,14 @@ def main() -> int:
     parser.add_argument('--json', metavar='FILE', help='also write the results as JSON')
     parser.add_argument('--service-only', action='store_true',
                         help='only the 1024-frequency service series (300 new and 300 repeated grids)')
+    parser.add_argument('--floor-ratio', type=int, nargs='*', metavar='N',
+                        help='only the ratios to a minimal server of the same .srv at N frequencies (default '
+                             '1024 65536): rounds of --calls calls alternate node (new grid) and floor')
+    parser.add_argument('--pairs', type=int, default=7, help='alternating round pairs of --floor-ratio (default 7)')
+    parser.add_argument('--calls', type=int, default=20, help='calls per round of --floor-ratio (default 20)')
     args = parser.parse_args()
+    if args.floor_ratio is not None:
+        return floor_ratio_main(args)
 
     load_before = os.getloadavg()[0]
     with contextlib.ExitStack() as stack:

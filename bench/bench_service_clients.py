@@ -52,8 +52,11 @@ def _request():
     return GetDynamicStiffness.Request(quantity=QUANTITY, frequencies_hz=FREQUENCIES_HZ)
 
 
-def floor_main() -> int:
-    """Run the floor: a minimal server returning the stored answer of the node to :data:`FREQUENCIES_HZ`."""
+def floor_main(frequencies: int | None = None) -> int:
+    """Run the floor: a minimal server returning the stored answer of the node to :data:`FREQUENCIES_HZ`.
+
+    ``frequencies``: store the answer to that many frequencies, 10 Hz-2 kHz geometric, instead (bench_node.py).
+    """
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
@@ -65,8 +68,9 @@ def floor_main() -> int:
     from tyre_wave_ros.ros.qos import service_qos
     from tyre_wave_ros.ros.settings import SERVICE_QUEUE_DEPTH
 
-    values, unit = quantities.evaluate(QUANTITY, load_tyre_yaml(CONFIG), FREQUENCIES_HZ)
-    stored = GetDynamicStiffness.Response(success=True, unit=unit, frequencies_hz=to_field(np.asarray(FREQUENCIES_HZ)))
+    grid = np.asarray(FREQUENCIES_HZ if frequencies is None else np.geomspace(10.0, 2000.0, frequencies))
+    values, unit = quantities.evaluate(QUANTITY, load_tyre_yaml(CONFIG), grid)
+    stored = GetDynamicStiffness.Response(success=True, unit=unit, frequencies_hz=to_field(grid))
     fill_complex(stored.value, values)
 
     def answer(request, response):
@@ -182,11 +186,12 @@ def main() -> int:
     parser.add_argument('--timeout', type=float, default=10.0, help='seconds a call may take (default 10)')
     parser.add_argument('--json', metavar='FILE', help='also write the results as JSON')
     parser.add_argument('--role', choices=('client', 'floor'), help=argparse.SUPPRESS)
+    parser.add_argument('--floor-frequencies', type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.role == 'client':
         return client_main(args.timeout)
     if args.role == 'floor':
-        return floor_main()
+        return floor_main(args.floor_frequencies)
     if args.pairs < 5:
         parser.error('--pairs must be at least 5: a median of fewer pairs says little on a shared machine')
 

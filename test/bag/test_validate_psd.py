@@ -34,7 +34,8 @@ def _write_bag(path, messages):
                 m = store.types[HUB_FORCE_PSD](
                     header=_header(store, stamp, 'front_left'), frequencies_hz=F, total_n2_per_hz=measured,
                     contact_patch_n2_per_hz=zero, free_belt_n2_per_hz=zero, free_acoustic_n2_per_hz=zero,
-                    forced_acoustic_n2_per_hz=zero, circumferential_n2_per_hz=zero, total_level_db=zero)
+                    forced_acoustic_n2_per_hz=zero, circumferential_n2_per_hz=zero, total_level_db=zero,
+                    total_level_db_lower=np.empty(0), total_level_db_upper=np.empty(0), band_confidence=0.0)
                 writer.write(conns['meas'], stamp + 2000, store.serialize_cdr(m, HUB_FORCE_PSD))
 
 

@@ -4,6 +4,9 @@ A killed process stays in the ROS graph until its DDS lease expires (tens of
 seconds with Fast DDS), and the surviving node counted the graph's entry: it
 reported ``nodes_with_this_name`` 2 and ``WARN`` long after the other had
 gone.  A twin now counts while it is heard on ``/diagnostics``.
+
+The duplicate check runs beside serving (``duplicate_check_s`` after start):
+a twin found during it is reported, and so is one started after it.
 """
 
 from __future__ import annotations
@@ -12,12 +15,14 @@ import time
 
 import pytest
 
-from helpers.node import RosClient
+from helpers.node import RosClient, status_values
 
 pytestmark = [pytest.mark.ros, pytest.mark.long]
 
 NS = '/dup_warning'
 PERIOD_S = 0.2
+#: A long start-up check: the twin below starts within it.
+CHECK_S = 60.0
 
 
 @pytest.mark.long
@@ -49,3 +54,42 @@ def test_the_survivor_stops_warning_once_the_other_was_killed(ros_domain_id, sta
         assert first.stop() == 0, out
     finally:
         ros.close()
+
+
+def test_a_twin_is_reported_during_its_check_and_after_the_first_nodes_check(ros_domain_id, start_node):
+    ros = RosClient('duplicate_background_test')
+    try:
+        _both_report_the_twin(ros, start_node)
+    finally:
+        ros.close()
+
+
+def _both_report_the_twin(ros, start_node):
+    ns = '/dup_bg_late'
+    # The first node's check is over at once (0 s): the twin below starts after it.
+    first = start_node('-p', 'duplicate_check_s:=0.0', '-p', 'diagnostics_period_s:=0.2', namespace=ns)
+    ros.wait_diagnostics(ns, lambda v: v['instance'].endswith(f':{first.proc.pid}'), 30.0)
+    ros.diagnostics.clear()
+    second = start_node('-p', 'allow_duplicate_name:=true', '-p', f'duplicate_check_s:={CHECK_S}', namespace=ns)
+    # Both reports are collected in one pass, as they come.
+    reports: dict[int, object] = {}
+
+    def both_report_two() -> bool:
+        while ros.diagnostics:
+            status = ros.diagnostics.pop(0)
+            values = status_values(status)
+            if status.name.startswith(f'{ns}/tyre_wave_node:') and values['nodes_with_this_name'] == '2':
+                reports.setdefault(int(values['instance'].rsplit(':', 1)[1]), status)
+        return first.proc.pid in reports and second.proc.pid in reports
+
+    try:
+        ros.spin_until(both_report_two, 30.0, 'both nodes reporting two nodes with their name')
+    except AssertionError:
+        raise AssertionError(f'reports from {sorted(reports)} of {first.proc.pid}, {second.proc.pid}:\n'
+                             f'{first.output()}\n{second.output()}') from None
+    for status in reports.values():
+        assert status.level == b'\x01' and f'2 nodes named {ns}/tyre_wave_node' in status.message, status
+    ros.spin_until(lambda: f'2 nodes named {ns}/tyre_wave_node are running' in first.output(), 10.0,
+                   "the first node's warning")
+    assert f'2 nodes named {ns}/tyre_wave_node are running' in second.output(), second.output()
+    assert second.stop() == 0 and first.stop() == 0

@@ -335,8 +335,11 @@ def test_tyre_wave_param_set_dump_and_atomic_load(ros, start_node, tmp_path):
     assert list(blocks) == ['tyre_wave_node'], list(blocks)
     assert blocks['tyre_wave_node']['ros__parameters'] == {k: v for k, v in ros2.items() if k != 'qos_overrides'}
     defaults = {'reliability': 'reliable', 'durability': 'volatile', 'history': 'keep_last', 'depth': 1000}
+    assert sorted(ros2['qos_overrides']) == sorted(f'/param_test/{t}' for t in (
+        'contact_patch/displacement_spectrum', 'hub/force_spectrum', 'contact_patch/displacement_psd',
+        'hub/force_psd', 'contact_patch/displacement_samples', 'hub/force_samples'))
     assert [policies for endpoints in ros2['qos_overrides'].values() for policies in endpoints.values()] == \
-        [defaults] * 4
+        [defaults] * 6
     # A file that is only valid as a whole: SetParameters (ros2 param load) half-applies it, load does not.
     joint = tmp_path / 'joint.yaml'
     joint.write_text('/param_test/tyre_wave_node:\n  ros__parameters:\n    cavity:\n      hub_radius_m: 0.35\n'

@@ -8,7 +8,9 @@ selected with :meth:`Bag.topic` are parsed and registered (a recording of
 definitions rosbags cannot parse: a ``SRV:`` block in ``ros2msg``, or encoding
 ``unknown``); a topic without a stored definition uses
 :func:`.typestore.typestore`.  A stored definition of this package's messages
-that lacks a field or types it differently is refused, naming the field.
+that lacks a field or types it differently is refused, naming the field; one
+that lacks only the optional trailing fields added since (:data:`OPTIONAL_FIELDS`,
+the uncertainty band of ``HubForcePsd``) is read, its messages without them.
 Every failure of the storage (missing, truncated or corrupt file, unknown
 storage plugin) becomes a :class:`.BagError` naming the bag, and while reading
 also the topic and the message index.  Decoding the messages read is
@@ -35,12 +37,15 @@ from rosbags.typesys.store import Typestore
 from ..core.errors import short_reason
 from ..core.safe_files import file_kind, yaml_loader
 from ..ros.conversions import SpectrumError
+from ..ros.psd_conversions import HUB_FORCE_PSD_BAND_FIELDS
 from .cdr import SpectrumLayout, flat_fields
 from .errors import BagError
 from .mcap_fast import FastMcapReader
 from .typestore import (
     COMPLEX_SPECTRUM,
+    DISPLACEMENT_PSD,
     DISPLACEMENT_SPECTRUM,
+    HUB_FORCE_PSD,
     HUB_FORCE_SPECTRUM,
     register_types,
     types_from_msg,
@@ -48,10 +53,15 @@ from .typestore import (
 )
 from .writer import STORAGES
 
-__all__ = ['MESSAGE_LIST', 'OUR_TYPES', 'Bag', 'BagTopic', 'bag_storage']
+__all__ = ['CHECKED_TYPES', 'MESSAGE_LIST', 'OPTIONAL_FIELDS', 'OUR_TYPES', 'Bag', 'BagTopic', 'bag_storage']
 
 #: The messages whose stored definitions are compared with this package's (the fast decoder relies on them).
 OUR_TYPES = (DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, COMPLEX_SPECTRUM)
+#: Further messages whose stored definitions must have the fields this package reads (decoded by the typestore).
+CHECKED_TYPES = (DISPLACEMENT_PSD, HUB_FORCE_PSD)
+#: Trailing fields added to a message after bags were recorded with it: a stored definition may lack all of them
+#: (a bag recorded before), and a message of it then has none of them.
+OPTIONAL_FIELDS: dict[str, tuple[str, ...]] = {HUB_FORCE_PSD: HUB_FORCE_PSD_BAND_FIELDS}
 
 #: Messages per list of :meth:`Bag.message_lists` where not one per MCAP chunk.
 MESSAGE_LIST = 256
@@ -248,12 +258,14 @@ class Bag:
     def _check_definition(self, where: str, msgtype: str) -> SpectrumLayout | None:
         """Compare the stored definition of one of this package's types with ours; return the fast layout or None.
 
+        A definition lacking all the :data:`OPTIONAL_FIELDS` of its type (an older one) is accepted.
+
         Raises
         ------
         BagError
             A field this package reads is missing or has another type.
         """
-        if msgtype not in OUR_TYPES:
+        if msgtype not in OUR_TYPES + CHECKED_TYPES:
             return None
         ours = typestore()
         mine = dict(flat_fields(ours, msgtype))
@@ -261,10 +273,15 @@ class Bag:
             theirs = dict(flat_fields(self._store, msgtype))
         except Exception as exc:  # noqa: BLE001 - a dependency missing from the stored definition
             raise BagError(f'{where}: its stored definition of {msgtype} is incomplete ({short_reason(exc)})') from None
+        optional = OPTIONAL_FIELDS.get(msgtype, ())
+        if optional and not any(p in theirs for p in optional):
+            mine = {p: t for p, t in mine.items() if p not in optional}     # recorded before they were added
         if any(p not in theirs or theirs[p] != t for p, t in mine.items()):
             short = msgtype.rsplit('/', 1)[-1]
             raise BagError(f'{where}: its stored {short} definition differs from this package\'s: '
                            f'{_describe(theirs, mine)}; cannot read it')
+        if msgtype not in OUR_TYPES:
+            return None
         if flat_fields(self._store, msgtype) == flat_fields(ours, msgtype):
             layout = SpectrumLayout(ours, msgtype)
             return layout if layout.supported else None

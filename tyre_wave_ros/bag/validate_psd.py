@@ -13,7 +13,10 @@ measurement, of the total) are defined exactly as for spectra.
 
 Input topic: ``DisplacementPsd``.  Measured topic (optional): ``HubForcePsd``
 (its ``total_n2_per_hz``).  The predictions are written as ``HubForcePsd``
-on ``/hub/force_psd`` into ``DIR/predictions``, with the inputs' stamps.
+on ``/hub/force_psd`` into ``DIR/predictions``, with the inputs' stamps and
+without a per-message uncertainty band (its fields empty; ``--uncertainty``
+bands are in the report).  A measured topic recorded before ``HubForcePsd``
+had its band fields is read as well (only ``total_n2_per_hz`` is used).
 """
 
 from __future__ import annotations
@@ -30,7 +33,12 @@ import numpy as np
 from ..core.outputs import WRITE_ERRORS, write_failed
 from ..model.parameters import TyreParameters
 from ..ros.conversions import SpectrumError
-from ..ros.psd_conversions import HUB_FORCE_PSD_FIELDS, displacement_psd_from_msg, hub_force_psd_from_msg
+from ..ros.psd_conversions import (
+    HUB_FORCE_PSD_FIELDS,
+    displacement_psd_from_msg,
+    hub_force_psd_from_msg,
+    no_band_fields,
+)
 from ..signal.bands import bin_widths_hz
 from ..signal.errors import SignalError
 from ..signal.force_psd import hub_force_psd, level_db_re_1
@@ -144,7 +152,7 @@ def validate_psd_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | 
                     stamp, frame = stamp_ns(msg.header.stamp), str(msg.header.frame_id)
                     out = store.types[HUB_FORCE_PSD](
                         header=header_message(store, stamp, frame), frequencies_hz=np.ascontiguousarray(f),
-                        total_level_db=np.ascontiguousarray(level_db_re_1(forces['total'])),
+                        total_level_db=np.ascontiguousarray(level_db_re_1(forces['total'])), **no_band_fields(),
                         **{field: np.ascontiguousarray(forces[c]) for field, c in HUB_FORCE_PSD_FIELDS})
                     writer.write(conn, timestamp, store.serialize_cdr(out, HUB_FORCE_PSD))
                     row = MessageRow(index, timestamp, stamp, frame, 'predicted_only')

@@ -75,6 +75,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     check_outputs(args.out, [(INPUT_BAG, recording(args.bag)), ('--config', args.config),
                              ('--uncertainty', args.uncertainty)], names=output_names(not args.no_plots))
     tyre = load_config(band_config(args))
+    from ..bag.time_samples import is_samples_topic
+
+    if is_samples_topic(args.bag, args.topic):      # DisplacementSamples input: the time-domain validation
+        from .time_response import validate_samples
+
+        return validate_samples(args, tyre)
     options = band_options(args, tyre)
     validate = validate_psd_bag if is_psd_topic(args.bag, args.topic) else validate_bag   # DisplacementPsd input
     made: list = []
@@ -206,7 +212,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         'validate', help='predict hub forces for a bag of displacement spectra and compare with measurements',
         description='Read DisplacementSpectrum messages (or Float64MultiArray, docs/bags.md; or DisplacementPsd with '
-                    'a measured HubForcePsd topic, docs/signal.md) from a bag, predict '
+                    'a measured HubForcePsd topic, docs/signal.md; or DisplacementSamples with a measured '
+                    'HubForceSamples topic: rms error, coherence and third-octave levels, docs/time_domain.md) from '
+                    'a bag, predict '
                     'the hub force with the model, write the predictions as a new bag (same stamps) and a report '
                     '(level errors in dB, overall and in third-octave bands 20 Hz - 3.15 kHz; CSV; PNG plots) '
                     'into DIR. No ROS graph needed. Malformed messages are skipped and counted (see --strict).')

@@ -28,6 +28,7 @@ SUBCOMMAND_MODULES = (
     'tyre_wave_ros.cli.param',
     'tyre_wave_ros.cli.bag',
     'tyre_wave_ros.cli.campaign',
+    'tyre_wave_ros.cli.time_response',
     'tyre_wave_ros.cli.time',
 )
 

@@ -39,7 +39,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import stats
 
 from ..core.errors import TyreWaveError
 from .array_types import BoolArray, FloatArray
@@ -71,12 +70,14 @@ def critical_value(confidence: float, degrees_of_freedom: int | None) -> float:
     """
     if not (isinstance(confidence, float | int) and 0.0 < confidence < 1.0):
         raise UncertaintyError(f'confidence must be a number between 0 and 1 (e.g. 0.95), got {confidence!r}')
+    from scipy import special  # here, not at import: the node imports this module and needs it only for bands
+
     p = 0.5 * (1.0 + float(confidence))
     if degrees_of_freedom is None:
-        return float(stats.norm.ppf(p))
+        return float(special.ndtri(p))                    # the normal quantile (scipy.stats.norm.ppf)
     if degrees_of_freedom < 1:
         return math.inf
-    return float(stats.t.ppf(p, degrees_of_freedom))
+    return float(special.stdtrit(degrees_of_freedom, p))  # Student's t quantile (scipy.stats.t.ppf)
 
 
 def coherence_std_db(coherence: ArrayLike, averages: ArrayLike) -> FloatArray:

@@ -1,19 +1,22 @@
-"""Another ``tyre_wave_node`` with the same fully qualified name: found at start-up and while running.
+"""Another ``tyre_wave_node`` with the same fully qualified name: looked for in the background while serving.
 
 Two nodes with one name both answer every request and every spectrum, so the
 second one usually means a forgotten namespace.  Each node names itself on
-``/diagnostics`` by an *instance* text ``<start time ns>:<host>:<pid>``.  At
-start-up :meth:`DuplicateNames.wait` looks at the ROS graph for up to
-``duplicate_check_s``; if it lists a twin, only a twin heard on
-``/diagnostics`` counts (the graph can still list a node that has just
-stopped), and the node that started later refuses to run unless
+``/diagnostics`` by an *instance* text ``<start time ns>:<host>:<pid>``.  The
+check is off the start-up path: the node serves at once, and
+:meth:`DuplicateNames.watch` looks at the ROS graph on a timer for
+``duplicate_check_s`` after start (and the diagnostics go on counting after
+that).  A twin found in the graph is counted, warned about and reported on
+``/diagnostics`` at once.  Only a twin heard on ``/diagnostics`` decides who
+stops (the graph can still list a node that has just stopped): the node that
+started later stops with an error as soon as it hears the earlier one, unless
 ``allow_duplicate_name`` is true.  While running, :meth:`DuplicateNames.refresh`
 counts them for the diagnostics, warns when the count rises and says so when
 it is back to one.  There a twin counts while it is heard on ``/diagnostics``;
 a graph entry never heard counts only for a start-up's grace (a starting twin
-is silent until its own check is done), since a process that was killed stays
-in the graph until its DDS lease expires, tens of seconds, and the surviving
-node would go on warning about a node that has exited.
+may be silent for its first diagnostics period), since a process that was
+killed stays in the graph until its DDS lease expires, tens of seconds, and
+the surviving node would go on warning about a node that has exited.
 """
 
 from __future__ import annotations
@@ -21,20 +24,24 @@ from __future__ import annotations
 import os
 import socket
 import time
+from collections.abc import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.timer import Timer
 
 from ..model.parameters import ParameterError
 from .diagnostics import DIAGNOSTICS_TOPIC
 from .qos import NO_SUBSCRIPTION_EVENTS
 
-__all__ = ['KNOWN_TWIN_S', 'DuplicateNames', 'instance_text', 'started_key']
+__all__ = ['KNOWN_TWIN_S', 'LOOK_PERIOD_S', 'DuplicateNames', 'instance_text', 'started_key']
 
 #: Seconds a twin heard on /diagnostics stays known: a graph entry of a known twin that has gone silent is
 #: taken as that twin's leftover (a killed process is listed until its DDS lease expires), not as a new node.
 KNOWN_TWIN_S = 60.0
+#: Seconds between two looks at the ROS graph during ``duplicate_check_s`` after start.
+LOOK_PERIOD_S = 0.1
 
 
 def instance_text() -> str:
@@ -74,40 +81,42 @@ class DuplicateNames:
         self._twins: dict[str, float] = {}   # instance -> monotonic time last seen on /diagnostics
         self._check_s = float(node.get_parameter('duplicate_check_s').value)
         self._unheard_since: float | None = None     # since when the graph lists nodes never heard
+        self._look_timer: Timer | None = None        # the start-up look at the graph (watch)
+        self._look_until = 0.0
+        self._on_change: Callable[[], None] | None = None
         #: Nodes with this name at the last count (this one included).
         self.count = 1
         self._watch = node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 10,
                                                event_callbacks=NO_SUBSCRIPTION_EVENTS)
 
-    def wait(self, started: float) -> int:
-        """Return how many nodes with this name exist, after up to ``duplicate_check_s`` of discovery since ``started``.
+    def watch(self, started: float, on_change: Callable[[], None] | None = None) -> None:
+        """Look for twins in the background until ``duplicate_check_s`` after ``started`` (monotonic s).
 
-        Raises
-        ------
-        ParameterError
-            Another node has this name and ``allow_duplicate_name`` is false.
+        Returns at once: a timer on the steady clock looks at the graph every
+        :data:`LOOK_PERIOD_S` (at least once, also for ``duplicate_check_s`` 0)
+        and counts again (:meth:`refresh`); when the count changes,
+        ``on_change()`` runs (the node publishes its diagnostics at once, so
+        that the twin hears it).  A later twin's refusal needs no timer: it
+        stops as soon as it hears this node on ``/diagnostics``.
         """
-        node = self._node
-        wait_s = float(node.get_parameter('duplicate_check_s').value)
-        count = self.nodes_with_the_name()
-        while count < 2 and time.monotonic() - started < wait_s:
-            time.sleep(0.05)
-            count = self.nodes_with_the_name()
-        if count > 1 and not self._allow:
-            # The graph can still list a node that has just stopped: only a node heard on /diagnostics counts.
-            # _on_diagnostics raises if it started before this one.
-            executor = SingleThreadedExecutor(context=node.context)
-            executor.add_node(node)
-            try:
-                deadline = time.monotonic() + wait_s + 2.0
-                while not self._twins and time.monotonic() < deadline:
-                    executor.spin_once(timeout_sec=0.05)
-            finally:
-                executor.remove_node(node)
-                executor.shutdown()
-            count = self.nodes_with_the_name() if self._twins else 1
-        self.count = count
-        return count
+        self._look_until = started + self._check_s
+        self._on_change = on_change
+        self._look_timer = self._node.create_timer(LOOK_PERIOD_S, self._look,
+                                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    @property
+    def watching(self) -> bool:
+        """Whether the start-up look at the graph is still running (:meth:`watch`)."""
+        return self._look_timer is not None
+
+    def _look(self) -> None:
+        """One look at the graph during the start-up check; the timer ends once ``duplicate_check_s`` has passed."""
+        if time.monotonic() >= self._look_until and self._look_timer is not None:
+            self._node.destroy_timer(self._look_timer)
+            self._look_timer = None
+        before = self.count
+        if self.refresh() != before and self._on_change is not None:
+            self._on_change()
 
     def nodes_with_the_name(self) -> int:
         """Return how many nodes (this one included) have the node's fully qualified name.

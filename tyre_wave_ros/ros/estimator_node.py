@@ -75,7 +75,7 @@ from .diagnostics import (
 )
 from .params_file import CommandLine, check_bare_blocks, check_reaches_node, usage
 from .psd_conversions import fill_displacement_psd, samples_from_msg
-from .qos import estimator_qos
+from .qos import NO_PUBLISHER_EVENTS, estimator_qos, publisher_events, subscription_events
 from .runtime import quoted
 from .settings import ESTIMATOR_SETTINGS, RCLPY_PARAMETERS, EstimatorSetting, declare_setting
 from .startup import CommandLineNode, node_main
@@ -90,6 +90,9 @@ SPECTRUM_TOPIC = 'contact_patch/displacement_spectrum'
 #: Streams (frame ids) kept at once; chunks of further frame ids are refused until one has been idle for
 #: ``stream_idle_s``.
 MAX_STREAMS = 64
+#: Chunks taken per wake-up of the executor (one callback): the rest of a burst, without starving the timers and
+#: parameter services.
+MAX_CHUNKS_PER_WAKE_UP = 64
 _WELCH_FIELDS = ('segment_length', 'overlap', 'averages', 'window', 'detrend')
 #: What ``spectrum_estimator_node --help`` prints.
 USAGE = usage(ESTIMATOR_NODE_NAME,
@@ -153,11 +156,17 @@ class SpectrumEstimatorNode(CommandLineNode):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         depth = int(self.get_parameter('qos_depth').value)
-        self._psd_pub = self.create_publisher(DisplacementPsd, PSD_TOPIC, estimator_qos(depth))
-        self._spectrum_pub = self.create_publisher(DisplacementSpectrum, SPECTRUM_TOPIC, estimator_qos(depth))
-        self._sub = self.create_subscription(DisplacementSamples, SAMPLES_TOPIC, self._on_samples,
-                                             estimator_qos(depth))
-        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        # rclpy's incompatible-QoS warnings only, none on /diagnostics (as tyre_wave_node): every event handler is
+        # a waitable the executor checks on every chunk
+        self._psd_pub = self.create_publisher(DisplacementPsd, PSD_TOPIC, estimator_qos(depth),
+                                              event_callbacks=publisher_events(self, PSD_TOPIC))
+        self._spectrum_pub = self.create_publisher(DisplacementSpectrum, SPECTRUM_TOPIC, estimator_qos(depth),
+                                                   event_callbacks=publisher_events(self, SPECTRUM_TOPIC))
+        self._sub = self.create_subscription(DisplacementSamples, SAMPLES_TOPIC, self._on_samples_queued,
+                                             estimator_qos(depth),
+                                             event_callbacks=subscription_events(self, SAMPLES_TOPIC))
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10,
+                                                  event_callbacks=NO_PUBLISHER_EVENTS)
         period_s = float(self.get_parameter('diagnostics_period_s').value)
         self._timer = create_diagnostics_timer(self, period_s, self._publish_diagnostics)
         self.get_logger().info(f'{self._summary(self._prototype)}; {self._qualified(SAMPLES_TOPIC)} -> '
@@ -268,6 +277,24 @@ class SpectrumEstimatorNode(CommandLineNode):
             self._counters.streams.pop(frame, None)
         self._counters.streams_expired += len(expired)
         return expired
+
+    def _on_samples_queued(self, msg: DisplacementSamples) -> None:
+        """Take ``msg`` and then the chunks already queued behind it (at most :data:`MAX_CHUNKS_PER_WAKE_UP`).
+
+        The wheels' chunks arrive in bursts; each wake-up of the executor rebuilds its wait set over every entity
+        of the node, so one wake-up per burst rather than per chunk.  Same order, same checks, same outputs.
+        """
+        self._on_samples(msg)
+        sub = self._sub
+        for _ in range(MAX_CHUNKS_PER_WAKE_UP - 1):
+            try:
+                with sub.handle:
+                    taken = sub.handle.take_message(DisplacementSamples, False)
+            except Exception:  # noqa: BLE001 - destroyed or shut down: the executor sees it on its next wake-up
+                return
+            if taken is None:
+                return
+            self._on_samples(taken[0])
 
     def _on_samples(self, msg: DisplacementSamples) -> None:
         """Feed one chunk to its stream's estimator and publish what it completes; never raises."""

@@ -34,7 +34,7 @@ import rclpy.lifecycle
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.publisher import Publisher
 
-from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSpectrum
+from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSamples, DisplacementSpectrum
 from tyre_wave_interfaces.srv import GetDynamicStiffness
 
 from ..model.parameters import NODE_NAME, PARAMETER_SPECS, ParameterError, TyreParameters
@@ -95,7 +95,7 @@ class TyreWaveLifecycleNode(TyreWaveNode, rclpy.lifecycle.Node):
             self._load_settings()
             if not hasattr(self, '_names'):
                 self._names = DuplicateNames(self, self._instance, self._status_name())
-                self._names.wait(self._construction)
+                self._names.watch(self._construction)       # in the background, while serving
             self._serving = True
             self._serve()
         except ParameterError as exc:
@@ -173,7 +173,9 @@ class TyreWaveLifecycleNode(TyreWaveNode, rclpy.lifecycle.Node):
                                    ('_publisher', self.destroy_lifecycle_publisher),
                                    ('_psd_publisher', self.destroy_lifecycle_publisher),
                                    ('_subscription', self.destroy_subscription),
-                                   ('_psd_subscription', self.destroy_subscription)):
+                                   ('_psd_subscription', self.destroy_subscription),
+                                   ('_samples_publisher', self.destroy_lifecycle_publisher),
+                                   ('_samples_subscription', self.destroy_subscription)):
             entity = self.__dict__.pop(attribute, None)
             if entity is not None:
                 destroy(entity)
@@ -186,6 +188,9 @@ class TyreWaveLifecycleNode(TyreWaveNode, rclpy.lifecycle.Node):
         surrogates = self.__dict__.pop('_surrogates', None)
         if surrogates is not None:
             surrogates.close()
+        time_domain = self.__dict__.pop('_time_domain', None)
+        if time_domain is not None:
+            time_domain.close()
         if self.has_parameter('cache_size'):
             with self._lock:
                 self._new_caches()
@@ -209,6 +214,11 @@ class TyreWaveLifecycleNode(TyreWaveNode, rclpy.lifecycle.Node):
         """Process a PSD only while active."""
         if self._active:
             super()._on_psd(msg)
+
+    def _on_samples(self, msg: DisplacementSamples) -> None:
+        """Queue a chunk of samples only while active."""
+        if self._active:
+            super()._on_samples(msg)
 
 
 def main(args: Sequence[str] | None = None) -> int:

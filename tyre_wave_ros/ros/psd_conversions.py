@@ -14,11 +14,15 @@ import numpy as np
 from .conversions import SpectrumError, check_frequencies, float_array, to_field
 
 __all__ = [
+    'HUB_FORCE_PSD_BAND_FIELDS',
     'HUB_FORCE_PSD_FIELDS',
     'displacement_psd_from_msg',
     'fill_displacement_psd',
     'fill_hub_force_psd',
+    'fill_hub_force_psd_band',
+    'hub_force_psd_band_from_msg',
     'hub_force_psd_from_msg',
+    'no_band_fields',
     'samples_from_msg',
 ]
 
@@ -31,6 +35,10 @@ HUB_FORCE_PSD_FIELDS: tuple[tuple[str, str], ...] = (
     ('forced_acoustic_n2_per_hz', 'forced_acoustic'),
     ('circumferential_n2_per_hz', 'circumferential'),
 )
+
+#: The optional trailing fields of ``HubForcePsd`` (the uncertainty band of ``total_level_db``); a message of a
+#: bag recorded before they were added lacks them (docs/uncertainty.md).
+HUB_FORCE_PSD_BAND_FIELDS = ('total_level_db_lower', 'total_level_db_upper', 'band_confidence')
 
 
 def samples_from_msg(msg: Any) -> tuple[float, np.ndarray]:
@@ -84,6 +92,47 @@ def fill_hub_force_psd(msg: Any, header: Any, frequency_hz: np.ndarray, psd: dic
         setattr(msg, field, to_field(psd[component]))
     msg.total_level_db = to_field(level_db_re_1(psd['total']))
     return msg
+
+
+def fill_hub_force_psd_band(msg: Any, lower_db: np.ndarray, upper_db: np.ndarray, confidence: float) -> Any:
+    """Store the uncertainty band of ``total_level_db`` (dB re 1 N^2/Hz) at ``confidence``; return the message."""
+    msg.total_level_db_lower = to_field(lower_db)
+    msg.total_level_db_upper = to_field(upper_db)
+    msg.band_confidence = float(confidence)
+    return msg
+
+
+def no_band_fields() -> dict[str, Any]:
+    """Return the band fields of a ``HubForcePsd`` without a band (empty, confidence 0), as keyword arguments.
+
+    For message classes that need every field (rosbags'); rclpy's default to these values.
+    """
+    return {'total_level_db_lower': np.empty(0), 'total_level_db_upper': np.empty(0), 'band_confidence': 0.0}
+
+
+def hub_force_psd_band_from_msg(msg: Any) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Return ``(lower_db, upper_db, confidence)`` of a ``HubForcePsd``, or None without a band.
+
+    None also for a message of an older definition without the band fields.
+
+    Raises
+    ------
+    SpectrumError
+        A band whose length differs from ``frequencies_hz``, or a confidence outside (0, 1).
+    """
+    if not all(hasattr(msg, field) for field in HUB_FORCE_PSD_BAND_FIELDS):
+        return None
+    lower, upper = float_array(msg.total_level_db_lower), float_array(msg.total_level_db_upper)
+    confidence = float(msg.band_confidence)
+    if lower.size == 0 and upper.size == 0 and confidence == 0.0:
+        return None
+    n = len(msg.frequencies_hz)
+    if lower.size != n or upper.size != n:
+        raise SpectrumError(f'total_level_db_lower/upper have {lower.size}/{upper.size} values but frequencies_hz '
+                            f'has {n}; they must match (or both be empty)')
+    if not 0.0 < confidence < 1.0:
+        raise SpectrumError(f'band_confidence = {confidence!r} is not allowed with a band; expected (0, 1)')
+    return lower, upper, confidence
 
 
 def hub_force_psd_from_msg(msg: Any) -> tuple[np.ndarray, dict[str, np.ndarray]]:

@@ -83,6 +83,29 @@ class NodeSetting(Setting):
     """A setting of ``tyre_wave_node``; a refusal says "an integer", as for the tyre parameters."""
 
 
+class PathNodeSetting(NodeSetting):
+    """A file-name setting of ``tyre_wave_node`` ('' for none); the node checks the file."""
+
+    def allowed(self) -> str:
+        """Return the allowed values as text."""
+        return "a file path (a string; '' for none)"
+
+
+class OpenRangeNodeSetting(NodeSetting):
+    """A number setting of ``tyre_wave_node`` in an open range: the descriptor has none (ROS ranges are inclusive).
+
+    The node checks the value (:mod:`~tyre_wave_ros.ros.uncertainty`).
+    """
+
+    def descriptor(self, name: str) -> ParameterDescriptor:
+        """Return the ROS descriptor without a range."""
+        return ParameterDescriptor(name=name, description=self.description, read_only=self.read_only)
+
+    def allowed(self) -> str:
+        """Return the allowed values as text, e.g. ``a number in the open range (0, 1)``."""
+        return f'a number in the open range ({self.minimum:g}, {self.maximum:g})'
+
+
 class EstimatorSetting(Setting):
     """A setting of ``spectrum_estimator_node``; a refusal says "a whole number"."""
 
@@ -121,8 +144,14 @@ NODE_SETTINGS: dict[str, NodeSetting] = {
            'blocks neither, at a large cost of spectrum throughput (docs/node.md). Read-only.', 1, 8,
         read_only=True),
     'duplicate_check_s': NodeSetting(
-        1.0, 'Seconds to look for another node with this fully qualified name before serving [s]; 0 checks only '
-             'what discovery has seen so far. Read-only.', 0.0, 60.0, read_only=True),
+        1.0, 'Seconds after start during which the node, already serving, looks at the ROS graph for another node '
+             'with this fully qualified name every 0.1 s [s]; 0 looks once. Read-only.', 0.0, 60.0, read_only=True),
+    'uncertainty.file': PathNodeSetting(
+        '', 'Fitted params file of "tyre-wave fit --out" whose uncertainty block adds lower/upper bands to the '
+            "service answers and to hub/force_psd, about the tyre in force; '' (default): no bands. Each new grid "
+            'then costs about 1 + 4 x (its parameters) model evaluations (docs/uncertainty.md).'),
+    'uncertainty.confidence': OpenRangeNodeSetting(
+        0.95, 'Two-sided confidence of the uncertainty bands, in the open range (0, 1) [-].', 0.0, 1.0),
 }
 
 #: The parameters of ``spectrum_estimator_node``.

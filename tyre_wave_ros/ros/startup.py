@@ -30,14 +30,19 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterType, SetParametersResult
+from rclpy.event_handler import EventHandler
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.subscription import Subscription
+from rclpy.waitable import Waitable
 
 from ..model.parameters import ParameterError
 from ..process.allocator import keep_freed_memory
 from ..process.shutdown_signals import ShutdownSignals
+from .executors import EventHandlerGroup
 from .params_file import CommandLine, non_ros_arguments, prepare_command_line
 from .precedence import intended_values, override_corrections
 
@@ -237,7 +242,49 @@ class CommandLineNode(Node):
         self._overrides_checked = False
         #: Parameter name -> where its value came from (``params file X``, ``the command line (-p NAME)``).
         self.parameter_origins: dict[str, str] = {}
+        self._event_group: EventHandlerGroup | None = None     # made by the first event handler (rclpy's own)
         super().__init__(node_name, **kwargs)
+
+    # -- QoS event handlers: one waitable (:class:`~tyre_wave_ros.ros.executors.EventHandlerGroup`) --
+    def add_waitable(self, waitable: Waitable) -> None:
+        """Add ``waitable``; an event handler joins the node's group of event handlers instead."""
+        if not isinstance(waitable, EventHandler):
+            super().add_waitable(waitable)
+            return
+        if self._event_group is None:
+            self._event_group = EventHandlerGroup(self.default_callback_group)
+            super().add_waitable(self._event_group)
+        self._event_group.handlers.append(waitable)
+        self._wake_executor()
+
+    def remove_waitable(self, waitable: Waitable) -> None:
+        """Remove ``waitable`` (an event handler from the group)."""
+        group = self._event_group
+        if group is not None and waitable in group.handlers:
+            group.handlers.remove(waitable)
+            self._wake_executor()
+            return
+        super().remove_waitable(waitable)
+
+    def _ungroup(self, handlers: list[EventHandler]) -> None:
+        """Give ``handlers`` back to rclpy's list, where its ``destroy_*`` looks for them."""
+        group = self._event_group
+        for handler in handlers:
+            if group is not None and handler in group.handlers:
+                group.handlers.remove(handler)
+                super().add_waitable(handler)
+
+    def destroy_publisher(self, publisher: Publisher) -> bool:
+        """Destroy ``publisher`` and its event handlers, as rclpy does."""
+        if publisher in self.publishers:
+            self._ungroup(publisher.event_handlers)
+        return super().destroy_publisher(publisher)
+
+    def destroy_subscription(self, subscription: Subscription) -> bool:
+        """Destroy ``subscription`` and its event handlers, as rclpy does."""
+        if subscription in self.subscriptions:
+            self._ungroup(subscription.event_handlers)
+        return super().destroy_subscription(subscription)
 
     def declare_parameters(self, namespace: str, parameters: Any, ignore_override: bool = False) -> Any:
         """Declare as rclpy does; the first call first corrects the overrides (see the class docstring)."""

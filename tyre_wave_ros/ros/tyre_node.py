@@ -19,6 +19,10 @@ Offers, relative to the node's namespace unless marked absolute:
   publishers' sequence numbers);
 * subscription ``contact_patch/displacement_psd`` and publication
   ``hub/force_psd``: the same for power spectral densities;
+* subscription ``contact_patch/displacement_samples`` (``DisplacementSamples``)
+  and publication ``hub/force_samples`` (``HubForceSamples``): one output per
+  input chunk, same header, the streaming filter's state kept per stream
+  (:mod:`~tyre_wave_ros.ros.time_domain`, filtered on its worker thread);
 * ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, absolute): the tyre in
   force, counts of requests (answered, refused, lost), spectra processed and
   rejected, the last error; every ``diagnostics_period_s`` of wall time;
@@ -59,7 +63,14 @@ from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 
-from tyre_wave_interfaces.msg import DisplacementPsd, DisplacementSpectrum, HubForcePsd, HubForceSpectrum
+from tyre_wave_interfaces.msg import (
+    DisplacementPsd,
+    DisplacementSamples,
+    DisplacementSpectrum,
+    HubForcePsd,
+    HubForceSamples,
+    HubForceSpectrum,
+)
 from tyre_wave_interfaces.srv import GetDynamicStiffness
 
 from ..model import quantities
@@ -96,9 +107,11 @@ from .qos import (
     subscription_events,
 )
 from .runtime import ECHO_LIMIT, TEXT_LIMIT, Refused, SequenceGaps, clip, first_non_finite, quoted
+from .sample_conversions import fill_hub_force_samples
 from .settings import MAX_FREQUENCIES_LIMIT, NODE_SETTINGS
 from .startup import CommandLineNode, node_main
 from .surrogate_service import SurrogateService
+from .time_domain import SAMPLES_INPUT_TOPIC, SAMPLES_OUTPUT_TOPIC, TimeDomainService
 from .tyre_parameters import (
     ParameterSources,
     check_unknown_overrides,
@@ -107,6 +120,7 @@ from .tyre_parameters import (
     is_tyre_or_setting,
     tyre_values,
 )
+from .uncertainty import NodeBands
 
 __all__ = ['DIAGNOSTICS_TOPIC', 'INPUT_TOPIC', 'MAX_FREQUENCIES_LIMIT', 'NODE_SETTINGS', 'OUTPUT_TOPIC',
            'PSD_INPUT_TOPIC', 'PSD_OUTPUT_TOPIC', 'QOS_OVERRIDE_POLICIES', 'SERVICE_NAME', 'TyreWaveNode', 'main',
@@ -149,8 +163,8 @@ class TyreWaveNode(CommandLineNode):
         self._tyre = declare_parameters(self, self._parameter_overrides, self._sources)
         self._load_settings()
         self._names = DuplicateNames(self, instance, self._status_name())
-        self._names.wait(started)
         self._serve()
+        self._names.watch(started, self._publish_diagnostics)   # serves meanwhile: off the start-up path
 
     def _prepare(self, command_line: CommandLine | None) -> None:
         """Check that the params files reach this node; create the lock, counters and callback groups."""
@@ -168,6 +182,8 @@ class TyreWaveNode(CommandLineNode):
         """Take the frequency limit and empty caches from the declared parameters; check the QoS overrides."""
         self._max_frequencies = int(self.get_parameter('max_frequencies').value)
         self._new_caches()
+        self._bands = NodeBands(self._lock, self.get_logger())      # uncertainty.*: bands off unless a file is set
+        self._bands.load(self, self._sources.of, self._tyre)
         check_qos_overrides(self._parameter_overrides, self._spectrum_endpoints(), self._sources.of)
 
     def _serve(self) -> None:
@@ -180,6 +196,8 @@ class TyreWaveNode(CommandLineNode):
         """
         self._surrogates = SurrogateService(self.get_logger())   # built on a worker thread; exact until ready
         self._surrogates.rebuild(self._tyre)
+        self._time_domain = TimeDomainService(self._publish_force_samples, self.get_logger())   # its own worker
+        self._time_domain.set_tyre(self._tyre)
         self._create_endpoints(int(self.get_parameter('qos_depth').value))
         check_unknown_overrides(self._parameter_overrides, self._parameters, self._sources,
                                 ((self._subscription.topic_name, 'subscription'),
@@ -196,6 +214,7 @@ class TyreWaveNode(CommandLineNode):
             f'{self._subscription.topic_name} ({qos_text(self._subscription.qos_profile)}) '
             f'-> {self._publisher.topic_name} ({qos_text(self._publisher.qos_profile)}); '
             f'{self._psd_subscription.topic_name} -> {self._psd_publisher.topic_name}; '
+            f'{self._samples_subscription.topic_name} -> {self._samples_publisher.topic_name}; '
             f'diagnostics on {DIAGNOSTICS_TOPIC} every {self.get_parameter("diagnostics_period_s").value:g} s '
             'of wall time')
         if self._names.count > 1:
@@ -206,7 +225,9 @@ class TyreWaveNode(CommandLineNode):
         return {self.resolve_topic_name(INPUT_TOPIC): 'subscription',
                 self.resolve_topic_name(OUTPUT_TOPIC): 'publisher',
                 self.resolve_topic_name(PSD_INPUT_TOPIC): 'subscription',
-                self.resolve_topic_name(PSD_OUTPUT_TOPIC): 'publisher'}
+                self.resolve_topic_name(PSD_OUTPUT_TOPIC): 'publisher',
+                self.resolve_topic_name(SAMPLES_INPUT_TOPIC): 'subscription',
+                self.resolve_topic_name(SAMPLES_OUTPUT_TOPIC): 'publisher'}
 
     def _create_endpoints(self, depth: int) -> None:
         """Create the service and the four spectrum endpoints (``depth``: the spectra's default history depth).
@@ -238,6 +259,13 @@ class TyreWaveNode(CommandLineNode):
                                                           spectrum_qos(depth), callback_group=self._spectrum_group,
                                                           event_callbacks=subscription_events(self, PSD_INPUT_TOPIC),
                                                           qos_overriding_options=qos_options())
+        self._samples_publisher = self._output_publisher(HubForceSamples, SAMPLES_OUTPUT_TOPIC, spectrum_qos(depth),
+                                                         event_callbacks=publisher_events(self, SAMPLES_OUTPUT_TOPIC),
+                                                         qos_overriding_options=qos_options())
+        self._samples_subscription = self.create_subscription(
+            DisplacementSamples, SAMPLES_INPUT_TOPIC, self._on_samples, spectrum_qos(depth),
+            callback_group=self._spectrum_group, event_callbacks=subscription_events(self, SAMPLES_INPUT_TOPIC),
+            qos_overriding_options=qos_options())
 
     def _output_publisher(self, msg_type: type, topic: str, qos: Any, **kwargs: Any) -> Publisher:
         """Create the publisher of one output topic (the managed node makes them lifecycle publishers)."""
@@ -248,6 +276,9 @@ class TyreWaveNode(CommandLineNode):
         surrogates = getattr(self, '_surrogates', None)     # absent if __init__ failed early
         if surrogates is not None:
             surrogates.close()
+        time_domain = getattr(self, '_time_domain', None)
+        if time_domain is not None:
+            time_domain.close()
         super().destroy_node()
 
     def qualified_name(self, relative: str) -> str:
@@ -287,7 +318,8 @@ class TyreWaveNode(CommandLineNode):
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Accept a set of changes only if the whole resulting tyre is valid (nothing half-applied)."""
-        return check_update(self, params)
+        result = check_update(self, params)
+        return self._bands.check(self, params) if result.successful else result
 
     def _new_caches(self) -> None:
         """Replace both caches by empty ones of size ``cache_size`` (caller holds the lock or is __init__)."""
@@ -297,6 +329,7 @@ class TyreWaveNode(CommandLineNode):
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
         """Swap in the new tyre, limits and empty caches together (the on-set callback has validated them)."""
+        params = self._bands.apply(self, params, self._tyre)   # uncertainty.*: swapped in there, tyre unchanged
         if not any(is_tyre_or_setting(p.name) for p in params):
             return  # use_sim_time and other built-ins: the tyre is unchanged
         try:
@@ -310,6 +343,7 @@ class TyreWaveNode(CommandLineNode):
             self._new_caches()
             self._counters.parameter_updates += 1
         self._surrogates.rebuild(tyre)
+        self._time_domain.set_tyre(tyre)      # chunks from now on; each stream's new filter starts from rest
         self.get_logger().info(f'parameters {", ".join(p.name for p in params)} changed; tyre now {tyre.summary()}')
 
     # -- service --
@@ -342,6 +376,7 @@ class TyreWaveNode(CommandLineNode):
         response.frequencies_hz = to_field(f)
         fill_complex(response.value, values)
         response.unit = unit
+        self._bands.fill_response(response, name, tyre, f, values, self._surrogates)   # nothing when off
         return response
 
     def _count_lost_requests(self) -> None:
@@ -430,6 +465,7 @@ class TyreWaveNode(CommandLineNode):
             if isinstance(transfer, Refused):
                 raise SpectrumError(transfer.reason)
             out = fill_hub_force_psd(HubForcePsd(), msg.header, f, hub_force_psd(transfer, s))
+            self._bands.fill_psd(out, tyre, f, self._surrogates)     # the uncertainty band; nothing when off
         except (SpectrumError, SignalError) as exc:
             self._reject_spectrum(msg, str(exc), 'psd')
             return
@@ -441,6 +477,19 @@ class TyreWaveNode(CommandLineNode):
         self._psd_publisher.publish(out)
         with self._lock:
             self._counters.psds_processed += 1
+
+    def _on_samples(self, msg: DisplacementSamples) -> None:
+        """Queue one chunk of displacement samples for the time-domain worker (checked first); never raises."""
+        try:
+            self._time_domain.submit(msg)
+        except Exception as exc:  # noqa: BLE001 - the executor must never see an exception
+            self.get_logger().error(clip(f'{SAMPLES_INPUT_TOPIC}: internal error: {exc!r}', TEXT_LIMIT),
+                                    throttle_duration_sec=WARNING_THROTTLE_S)
+
+    def _publish_force_samples(self, header: Any, sample_rate_hz: float, samples: Any) -> None:
+        """Publish the hub-force samples of one chunk (on the time-domain worker's thread)."""
+        self._samples_publisher.publish(fill_hub_force_samples(HubForceSamples(), header, sample_rate_hz,
+                                                               samples.as_dict()))
 
     def _reject_spectrum(self, msg: Any, reason: str, kind: str = 'spectrum') -> None:
         try:
@@ -492,10 +541,16 @@ class TyreWaveNode(CommandLineNode):
         values['nodes_with_this_name'] = duplicates
         values['instance'] = self._names.instance
         values.update(self._surrogates.diagnostics())
+        values.update(self._bands.diagnostics())
+        values.update(self._time_domain.diagnostics())
+        new_samples, last_samples = self._time_domain.new_problems()
         if duplicates > 1:
             warning = self._names.text()
         elif new_failures:
             warning = f'{new_failures} bad or lost request(s)/spectra since the last report; last: {last_error}'
+        elif new_samples:
+            warning = (f'{new_samples} refused or dropped sample chunk(s) or stream restart(s) since the last report; '
+                       f'last: {last_samples}')
         else:
             warning = ''
         return build_status(self._status_name(), self.get_fully_qualified_name(), values, warning,
