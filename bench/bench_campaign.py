@@ -1,97 +1,106 @@
-"""Speed-up of ``tyre-wave campaign`` with 1 against 2 Dask workers (16 example bags), and the serial baseline.
+"""``tyre-wave campaign`` on 1 and 2 local Dask workers against an in-process loop of the same validations.
 
-Not a test: run ``.venv/bin/python bench/bench_campaign.py [--bags 16] [--messages 100] [--plots]``
-(``make bench`` runs it).  In one run, on the same bags (example bags, 1024 bins):
+Not a test: run ``.venv/bin/python bench/bench_campaign.py [--bags 16] [--messages 300] [--pairs 7]``
+(``make bench`` runs it).  On ``--bags`` example bags of ``--messages``
+spectra (1024 bins, MCAP), three commands run as fresh processes, in rotating
+order round after round (one untimed warm-up round first), each writing into
+an emptied output folder:
 
-0. serial: ``validate_bag`` on each bag in this process, one after the other (no Dask);
-1. campaign on a LocalCluster of 1 worker process;
-2. campaign on a LocalCluster of 2 worker processes.
+* ``loop``: a Python process that calls
+  :func:`~tyre_wave_ros.bag.validate.validate_bag` on each bag in turn (the
+  same validations, plots included, without Dask; the floor of a campaign on
+  one core);
+* ``campaign -w1``: ``tyre-wave campaign BAGS --workers 1 --out DIR``;
+* ``campaign -w2``: the same with ``--workers 2``.
 
-Each campaign is timed twice: wall time of ``run_campaign`` (cluster start and
-shut-down included) and the task phase alone (from the first submitted task to
-the last result, as the progress bar sees it).  The speed-up is the ratio of
-task phases, 1 worker / 2 workers; the ideal on 2 cores is 2.  The mean time of
-one bag inside its task, 2 workers against 1, says whether the workers had a
-core each (ratio 1) or competed for the CPUs (towards 2).
+Printed (``bench/ratio.py``): ``campaign -w1`` / ``loop`` (target <= 1.2: a
+campaign on one worker costs little more than the loop) and ``campaign -w1`` /
+``campaign -w2``, the speed-up of a second worker (target >= 1.7 on 2 cores;
+ideal 2).  ``--no-plots`` leaves the plots out of all three.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
+from ratio import Comparison, add_ratio_arguments, write_json
+
 from tyre_wave_ros.bag.example import ExampleSettings, write_example_bag
-from tyre_wave_ros.bag.validate import validate_bag
-from tyre_wave_ros.campaign import bags as campaign_module
-from tyre_wave_ros.campaign.bags import BagJob, run_campaign
 from tyre_wave_ros.model.parameters import default_tyre
 
+REPO = Path(__file__).resolve().parents[1]
+TYRE_WAVE = [sys.executable, '-m', 'tyre_wave_ros.cli']
 
-def _timed_tasks() -> dict[str, float]:
-    """Wrap the task phase of the campaign module to time it (first submit to last result)."""
-    timing: dict[str, float] = {}
-    original = campaign_module._run_tasks
-
-    def run_tasks(*args, **kwargs):
-        t0 = time.perf_counter()
-        try:
-            return original(*args, **kwargs)
-        finally:
-            timing['tasks_s'] = time.perf_counter() - t0
-
-    campaign_module._run_tasks = run_tasks
-    return timing
+LOOP = r'''
+import sys
+from pathlib import Path
+from tyre_wave_ros.process.allocator import keep_freed_memory
+keep_freed_memory()                       # as the CLI does
+from tyre_wave_ros.bag.validate import validate_bag
+from tyre_wave_ros.model.evaluation import HubForceCache
+from tyre_wave_ros.model.parameters import default_tyre
+out, plots, bags = Path(sys.argv[1]), sys.argv[2] == '1', sys.argv[3:]
+tyre, cache = default_tyre(), HubForceCache(maxsize=8)
+for bag in bags:
+    validate_bag(bag, tyre, out / Path(bag).name, plots=plots, cache=cache, warn=lambda _: None)
+'''
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--bags', type=int, default=16, help='example bags (default: 16)')
-    parser.add_argument('--messages', type=int, default=100, help='spectra per bag, 1024 bins (default: 100)')
-    parser.add_argument('--plots', action='store_true', help='with the per-bag PNG plots (default: without)')
-    parser.add_argument('--dir', default=None,
-                        help='folder for the bags and outputs (default: the system temp folder; /dev/shm keeps the '
-                             'disk out)')
+    parser.add_argument('--messages', type=int, default=300, help='spectra per bag, 1024 bins (default: 300)')
+    parser.add_argument('--no-plots', action='store_true', help='without the PNG plots (default: with)')
+    parser.add_argument('--dir', default=None, help='folder for the bags and outputs (default: the system temp folder)')
+    add_ratio_arguments(parser, pairs=5)
     args = parser.parse_args()
+    if args.pairs < 5:
+        parser.error(f'--pairs {args.pairs}: at least 5')
     tyre = default_tyre()
-    timing = _timed_tasks()
+    plots = [] if not args.no_plots else ['--no-plots']
     with tempfile.TemporaryDirectory(dir=args.dir) as tmp:
         root = Path(tmp)
-        t0 = time.perf_counter()
-        bags = [write_example_bag(root / 'bags' / f'run{i:02d}', tyre, 'sqlite3',
+        bags = [write_example_bag(root / 'bags' / f'run{i:02d}', tyre, 'mcap',
                                   ExampleSettings(messages=args.messages, bins=1024, seed=100 + i))
                 for i in range(args.bags)]
-        spectra = args.bags * args.messages
-        print(f'{args.bags} example bags of {args.messages} spectra (1024 bins) written in '
-              f'{time.perf_counter() - t0:.1f} s; {os.cpu_count()} CPUs, load average '
-              + ' '.join(f'{x:.1f}' for x in os.getloadavg()))
-        t0 = time.perf_counter()
-        for bag in bags:
-            validate_bag(bag, tyre, root / 'serial' / bag.name, progress=False, plots=args.plots, warn=lambda _: None)
-        serial = time.perf_counter() - t0
-        print(f'0 serial validate_bag        {serial:7.2f} s  {spectra / serial:7.0f} spectra/s')
-        tasks: dict[int, float] = {}
-        per_bag: dict[int, float] = {}
-        for workers in (1, 2):
-            out = root / f'campaign_{workers}'
-            jobs = [BagJob(str(b), b.name, str(out), tyre, plots=args.plots) for b in bags]
-            t0 = time.perf_counter()
-            result = run_campaign(jobs, out, workers=workers, report_plots=False, dashboard_address=None,
-                                  echo=lambda _: None)
-            wall = time.perf_counter() - t0
-            assert not result.failed, result.failed
-            tasks[workers] = timing['tasks_s']
-            per_bag[workers] = sum(r['seconds'] for r in result.rows) / len(result.rows)
-            print(f'{workers} campaign, {workers} worker(s)   {wall:7.2f} s wall, {tasks[workers]:6.2f} s tasks  '
-                  f'{spectra / tasks[workers]:7.0f} spectra/s (tasks), {per_bag[workers]:.3f} s per bag in its task')
-        print(f'speed-up 2 workers / 1 worker (task phase): {tasks[1] / tasks[2]:.2f}x (ideal 2 on 2 cores); '
-              f'1 worker / serial: {serial / tasks[1]:.2f}x')
-        # A bag that takes longer in its task with 2 workers than with 1 shares a core: the CPUs, not Dask, limit.
-        print(f'time of one bag in its task, 2 workers / 1 worker: {per_bag[2] / per_bag[1]:.2f}x '
-              '(1.0 = each worker had a core of its own; 2.0 = both shared one)')
-        print('load average after: ' + ' '.join(f'{x:.1f}' for x in os.getloadavg()))
+        out = root / 'out'
+        commands = {
+            'loop': [sys.executable, '-c', LOOP, str(out), '0' if args.no_plots else '1', *map(str, bags)],
+            'campaign -w1': [*TYRE_WAVE, 'campaign', *map(str, bags), '--workers', '1', '--out', str(out),
+                             '--no-progress', *plots],
+            'campaign -w2': [*TYRE_WAVE, 'campaign', *map(str, bags), '--workers', '2', '--out', str(out),
+                             '--no-progress', *plots],
+        }
+        times: dict[str, list[float]] = {name: [] for name in commands}
+        names = list(commands)
+        print(f'{args.bags} example bags of {args.messages} spectra (1024 bins, mcap), plots '
+              f'{"off" if args.no_plots else "on"}; {os.cpu_count()} CPUs, load average '
+              + ' '.join(f'{x:.1f}' for x in os.getloadavg()), flush=True)
+        for k in range(args.pairs + 1):             # round 0: warm-up, not timed
+            order = names[k % 3:] + names[:k % 3]
+            for name in order:
+                shutil.rmtree(out, ignore_errors=True)
+                t0 = time.perf_counter()
+                subprocess.run(commands[name], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               cwd=REPO)
+                if k:
+                    times[name].append(time.perf_counter() - t0)
+        shutil.rmtree(out, ignore_errors=True)
+    one = Comparison('campaign, 1 worker against the loop', 'campaign -w1', 'loop', tuple(times['campaign -w1']),
+                     tuple(times['loop']))
+    two = Comparison('campaign, speed-up of 2 workers', 'campaign -w1', 'campaign -w2',
+                     tuple(times['campaign -w1']), tuple(times['campaign -w2']))
+    print(one.line() + ' (target <= 1.2x)')
+    print(two.line() + ' (the speed-up: target >= 1.7x, ideal 2 on 2 cores)')
+    print('load average after: ' + ' '.join(f'{x:.1f}' for x in os.getloadavg()))
+    write_json([one, two], args.json)
 
 
 if __name__ == '__main__':

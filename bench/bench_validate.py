@@ -29,6 +29,16 @@ computation is reported separately.  Stages, each including the ones above it:
    best end-to-end MCAP rate is also given without it (what a long bag
    approaches).
 
+6. the ratio to the floor (``--ratio-only`` runs just this): ``tyre-wave
+   validate`` of a ``--ratio-messages`` (3000) MCAP bag, with the default
+   plots and with ``--no-plots``, against ``bench/validate_floor.py`` (rosbags
+   reads, deserialises and writes the same number of same-size
+   HubForceSpectrum messages, no model), each a fresh process, alternating
+   (``bench/ratio.py``), every output kept until the series ends (as a user
+   keeps them); target with the plots <= 1.2x.  With plots, validate imports
+   matplotlib and draws in a child process (``bag/plot_worker.py``), so on a
+   machine with a free core the import overlaps the reading and predicting.
+
 Stages 1-3 and 4 are run ``--runs`` times alternately (best and median of the
 runs are printed), and the ratio of the end-to-end rate (no plots) to the
 predict-only rate of the same run is given.  Each rate is given per second of
@@ -42,12 +52,16 @@ spectra/s for stage 1, >= 8 000 spectra/s end to end.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import shutil
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+from ratio import add_ratio_arguments, compare_commands, write_json
 
 from tyre_wave_ros.bag import drop_behind
 from tyre_wave_ros.bag.batch import BATCH_MESSAGES, BatchPredictor
@@ -71,13 +85,54 @@ def _rate(n: int, seconds: float) -> float:
     return n / seconds
 
 
+REPO = Path(__file__).resolve().parents[1]
+FLOOR = REPO / 'bench' / 'validate_floor.py'
+
+
+def floor_ratios(messages: int, pairs: int, folder: str | None) -> list:
+    """``tyre-wave validate`` (with and without plots) against the floor script, fresh processes, outputs kept."""
+    comparisons = []
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        bag = write_example_bag(Path(tmp) / 'bag', default_tyre(), 'mcap',
+                                ExampleSettings(messages=messages, bins=1024))
+        count = itertools.count()
+
+        def out() -> str:
+            return str(Path(tmp) / f'out{next(count)}')
+
+        class Fresh(list):      # a command whose last argument is a new output folder at every run
+            def __iter__(self):
+                return iter([*super().__iter__(), out()])
+
+        tyre_wave = [sys.executable, '-m', 'tyre_wave_ros.cli', 'validate', str(bag), '--no-progress', '--out']
+        floor = Fresh([sys.executable, str(FLOOR), str(bag)])
+        for label, extra in (('default plots', []), ('--no-plots', ['--no-plots'])):
+            subject = Fresh([*tyre_wave[:-1], *extra, '--out'])
+            c = compare_commands(f'validate {messages} spectra, mcap, outputs kept, {label}', subject, floor,
+                                 pairs=pairs, subject_name='validate', floor_name='floor', cwd=REPO)
+            comparisons.append(c)
+            print(c.line() + (' (target <= 1.2x)' if not extra else ''), flush=True)
+            for old in Path(tmp).glob('out*'):
+                shutil.rmtree(old)
+    return comparisons
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--messages', type=int, default=2000, help='spectra per bag (default: 2000)')
     parser.add_argument('--runs', type=int, default=3, help='alternating runs of every stage (default: 3)')
     parser.add_argument('--dir', default=None,
                         help='folder for the bags (default: the system temporary folder; /dev/shm: no disk)')
+    parser.add_argument('--ratio-messages', type=int, default=3000,
+                        help='spectra of the bag of the floor ratio (default: 3000; 0: no ratio)')
+    parser.add_argument('--ratio-only', action='store_true', help='only the ratio to the floor (stage 6)')
+    add_ratio_arguments(parser, pairs=5)
     args = parser.parse_args()
+    if args.ratio_messages:
+        print(f'load average {" ".join(f"{x:.1f}" for x in os.getloadavg())} on {os.cpu_count()} CPUs', flush=True)
+        write_json(floor_ratios(args.ratio_messages, args.pairs, args.dir), args.json)
+    if args.ratio_only:
+        return
     n = args.messages
     tyre = default_tyre()
     store = typestore()

@@ -296,7 +296,8 @@ def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
     done = {p.parent.name: p.stat().st_mtime_ns for p in out.glob(f'*/{ROW_FILE}')}
     assert len(done) < len(GOOD) + 3, done
 
-    second = run_cli('campaign', *inputs, '--out', str(out), '--no-plots', timeout=300)   # default: a worker per CPU
+    second = run_cli('campaign', *inputs, '--out', str(out), '--no-plots', '--dashboard',
+                     timeout=300)   # default: a worker per CPU
     assert second.returncode == 1, second.stderr    # the corrupt and the foreign bag, tried again
     assert f'{len(done)} of {len(GOOD) + 5} bags done before' in second.stderr
     assert 'dashboard: http://' in second.stderr

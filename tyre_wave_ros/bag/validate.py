@@ -51,6 +51,8 @@ from .grid import Grid
 from .messages import DISPLACEMENT_TYPES, Spectrum, decode_displacement, decode_measured_total
 from .outputs import PREDICTIONS_BAG, Predictions, Staging, check_outputs
 from .pairing import Pairing
+from .plot_worker import PlotWorker, worthwhile
+from .plots import DRAWER
 from .prediction import Validator
 from .progress import Progress
 from .reader import Bag, BagTopic
@@ -91,7 +93,8 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                  storage: str | None = None, strict: bool = False, overwrite: bool = False,
                  progress: bool = False, warn: Callable[[str], None] | None = None,
                  plots: bool = True, cache: HubForceCache | None = None,
-                 prediction_bands: Callable[[ValidationResult], Any] | None = None) -> ValidationResult:
+                 prediction_bands: Callable[[ValidationResult], Any] | None = None,
+                 plot_process: bool = True) -> ValidationResult:
     """Validate one bag; write the predictions bag and the report into ``out_dir``; return the result.
 
     ``measured_topic=None`` uses :data:`DEFAULT_MEASURED_TOPIC` if the bag has
@@ -100,7 +103,10 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
     ``prediction_bands(result)`` (``--uncertainty``) returns the report's
     bands (:func:`.report.validation_bands`), computed before anything is renamed into place.
     ``storage=None`` writes the predictions in the storage of the input (its
-    ``storage_identifier``).
+    ``storage_identifier``).  ``plot_process`` (with ``plots``): draw the
+    plots in a child process started now, which imports matplotlib while this
+    one reads the bag (:mod:`.plot_worker`); not started where matplotlib is
+    imported already (a campaign worker), and drawn here if the child fails.
 
     Everything is written into a hidden folder ``out_dir/.validate.partial-*``
     first and renamed into place together once complete; on any error (a full
@@ -127,7 +133,7 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
     store = typestore()
     skip = skipper(bag_path, strict, warn)
 
-    with Bag(bag_path) as bag:
+    with _plotting(plots and plot_process, warn), Bag(bag_path) as bag:
         disp_topic, meas_topic = _input_topics(bag, topic, measured_topic)
         result = ValidationResult(str(bag_path), disp_topic.name, meas_topic.name if meas_topic else None,
                                   tyre.name, validator.bands)
@@ -162,6 +168,21 @@ def validate_bag(bag_path: str | Path, tyre: TyreParameters, out_dir: str | Path
                     writer.abort()
             staging.cleanup()
     return result
+
+
+@contextlib.contextmanager
+def _plotting(child: bool, warn: Callable[[str], None]) -> Iterator[None]:
+    """With ``child`` (and if it pays, :func:`.plot_worker.worthwhile`), draw the plots in a child process."""
+    if not (child and worthwhile()):
+        yield
+        return
+    worker = PlotWorker(warn)
+    token = DRAWER.set(worker.draw)
+    try:
+        yield
+    finally:
+        DRAWER.reset(token)
+        worker.close()
 
 
 def _input_topics(bag: Bag, topic: str, measured_topic: str | None) -> tuple[BagTopic, BagTopic | None]:

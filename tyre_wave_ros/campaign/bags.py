@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from ..bag.errors import BagError
+from ..bag.plots import PLOT_MODULES
 from ..bag.progress import Progress
 from ..bag.validate import DEFAULT_INPUT_TOPIC
 from ..core.errors import TyreWaveError
@@ -287,8 +288,12 @@ class CampaignResult:
 def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | None = None,
                  scheduler: str | None = None, overwrite: bool = False, progress: bool = False,
                  echo: Callable[[str], None] | None = None, report_plots: bool = True,
-                 dashboard_address: str | None = ':8787') -> CampaignResult:
+                 dashboard_address: str | None = None) -> CampaignResult:
     """Run ``jobs`` on Dask (LocalCluster of ``workers`` processes, or ``scheduler``); write the campaign report.
+
+    A LocalCluster serves a dashboard only with ``dashboard_address`` (``campaign --dashboard``); its
+    workers start with validate (and, for jobs with plots, matplotlib's Agg canvas) imported
+    (:func:`.engine.dask_client`), so a task pays for its bag only.
 
     Raises
     ------
@@ -322,7 +327,8 @@ def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | 
     n_workers = 0
     if todo:
         try:
-            with dask_client(workers, scheduler, dashboard_address=dashboard_address) as client:
+            preload = PLOT_MODULES if any(job.plots for job in todo) else ()
+            with dask_client(workers, scheduler, dashboard_address=dashboard_address, preload=preload) as client:
                 check_workers(client, sorted({job.bag for job in todo}), [str(out)])
                 n_workers = len(client.scheduler_info().get('workers', {}))
                 echo(f'campaign: {len(todo)} bags on {n_workers} Dask worker(s) at {client.scheduler.address}; '

@@ -162,10 +162,35 @@ def probe_scheduler(address: str, timeout_s: float | None = None) -> None:
             pass
 
 
+#: Modules every local worker process starts with (imported once, in the fork server the workers are forked from).
+WORKER_PRELOAD = ('distributed', 'tyre_wave_ros.campaign.bags')
+
+
+def _fork_server(preload: Sequence[str]) -> None:
+    """Have local workers forked from one server process that imported ``preload`` once (before it starts).
+
+    Spawned workers each import Dask, numpy and the package anew (the largest
+    part of a short campaign); forked from a server that imported them, they
+    start warm.  The server is started by the first cluster of this process
+    and serves the later ones; a module that cannot be imported there is left
+    to the worker (``multiprocessing`` ignores it).
+    """
+    from distributed.utils import get_mp_context
+
+    context = get_mp_context()     # with multiprocessing-method 'forkserver' (dask_client): that context
+    context.set_forkserver_preload(list(dict.fromkeys([*WORKER_PRELOAD, *preload])))
+
+
 @contextmanager
 def dask_client(workers: int | None = None, scheduler: str | None = None, *,
-                dashboard_address: str | None = ':8787') -> Iterator[Any]:
+                dashboard_address: str | None = None, preload: Sequence[str] = ()) -> Iterator[Any]:
     """Yield a ``dask.distributed.Client``: on a new LocalCluster of ``workers`` processes, or on ``scheduler``.
+
+    A LocalCluster's workers are forked from a server process that imported
+    :data:`WORKER_PRELOAD` and ``preload`` once (:func:`_fork_server`); it
+    serves its dashboard only with a ``dashboard_address`` (``':8787'``: that
+    port, or a free one if it is taken), since starting the dashboard costs
+    more than a short campaign's tasks.
 
     Raises
     ------
@@ -203,22 +228,27 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, *,
     if not 1 <= n <= max_local_workers():
         raise EngineError(f'{n} local workers asked for; allowed: 1 to {max_local_workers()} '
                           f'({MAX_WORKERS_PER_CPU} per CPU, {cpu_count()} CPUs here)')
-    with warnings.catch_warnings():
-        # Port 8787 taken (another cluster on this machine): Dask picks a free one, and dashboard_line shows it.
-        warnings.filterwarnings('ignore', message='Port .* is already in use', category=UserWarning)
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=dashboard_address, silence_logs=logging.ERROR)
-    try:
-        client = Client(cluster)
-        try:
-            from .engine_plugins import QuietHeartbeatAtShutdown
+    import dask
 
-            client.register_plugin(QuietHeartbeatAtShutdown())     # no heartbeat traceback when the cluster closes
-            yield client
+    # Kept while the cluster runs, so that a worker restarted after a crash is forked warm too.
+    with dask.config.set({'distributed.worker.multiprocessing-method': 'forkserver'}):
+        with warnings.catch_warnings():
+            _fork_server(preload)
+            # Port 8787 taken (another cluster on this machine): Dask picks a free one, and dashboard_line shows it.
+            warnings.filterwarnings('ignore', message='Port .* is already in use', category=UserWarning)
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=dashboard_address, silence_logs=logging.ERROR)
+        try:
+            client = Client(cluster)
+            try:
+                from .engine_plugins import QuietHeartbeatAtShutdown
+
+                client.register_plugin(QuietHeartbeatAtShutdown())     # no heartbeat traceback when it closes
+                yield client
+            finally:
+                client.close()
         finally:
-            client.close()
-    finally:
-        cluster.close()
+            cluster.close()
 
 
 def _has_bokeh() -> bool:

@@ -43,7 +43,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         progress = args.progress if args.progress is not None else sys.stderr.isatty()
         # SIGTERM (a batch system, kill) is Terminated here (cli.main): the campaign stops as on Ctrl-C.
         result = run_campaign(jobs, out, workers=args.workers, scheduler=args.scheduler,
-                              overwrite=args.overwrite, progress=progress, report_plots=not args.no_plots)
+                              overwrite=args.overwrite, progress=progress, report_plots=not args.no_plots,
+                              dashboard_address=args.dashboard)
     except (BagError, EngineError) as exc:
         _remove_if_empty(made)
         raise CliError(str(exc)) from None
@@ -105,6 +106,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         'present, else predictions only')
     p.add_argument('--overwrite', action='store_true', help='recompute bags whose results exist in DIR')
     p.add_argument('--no-plots', action='store_true', help='no PNG plots (per bag and for the campaign)')
+    p.add_argument('--dashboard', nargs='?', const=':8787', default=None, metavar='ADDRESS',
+                   help='serve the Dask dashboard of the local cluster (default: none; without ADDRESS :8787, or a '
+                        'free port if it is taken)')
     pg = p.add_mutually_exclusive_group()
     pg.add_argument('--progress', dest='progress', action='store_true', default=None,
                     help='show the progress bar on stderr (default: only when stderr is a terminal)')
