@@ -1,5 +1,6 @@
-"""The plotting child of ``validate`` (bag/plot_worker.py): same PNGs as drawn in-process, and a failed child falls
-back to in-process drawing with one warning line, no child left behind.
+"""The plotting child of ``validate`` (bag/plot_worker.py): the same PNGs as drawn in-process.
+
+A failed child falls back to in-process drawing with one warning line, and no child is left behind.
 
 Each case runs in a fresh interpreter: the child is used only by the first validate of a process that has not
 imported matplotlib and runs one thread (``plot_worker.worthwhile``), which a pytest worker is not.
