@@ -61,7 +61,9 @@ def bag(tmp_path_factory) -> Path:
     return make_bag(tmp_path_factory.mktemp('plots') / 'bag', messages=6, bins=256)
 
 
-@pytest.mark.parametrize('mode', ['ok', 'error', 'crash'])
+# The two failures are long tests (CI runs them): each is a fresh interpreter validating twice with plots.
+@pytest.mark.parametrize('mode', ['ok', pytest.param('error', marks=pytest.mark.long),
+                                  pytest.param('crash', marks=pytest.mark.long)])
 def test_child_plots_equal_in_process_plots(bag, tmp_path, mode):
     """The child draws with the same code as the parent: byte-identical PNGs; a failing child changes nothing."""
     report = _run(mode, bag, tmp_path)

@@ -158,6 +158,17 @@ class TyreWaveLifecycleNode(TyreWaveNode, rclpy.lifecycle.Node):
         exit_timer = self.create_timer(EXIT_DELAY_S, exit_process)
         return super().on_shutdown(state)
 
+    def destroy_lifecycle_publisher(self, publisher: Any) -> bool:
+        """Destroy a lifecycle publisher and its event handlers.
+
+        rclpy's version calls ``Node.destroy_publisher`` itself, past
+        :meth:`CommandLineNode.destroy_publisher`, which first gives the
+        handlers back from the node's event-handler group (rclpy looks for them in its own list).
+        """
+        if publisher in self.publishers:
+            self._ungroup(publisher.event_handlers)
+        return bool(super().destroy_lifecycle_publisher(publisher))
+
     def _release(self) -> None:
         """Destroy whatever configure created (any part may be missing after a refused configure)."""
         self._active = False
