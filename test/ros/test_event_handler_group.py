@@ -51,7 +51,7 @@ def test_an_incompatible_qos_event_reaches_its_callback_through_the_group(rclpy_
 
 @pytest.mark.parametrize('rounds', [2])
 def test_lifecycle_cleanup_destroys_the_grouped_endpoints(rclpy_context, rounds):
-    """rclpy's destroy_lifecycle_publisher calls Node.destroy_publisher directly: cleanup used to fail there."""
+    """Configure, activate, deactivate, cleanup twice (rclpy's destroy_lifecycle_publisher bypasses the override)."""
     from rclpy.lifecycle import TransitionCallbackReturn
 
     from tyre_wave_ros.ros.lifecycle_node import TyreWaveLifecycleNode
