@@ -53,7 +53,7 @@ lint: setup
 # Benchmarks, not tests (bench/README.md). make bench: each ratio of the table against its floor, quick settings;
 # a script not there is named and skipped, a failed one named; the exit code is 1 if any failed.
 BENCH_QUICK := \
-	"bench_startup.py --pairs 5" \
+	"bench_startup.py --pairs 15" \
 	"bench_node.py --floor-ratio --pairs 5" \
 	"bench_node.py --quick" \
 	"bench_estimator.py --seconds 5 --pairs 5" \

@@ -52,21 +52,10 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'test'))          # the test helpers: the landed estimator
 
 from ratio import MIN_PAIRS, Comparison, add_ratio_arguments, compare, write_json  # noqa: E402
+from ros_env import reserve_domain, spin_until_stopped  # noqa: E402
 
 from helpers.streaming_reference import StreamingEstimatorReference  # noqa: E402
 from tyre_wave_ros.signal import StreamingEstimator, WelchSettings, window_values  # noqa: E402
-
-
-def reserve_domain(stack: contextlib.ExitStack) -> int:
-    """Reserve a machine-wide unique ROS domain and LOCALHOST discovery (before rclpy is initialised)."""
-    import domain_coordinator
-
-    domain = stack.enter_context(domain_coordinator.domain_id())
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.pop('ROS_LOCALHOST_ONLY', None)
-    os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='tyre_wave_bench_log_'))
-    return domain
 
 
 def signal_for(wheel: int, samples: int, rate_hz: float) -> np.ndarray:
@@ -188,7 +177,6 @@ def _cpu_seconds(pid: int) -> float:
 def floor_node_main(depth: int) -> int:
     """Run the floor of the node's CPU: a minimal rclpy node taking the same chunks and doing nothing with them."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
 
     from tyre_wave_interfaces.msg import DisplacementSamples
@@ -198,14 +186,7 @@ def floor_node_main(depth: int) -> int:
     node = Node('spectrum_estimator_node', namespace='/bench', start_parameter_services=False)
     node.create_subscription(DisplacementSamples, '/bench/contact_patch/displacement_samples', lambda msg: None,
                              estimator_qos(depth))
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_until_stopped(node)
 
 
 def bench_node(wheels: int, rate_hz: float, seconds: float, chunk: int, speed: float = 1.0,

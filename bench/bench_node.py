@@ -42,25 +42,15 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(Path(__file__).resolve().parent))     # ratio.py
+sys.path.insert(0, str(Path(__file__).resolve().parent))     # ratio.py, ros_env.py
+from ros_env import reserve_domain  # noqa: E402
+
 BIN = Path(sys.executable).parent
 CONFIG = REPO / 'config' / 'default_tyre.yaml'
 #: Extra node arguments for A/B runs, e.g. BENCH_NODE_ARGS='-p surrogate.enabled:=false'.
 NODE_EXTRA = os.environ.get('BENCH_NODE_ARGS', '').split()
 SIZES = (16, 1024, 8192)
 BINS = 1024
-
-
-def reserve_domain(stack: contextlib.ExitStack) -> int:
-    """Reserve a machine-wide unique ROS domain and LOCALHOST discovery (before rclpy is initialised)."""
-    import domain_coordinator
-
-    domain = stack.enter_context(domain_coordinator.domain_id())
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.pop('ROS_LOCALHOST_ONLY', None)
-    os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='tyre_wave_bench_log_'))
-    return domain
 
 
 def start_node(log: Path) -> subprocess.Popen:

@@ -38,7 +38,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_node import CONFIG, Client, reserve_domain, start_node  # noqa: E402
+from bench_node import CONFIG, Client, start_node  # noqa: E402
+from ros_env import reserve_domain, spin_until_stopped  # noqa: E402
 
 QUANTITY = 'hub_force_per_displacement'
 FREQUENCIES_HZ = np.geomspace(10.0, 2000.0, 64).tolist()
@@ -58,7 +59,6 @@ def floor_main(frequencies: int | None = None) -> int:
     ``frequencies``: store the answer to that many frequencies, 10 Hz-2 kHz geometric, instead (bench_node.py).
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
 
     from tyre_wave_interfaces.srv import GetDynamicStiffness
@@ -80,14 +80,7 @@ def floor_main(frequencies: int | None = None) -> int:
     node = Node('floor_server', start_parameter_services=False)
     node.create_service(GetDynamicStiffness, FLOOR_SERVICE, answer, qos_profile=service_qos(SERVICE_QUEUE_DEPTH))
     print('ready', flush=True)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_until_stopped(node)
 
 
 def client_main(timeout_s: float) -> int:

@@ -50,7 +50,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_node import CONFIG, Client, reserve_domain, rss_mb, start_node  # noqa: E402
+from bench_node import CONFIG, Client, rss_mb, start_node  # noqa: E402
+from ros_env import reserve_domain  # noqa: E402
 
 BINS = 1024
 #: Seconds between two reports of a client process.

@@ -38,8 +38,9 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_node import CONFIG, REPO, Client, reserve_domain  # noqa: E402
+from bench_node import CONFIG, REPO, Client  # noqa: E402
 from ratio import add_ratio_arguments, compare, write_json  # noqa: E402
+from ros_env import reserve_domain, spin_until_stopped  # noqa: E402
 
 QUANTITY = 'hub_force_per_displacement'
 #: Seconds after which an unanswered first request is sent again.
@@ -56,7 +57,6 @@ def frequencies_hz() -> list[float]:
 def floor_main(answer_path: str) -> int:
     """Run the floor: a minimal server in the namespace of ``--ros-args`` returning the stored answer."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -77,14 +77,7 @@ def floor_main(answer_path: str) -> int:
                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
     node = Node('floor_server', start_parameter_services=False)
     node.create_service(GetDynamicStiffness, 'get_dynamic_stiffness', answer, qos_profile=qos)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_until_stopped(node)
 
 
 def write_answer(path: Path) -> None:

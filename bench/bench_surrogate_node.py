@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_node import Client, reserve_domain, start_node  # noqa: E402
+from bench_node import Client, start_node  # noqa: E402
+from ros_env import reserve_domain  # noqa: E402
 
 
 def main() -> int:

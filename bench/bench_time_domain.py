@@ -42,22 +42,11 @@ BIN = Path(sys.executable).parent
 sys.path.insert(0, str(REPO))
 
 from ratio import Comparison, add_ratio_arguments, compare, write_json  # noqa: E402
+from ros_env import reserve_domain  # noqa: E402
 
 from tyre_wave_ros.model.parameters import default_tyre  # noqa: E402
 from tyre_wave_ros.model.time_domain import HubForceFilter  # noqa: E402
 from tyre_wave_ros.signal import StreamingEstimator, WelchSettings  # noqa: E402
-
-
-def reserve_domain(stack: contextlib.ExitStack) -> int:
-    """Reserve a machine-wide unique ROS domain and LOCALHOST discovery (before rclpy is initialised)."""
-    import domain_coordinator
-
-    domain = stack.enter_context(domain_coordinator.domain_id())
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.pop('ROS_LOCALHOST_ONLY', None)
-    os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='tyre_wave_bench_log_'))
-    return domain
 
 
 def signal_for(wheel: int, samples: int, rate_hz: float) -> np.ndarray:
