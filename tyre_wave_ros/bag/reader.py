@@ -53,7 +53,8 @@ from .typestore import (
 )
 from .writer import STORAGES
 
-__all__ = ['CHECKED_TYPES', 'MESSAGE_LIST', 'OPTIONAL_FIELDS', 'OUR_TYPES', 'Bag', 'BagTopic', 'bag_storage']
+__all__ = ['CHECKED_TYPES', 'MESSAGE_LIST', 'OPTIONAL_FIELDS', 'OUR_TYPES', 'Bag', 'BagTopic', 'bag_storage',
+           'topic_holds']
 
 #: The messages whose stored definitions are compared with this package's (the fast decoder relies on them).
 OUR_TYPES = (DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRUM, COMPLEX_SPECTRUM)
@@ -413,6 +414,15 @@ class Bag:
             return self._store.deserialize_cdr(raw, msgtype)
         except Exception as exc:
             raise SpectrumError(f'cannot deserialize {msgtype} ({short_reason(exc)})') from None
+
+
+def topic_holds(bag_path: str | os.PathLike[str], topic: str, msgtype: str) -> bool:
+    """Whether ``topic`` (``/`` added if missing) of the bag holds ``msgtype``; False if the bag cannot be read."""
+    try:
+        with Bag(bag_path) as bag:
+            return bag.topics.get(topic if topic.startswith('/') else '/' + topic) == msgtype
+    except BagError:
+        return False
 
 
 def bag_storage(path: str | os.PathLike[str]) -> str:

@@ -49,7 +49,7 @@ from ..signal.bands import band_mean_square, third_octave_bands
 from .errors import BagError
 from .messages import header_message
 from .outputs import INPUT_BAG, PREDICTIONS_BAG, recording
-from .reader import Bag, bag_storage
+from .reader import Bag, bag_storage, topic_holds
 from .typestore import DISPLACEMENT_SAMPLES, HUB_FORCE_SAMPLES, typestore
 from .validate import skipper
 from .writer import STORAGES, atomic_bag_writer
@@ -81,12 +81,7 @@ class SampleChunk:
 
 def is_samples_topic(bag_path: str | Path, topic: str) -> bool:
     """Whether ``topic`` of the bag holds DisplacementSamples (False if the bag or topic cannot be read)."""
-    try:
-        with Bag(bag_path) as bag:
-            name = topic if topic.startswith('/') else '/' + topic
-            return bag.topics.get(name) == DISPLACEMENT_SAMPLES
-    except BagError:
-        return False
+    return topic_holds(bag_path, topic, DISPLACEMENT_SAMPLES)
 
 
 def measured_samples_topic(bag_path: str | Path, measured_topic: str | None) -> str | None:

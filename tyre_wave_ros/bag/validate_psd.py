@@ -48,7 +48,7 @@ from .outputs import PREDICTIONS_BAG, Staging, check_outputs
 from .pairing import Pairing
 from .prediction import Validator
 from .progress import Progress
-from .reader import Bag, bag_storage
+from .reader import Bag, bag_storage, topic_holds
 from .report import write_report
 from .results import MessageRow, ValidationResult
 from .typestore import DISPLACEMENT_PSD, HUB_FORCE_PSD, typestore
@@ -62,12 +62,7 @@ PSD_PREDICTED_TOPIC = '/hub/force_psd'
 
 def is_psd_topic(bag_path: str | Path, topic: str) -> bool:
     """Whether ``topic`` of the bag holds DisplacementPsd (False if the bag or topic cannot be read)."""
-    try:
-        with Bag(bag_path) as bag:
-            name = topic if topic.startswith('/') else '/' + topic
-            return bag.topics.get(name) == DISPLACEMENT_PSD
-    except BagError:
-        return False
+    return topic_holds(bag_path, topic, DISPLACEMENT_PSD)
 
 
 def _amplitude(frequency_hz: np.ndarray, psd: np.ndarray) -> np.ndarray:
