@@ -92,23 +92,35 @@ def client_main(argv: list[str]) -> int:
 
 def run_clients(service_name: str, clients: int, calls: int, barrier: Path, timeout_s: float = CALL_TIMEOUT_S,
                 until_answered: bool = False) -> list[dict]:
-    """Start ``clients`` client processes, release them together once all are ready, return their results."""
-    procs = [subprocess.Popen([sys.executable, __file__, 'client', service_name, str(calls), str(barrier),
-                               str(timeout_s), '1' if until_answered else '0'],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-             for _ in range(clients)]
+    """Start ``clients`` client processes, release them together once all are ready, return their results.
+
+    A client's stdout carries only its protocol (``ready``, then one JSON line); its stderr, where rclpy and
+    Fast DDS log (e.g. a shared-memory port left locked by a killed process, after which Fast DDS uses UDP),
+    goes to a file of its own, shown when the client fails. A client that fails before ``ready`` stops the
+    run at once: the others are killed, not left waiting at the barrier.
+    """
+    logs = [barrier.with_name(f'{barrier.name}.client{i}.stderr') for i in range(clients)]
+    procs = []
+    for log in logs:
+        with log.open('w') as err:
+            procs.append(subprocess.Popen([sys.executable, __file__, 'client', service_name, str(calls),
+                                           str(barrier), str(timeout_s), '1' if until_answered else '0'],
+                                          stdout=subprocess.PIPE, stderr=err, text=True))
     try:
-        for proc in procs:
+        for proc, log in zip(procs, logs, strict=True):
             assert proc.stdout is not None
-            line = proc.stdout.readline()
-            assert line.strip() == 'ready', line + proc.stdout.read()
+            line = proc.stdout.readline()          # bounded: a client gives up on discovery after 60 s
+            if line.strip() != 'ready':
+                for other in procs:
+                    other.kill()
+                raise AssertionError(f'client did not get ready: {line!r}; stderr: {log.read_text()[-2000:]}')
         barrier.touch()
         results = []
-        for proc in procs:
+        for proc, log in zip(procs, logs, strict=True):
             # A client's own worst case: 60 s for discovery, then up to 10 sends per call of timeout_s each;
             # plus a minute for Python and rclpy to start on a loaded machine.
             out, _ = proc.communicate(timeout=60 + 10 * calls * timeout_s + 60)
-            assert proc.returncode == 0, out
+            assert proc.returncode == 0, out + log.read_text()[-2000:]
             results.append(json.loads(out.strip().splitlines()[-1]))
         return results
     finally:
