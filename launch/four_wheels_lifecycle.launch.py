@@ -71,19 +71,16 @@ def _change(node, transition_id):
 
 def _wheels(context, *args, **kwargs):
     """Check every argument, then return the four managed nodes and their transitions."""
-    checks.refuse_unknown(context.launch_configurations, [spec.name for spec in checks.common_arguments(WHEELS, '')],
-                          LAUNCH_FILE)
-    level = checks.log_level(_value(context, 'log_level'))
-    use_sim_time = checks.flag('use_sim_time', _value(context, 'use_sim_time'))
-    checks.flag('shutdown_on_error', _value(context, 'shutdown_on_error'))
-    prefix = checks.namespace(_value(context, 'namespace'))
-    files = {wheel: checks.params_file(f'{wheel}_params', _value(context, f'{wheel}_params'),
-                                       f'the {wheel} wheel would run the default tyre') for wheel in WHEELS}
+    settings = checks.checked_settings(context.launch_configurations, lambda name: _value(context, name),
+                                       [spec.name for spec in checks.common_arguments(WHEELS, '')], WHEELS,
+                                       LAUNCH_FILE)
+    level, use_sim_time, prefix = settings.log_level, settings.use_sim_time, settings.namespace
     actions = []
     for wheel in WHEELS:
         node = LifecycleNode(
             package='tyre_wave_ros', executable=EXECUTABLE, name='tyre_wave_node',
-            namespace=f'{prefix}/{wheel}', parameters=[files[wheel], {'use_sim_time': use_sim_time}],
+            namespace=f'{prefix}/{wheel}',
+            parameters=[settings.params_files[f'{wheel}_params'], {'use_sim_time': use_sim_time}],
             ros_arguments=checks.log_level_arguments(f'{prefix}/{wheel}', 'tyre_wave_node', level),
             output='screen', emulate_tty=True)
         actions += [
@@ -104,7 +101,5 @@ def _wheels(context, *args, **kwargs):
 def generate_launch_description():
     """Return the four-wheel managed launch description."""
     config_dir = os.path.join(get_package_share_directory('tyre_wave_ros'), 'config')
-    arguments = [DeclareLaunchArgument(spec.name, default_value=spec.default_value, description=spec.description,
-                                       **({'choices': list(spec.choices)} if spec.choices else {}))
-                 for spec in checks.common_arguments(WHEELS, config_dir)]
+    arguments = checks.declarations(checks.common_arguments(WHEELS, config_dir), DeclareLaunchArgument)
     return LaunchDescription([*arguments, OpaqueFunction(function=_wheels)])

@@ -68,19 +68,15 @@ def _on_exit(wheel, executable):
 
 def _chain(context, *args, **kwargs):
     """Check every argument, then return the nodes (nothing starts if one argument is bad)."""
-    checks.refuse_unknown(context.launch_configurations, [spec.name for spec in _arguments('')], LAUNCH_FILE)
-    level = checks.log_level(_value(context, 'log_level'))
-    use_sim_time = checks.flag('use_sim_time', _value(context, 'use_sim_time'))
-    checks.flag('shutdown_on_error', _value(context, 'shutdown_on_error'))
-    prefix = checks.namespace(_value(context, 'namespace'))
-    estimator = checks.params_file('estimator_params', _value(context, 'estimator_params'),
-                                   'every estimator would run on its defaults')
-    files = {wheel: checks.params_file(f'{wheel}_params', _value(context, f'{wheel}_params'),
-                                       f'the {wheel} wheel would run the default tyre') for wheel in WHEELS}
+    settings = checks.checked_settings(context.launch_configurations, lambda name: _value(context, name),
+                                       [spec.name for spec in _arguments('')], WHEELS, LAUNCH_FILE,
+                                       [('estimator_params', 'every estimator would run on its defaults')])
+    level, use_sim_time, prefix = settings.log_level, settings.use_sim_time, settings.namespace
+    estimator = settings.params_files['estimator_params']
     actions = []
     for wheel in WHEELS:
         for executable in EXECUTABLES:
-            params = estimator if executable == 'spectrum_estimator_node' else files[wheel]
+            params = estimator if executable == 'spectrum_estimator_node' else settings.params_files[f'{wheel}_params']
             node = Node(
                 package='tyre_wave_ros', executable=executable, name=executable, namespace=f'{prefix}/{wheel}',
                 parameters=[params, {'use_sim_time': use_sim_time}],
@@ -94,7 +90,5 @@ def _chain(context, *args, **kwargs):
 def generate_launch_description():
     """Return the per-wheel estimator + tyre node launch description."""
     config_dir = os.path.join(get_package_share_directory('tyre_wave_ros'), 'config')
-    arguments = [DeclareLaunchArgument(spec.name, default_value=spec.default_value, description=spec.description,
-                                       **({'choices': list(spec.choices)} if spec.choices else {}))
-                 for spec in _arguments(config_dir)]
+    arguments = checks.declarations(_arguments(config_dir), DeclareLaunchArgument)
     return LaunchDescription([*arguments, OpaqueFunction(function=_chain)])

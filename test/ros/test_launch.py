@@ -163,6 +163,30 @@ def test_bad_launch_argument_starts_nothing_and_names_it(launch_module, override
     assert fragment in str(info.value)
 
 
+def test_checked_settings_checks_in_one_order_and_the_launch_files_own_files_first(tmp_path):
+    """What the three launch files share: the first bad argument in the fixed order is the one named."""
+    from tyre_wave_ros.ros.launch_arguments import LaunchArgumentError, checked_settings
+
+    wheel = tmp_path / 'fl.yaml'
+    wheel.write_text('{}\n')
+    values = {'log_level': 'INFO', 'use_sim_time': 'True', 'shutdown_on_error': 'false', 'namespace': '/car/',
+              'front_left_params': str(wheel), 'estimator_params': str(wheel)}
+    declared = list(values)
+    own = [('estimator_params', 'every estimator would run on its defaults')]
+    settings = checked_settings(values, values.__getitem__, declared, ('front_left',), 'x.launch.py', own)
+    assert (settings.log_level, settings.use_sim_time, settings.namespace) == ('info', True, '/car')
+    assert settings.params_files == {'estimator_params': str(wheel), 'front_left_params': str(wheel)}
+    for bad, fragment in [({'zz': '1', 'log_level': 'loud'}, 'unknown launch argument zz:=...'),
+                          ({'log_level': 'loud', 'use_sim_time': 'yes'}, "log_level:='loud'"),
+                          ({'namespace': 'car', 'estimator_params': '/no.yaml'}, "namespace:='car'"),
+                          ({'estimator_params': '/no.yaml', 'front_left_params': '/no/fl.yaml'},
+                           'estimator_params:=/no.yaml: no such file; every estimator would run on its defaults')]:
+        given = {**values, **bad}
+        with pytest.raises(LaunchArgumentError) as info:
+            checked_settings(given, given.__getitem__, declared, ('front_left',), 'x.launch.py', own)
+        assert fragment in str(info.value), (bad, str(info.value))
+
+
 def test_a_wheel_exiting_with_an_error_shuts_the_launch_down(launch_module):
     _, actions, context = _run(launch_module)
     nodes = [a for a in actions if a.kind == 'Node']

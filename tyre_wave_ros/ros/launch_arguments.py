@@ -1,9 +1,9 @@
 """Launch arguments shared by the launch files in ``launch/``, and their checks (no ``launch`` import here).
 
-Both launch files (``four_wheels.launch.py``, ``psd_chain.launch.py``) declare the
-arguments of :func:`common_arguments` (one params file per wheel, ``namespace``,
-``use_sim_time``, ``log_level``, ``shutdown_on_error``) and check every value with
-the functions here before any node starts:
+The launch files (``four_wheels.launch.py``, ``four_wheels_lifecycle.launch.py``,
+``psd_chain.launch.py``) declare the arguments of :func:`common_arguments` (one params
+file per wheel, ``namespace``, ``use_sim_time``, ``log_level``, ``shutdown_on_error``)
+and check every value with :func:`checked_settings` before any node starts:
 
 * launch_ros only warns about a ``parameters`` file that does not exist and starts
   the node without it, i.e. on its defaults; :func:`params_file` refuses it.
@@ -21,14 +21,15 @@ the functions here before any node starts:
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from ..core.errors import TyreWaveError
 
-__all__ = ['BOOLEANS', 'LOG_LEVELS', 'ArgumentSpec', 'LaunchArgumentError', 'LaunchFailedError',
-           'common_arguments', 'flag', 'log_level', 'log_level_arguments', 'logger_name', 'namespace',
-           'params_file', 'refuse_unknown', 'wheel_failed']
+__all__ = ['BOOLEANS', 'LOG_LEVELS', 'ArgumentSpec', 'LaunchArgumentError', 'LaunchFailedError', 'WheelSettings',
+           'checked_settings', 'common_arguments', 'declarations', 'flag', 'log_level', 'log_level_arguments',
+           'logger_name', 'namespace', 'params_file', 'refuse_unknown', 'wheel_failed']
 
 LOG_LEVELS = ('debug', 'info', 'warn', 'error', 'fatal')
 BOOLEANS = {'true': True, 'false': False}
@@ -68,6 +69,48 @@ def common_arguments(wheels: Sequence[str], config_dir: str) -> list[ArgumentSpe
                      'error', ('true', 'false')),
     ]
     return specs
+
+
+@dataclass(frozen=True)
+class WheelSettings:
+    """The checked values of :func:`common_arguments` (and of a launch file's own params files)."""
+
+    log_level: str
+    use_sim_time: bool
+    namespace: str
+    #: Argument name (``<wheel>_params``, and the launch file's own ones) -> the checked path.
+    params_files: dict[str, str]
+
+
+def checked_settings(given: Iterable[str], value: Callable[[str], str], declared: Iterable[str],
+                     wheels: Sequence[str], launch_file: str,
+                     own_files: Sequence[tuple[str, str]] = ()) -> WheelSettings:
+    """Check every argument of a launch file, in one order, before any node starts; return the values.
+
+    ``given``: the launch configurations in force; ``value(name)``: the text of one; ``declared``: the argument
+    names of the file; ``own_files``: ``(argument, without_it)`` of its params files other than the wheels'
+    (checked before them, see :func:`params_file`).
+    """
+    refuse_unknown(given, declared, launch_file)
+    level = log_level(value('log_level'))
+    use_sim_time = flag('use_sim_time', value('use_sim_time'))
+    flag('shutdown_on_error', value('shutdown_on_error'))
+    prefix = namespace(value('namespace'))
+    files = {name: params_file(name, value(name), without_it) for name, without_it in own_files}
+    for wheel in wheels:
+        name = f'{wheel}_params'
+        files[name] = params_file(name, value(name), f'the {wheel} wheel would run the default tyre')
+    return WheelSettings(level, use_sim_time, prefix, files)
+
+
+def declarations(specs: Iterable[ArgumentSpec], declare: Callable[..., Any]) -> list[Any]:
+    """Return ``declare(name, default_value=..., description=..., choices=...)`` of each spec.
+
+    ``declare`` is launch's ``DeclareLaunchArgument`` (given by the launch file: this module imports no launch).
+    """
+    return [declare(spec.name, default_value=spec.default_value, description=spec.description,
+                    **({'choices': list(spec.choices)} if spec.choices else {}))
+            for spec in specs]
 
 
 def refuse_unknown(given: Iterable[str], declared: Iterable[str], launch_file: str) -> None:
