@@ -17,7 +17,7 @@ import numpy as np
 
 from ..core.errors import TyreWaveError
 from ..signal.streaming import MAX_ABS_DISPLACEMENT_M, MAX_SAMPLE_RATE_HZ
-from .conversions import float_array, to_field
+from .conversions import HUB_FORCE_FIELDS, float_array, to_field
 
 __all__ = [
     'GAP_TOLERANCE_SAMPLES',
@@ -35,15 +35,9 @@ __all__ = [
     'stamp_ns',
 ]
 
-#: ``HubForceSamples`` field -> output of :class:`tyre_wave_ros.model.time_domain.HubForceSamples`.
-HUB_FORCE_SAMPLES_FIELDS: tuple[tuple[str, str], ...] = (
-    ('total_n', 'total'),
-    ('contact_patch_n', 'contact_patch'),
-    ('free_belt_n', 'free_belt'),
-    ('free_acoustic_n', 'free_acoustic'),
-    ('forced_acoustic_n', 'forced_acoustic'),
-    ('circumferential_n', 'circumferential'),
-)
+#: ``HubForceSamples`` field -> output of :class:`tyre_wave_ros.model.time_domain.HubForceSamples`: the fields and
+#: component names of ``HubForceSpectrum``.
+HUB_FORCE_SAMPLES_FIELDS: tuple[tuple[str, str], ...] = HUB_FORCE_FIELDS
 #: Longest chunk accepted, samples (the estimator's default ``max_chunk_samples``).
 MAX_CHUNK_SAMPLES = 1 << 20
 #: Largest mismatch between a chunk's stamp and the expected one (the previous stamp + its length / rate)
