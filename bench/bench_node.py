@@ -31,7 +31,6 @@ import contextlib
 import json
 import os
 import platform
-import signal
 import subprocess
 import sys
 import tempfile
@@ -43,7 +42,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))     # ratio.py, ros_env.py
-from ros_env import reserve_domain  # noqa: E402
+from ros_env import reserve_domain, stop  # noqa: E402
 
 BIN = Path(sys.executable).parent
 CONFIG = REPO / 'config' / 'default_tyre.yaml'
@@ -218,12 +217,7 @@ def bench_floor_ratio(client: Client, quantity: str, sizes: tuple[int, ...], pai
                 print(comparison.line(), flush=True)
                 comparisons.append(comparison)
         finally:
-            floor.send_signal(signal.SIGINT)
-            try:
-                floor.wait(10)
-            except subprocess.TimeoutExpired:
-                floor.kill()
-                floor.wait()
+            stop(floor)
     return comparisons
 
 
@@ -349,12 +343,7 @@ def floor_ratio_main(args: argparse.Namespace) -> int:
                                             args.pairs, args.calls)
         finally:
             client.close()
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            stop(proc)
         log.unlink(missing_ok=True)
     print(f'\ntyre_wave_node against a minimal server: {platform.node()}, {os.cpu_count()} cores, ROS_DOMAIN_ID '
           f'{domain} (LOCALHOST); surrogate ready after {surrogate_s}; 1-minute load average before / after: '
@@ -402,12 +391,7 @@ def main() -> int:
             throughput = [] if args.service_only else bench_throughput(client, proc.pid, rates, seconds)
         finally:
             client.close()
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            stop(proc)
         log.unlink(missing_ok=True)
 
     print(f'tyre_wave_node benchmark: {platform.node()}, {os.cpu_count()} cores, Python {platform.python_version()}, '

@@ -27,7 +27,6 @@ import contextlib
 import json
 import os
 import platform
-import signal
 import statistics
 import subprocess
 import sys
@@ -39,7 +38,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_node import CONFIG, Client, start_node  # noqa: E402
-from ros_env import reserve_domain, spin_until_stopped  # noqa: E402
+from ros_env import reserve_domain, spin_until_stopped, stop  # noqa: E402
 
 QUANTITY = 'hub_force_per_displacement'
 FREQUENCIES_HZ = np.geomspace(10.0, 2000.0, 64).tolist()
@@ -247,12 +246,7 @@ def main() -> int:
                     proc.kill()
                     proc.wait()
             for proc in (node, floor):
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+                stop(proc)
         log.unlink(missing_ok=True)
     expected = sum(r['clients'] * (args.calls * args.pairs + 1) for r in rows)   # timed and warm-up node rounds
     taken = after.get('requests', 0) - before.get('requests', 0)

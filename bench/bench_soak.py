@@ -39,7 +39,6 @@ import contextlib
 import json
 import os
 import platform
-import signal
 import subprocess
 import sys
 import tempfile
@@ -51,7 +50,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_node import CONFIG, Client, rss_mb, start_node  # noqa: E402
-from ros_env import reserve_domain  # noqa: E402
+from ros_env import reserve_domain, stop  # noqa: E402
 
 BINS = 1024
 #: Seconds between two reports of a client process.
@@ -403,12 +402,7 @@ def main() -> int:
             if load is not None:
                 load.stop()
             client.close()
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            stop(proc)
         log.unlink(missing_ok=True)
     r = result
     print(f'\n1-minute load average before / after: {load_before:.2f} / {os.getloadavg()[0]:.2f}')

@@ -30,7 +30,6 @@ import json
 import os
 import platform
 import shlex
-import signal
 import subprocess
 import sys
 import tempfile
@@ -40,7 +39,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_node import CONFIG, REPO, Client  # noqa: E402
 from ratio import add_ratio_arguments, compare, write_json  # noqa: E402
-from ros_env import reserve_domain, spin_until_stopped  # noqa: E402
+from ros_env import reserve_domain, spin_until_stopped, stop  # noqa: E402
 
 QUANTITY = 'hub_force_per_displacement'
 #: Seconds after which an unanswered first request is sent again.
@@ -152,12 +151,7 @@ class StartUp:
                     sends += 1
                 executor.spin_once(timeout_sec=0.002)
         finally:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            stop(proc, 20.0)
             log.close()
             node.destroy_client(cli)
 

@@ -22,8 +22,6 @@ import contextlib
 import json
 import os
 import platform
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -33,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_node import Client, start_node  # noqa: E402
-from ros_env import reserve_domain  # noqa: E402
+from ros_env import reserve_domain, stop  # noqa: E402
 
 
 def main() -> int:
@@ -157,12 +155,7 @@ def main() -> int:
                 'change_to_ready_node_reported_s': float(node_ready.get('surrogate_ready_after_request_s', 'nan'))}
         finally:
             client.close()
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            stop(proc)
             log.unlink(missing_ok=True)
     print(f'tyre_wave_node surrogate benchmark: {platform.node()}, {os.cpu_count()} cores, ROS_DOMAIN_ID {domain}; '
           f'1-min load before/after {load_before:.2f}/{os.getloadavg()[0]:.2f} (shared machine: as measured)')

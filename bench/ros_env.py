@@ -1,13 +1,15 @@
-"""What the ROS benchmarks share: a hermetic ROS domain, and spinning a floor node until it is stopped."""
+"""What the ROS benchmarks share: a hermetic ROS domain, spinning a floor node until it is stopped, stopping one."""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import signal
+import subprocess
 import tempfile
 from typing import Any
 
-__all__ = ['reserve_domain', 'spin_until_stopped']
+__all__ = ['reserve_domain', 'spin_until_stopped', 'stop']
 
 
 def reserve_domain(stack: contextlib.ExitStack) -> int:
@@ -35,3 +37,13 @@ def spin_until_stopped(node: Any) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
+    """Stop a node process as Ctrl-C does (SIGINT); kill it if it has not exited within ``timeout_s``."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
