@@ -188,7 +188,9 @@ def test_docs_are_current_about_set_up_launch_defaults_order_and_images():
     readme = (REPO / 'README.md').read_text()
     node_md = (REPO / 'docs' / 'node.md').read_text()
     assert 'for the lead to integrate' not in node_md
-    assert '~1 min' not in readme and '96 s' in readme       # measured, not hoped
+    # No set-up times in the README (they depend on the machine and its load): neither hoped nor measured ones.
+    quick_start = readme[readme.index('## Quick start'):readme.index('## The node')]
+    assert not re.search(r'\d\s*(s|min|seconds?|minutes?)\b', quick_start), quick_start
     # The launch defaults as both launch files declare them (tyre_wave_ros.ros.launch_arguments).
     from tyre_wave_ros.ros.launch_arguments import common_arguments
 
