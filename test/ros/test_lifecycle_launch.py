@@ -112,5 +112,7 @@ def test_with_launch_installed_the_file_loads_with_launchs_api():
     pytest.importorskip('launch_ros', reason='launch_ros is not installed in this interpreter (not on PyPI)')
     from launch.launch_description_sources import PythonLaunchDescriptionSource
 
-    description = PythonLaunchDescriptionSource(str(LAUNCH_FILE)).get_launch_description(None)
+    from launch import LaunchContext
+
+    description = PythonLaunchDescriptionSource(str(LAUNCH_FILE)).get_launch_description(LaunchContext())
     assert {a.name for a in description.get_launch_arguments()} >= {'namespace', 'shutdown_on_error'}
