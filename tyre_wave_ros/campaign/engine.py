@@ -256,13 +256,22 @@ def _has_bokeh() -> bool:
 
 
 def _serves(url: str) -> bool:
+    """Whether the dashboard page answers at ``url``.
+
+    A scheduler without a dashboard answers at once (404) or refuses the connection; bokeh renders its first
+    page slowly on a loaded machine, so an answer that does not come within the timeout counts as served.
+    """
     import urllib.error
     import urllib.request
 
     try:
         with urllib.request.urlopen(url, timeout=3.0) as answer:   # noqa: S310 (the scheduler's own http URL)
             return answer.status == 200
-    except (urllib.error.URLError, OSError, ValueError):
+    except TimeoutError:
+        return True
+    except urllib.error.URLError as exc:
+        return isinstance(exc.reason, TimeoutError)
+    except (OSError, ValueError):
         return False
 
 
