@@ -108,6 +108,11 @@ def test_shutdown_on_error_false_keeps_the_failure_out_of_the_exit_code_until_th
     proc = _start('four_wheels.launch.py', f'front_right_params:={bad}', 'shutdown_on_error:=false')
     lines = _read_until(proc, lambda seen: sum('loaded tyre' in line for line in seen) == 3
                         and any('exited with code 2' in line or 'process has died' in line for line in seen))
+    # Not at once: launch writes 'process has died' from the coroutine that then marks the process ended, and
+    # a SIGINT between the two (launch keeps Python's KeyboardInterrupt handler) ends that coroutine, so launch
+    # waits for the dead process for good (SIGTERM, SIGKILL, a hang). Reacting to the line within microseconds
+    # hits that window of launch itself; a Ctrl-C from a terminal does not.
+    time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     out = ''.join(lines) + _end(proc)
     assert 'shutdown_on_error ended the launch' not in out, out
