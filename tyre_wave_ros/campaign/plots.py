@@ -1,4 +1,10 @@
-"""PNG plots of a campaign (matplotlib, Agg back end): drawing only, the numbers come from :mod:`.campaign`."""
+"""PNG plots of a campaign (matplotlib, Agg canvas): drawing only, the numbers come from :mod:`.campaign`.
+
+Drawn as the validation plots are (:func:`..bag.plots.figure`): figures on an
+Agg canvas without :mod:`matplotlib.pyplot`, with fixed margins in inches
+instead of ``tight_layout`` or the constrained layout (both draw a figure once
+more to measure it); the left margin is sized from the longest bag name.
+"""
 
 from __future__ import annotations
 
@@ -10,16 +16,25 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['plot_campaign']
+from ..bag.plots import DPI, figure
+
+__all__ = ['plot_campaign', 'warm_up']
+
+#: Width of one character of the bag names (8 pt tick labels), inches: sizes the left margin.
+_NAME_CHAR_IN = 0.075
 
 
-def _pyplot() -> Any:
-    import matplotlib
+def warm_up() -> None:
+    """Import matplotlib's figure and Agg canvas and load the font (what the first drawing costs), drawing nothing.
 
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    A campaign calls it in a thread while the workers validate, so that the report's plots
+    cost only their drawing.
+    """
+    import io
 
-    return plt
+    fig, ax = figure(2.0, 2.0)
+    ax.set_title('0')
+    fig.savefig(io.BytesIO(), format='png')
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -27,7 +42,7 @@ def _save(fig: Any, path: Path) -> Path:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.stem}.', suffix='.png')
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)
+        fig.savefig(tmp, dpi=DPI, format='png')
         os.replace(tmp, path)
     finally:
         Path(tmp).unlink(missing_ok=True)
@@ -41,15 +56,16 @@ def plot_campaign(rows: Sequence[dict[str, Any]], band_names: Sequence[str], ban
     ``band_db`` has shape ``(len(rows), len(band_names))``: the band level
     errors of each bag in dB, NaN where a bag has none (failed, no bins).
     """
-    plt = _pyplot()
     written = []
     names = [r['output'] for r in rows]
     level = np.array([np.nan if r.get('overall_level_error_db') is None else r['overall_level_error_db']
                       for r in rows], dtype=float)
     failed = np.array([bool(r['error']) for r in rows])
     y = np.arange(len(rows))
-    height = max(2.5, 0.28 * len(rows) + 1.2)
-    fig, ax = plt.subplots(figsize=(8, height))
+    rows_in = 0.28 * len(rows)
+    left_in = 0.3 + _NAME_CHAR_IN * max((len(n) for n in names), default=4)
+    fig, ax = figure(left_in + 6.0, max(2.5, rows_in + 1.2), left_in=left_in, right_in=0.3, bottom_in=0.6,
+                     top_in=0.4)
     ax.barh(y[~failed], np.nan_to_num(level[~failed]), color='tab:blue')
     for i in y[failed]:
         ax.text(0.0, i, ' failed (see campaign.md)', va='center', color='tab:red', fontsize=8)
@@ -60,22 +76,27 @@ def plot_campaign(rows: Sequence[dict[str, Any]], band_names: Sequence[str], ban
     ax.set_xlabel('overall level error, predicted - measured (dB)')
     ax.set_title(f'Level error of total_n per bag ({int((~failed).sum())} validated, {int(failed.sum())} failed)')
     ax.grid(True, axis='x', alpha=0.3)
-    fig.tight_layout()
     written.append(_save(fig, out_dir / 'campaign_level_error.png'))
-    plt.close(fig)
 
     ok = ~failed & np.isfinite(band_db).any(axis=1)
     if ok.any():
         m = band_db[ok]
         x = np.arange(len(band_names))
-        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(10, height + 4), sharex=True, layout='constrained',
-                                       gridspec_kw={'height_ratios': [max(len(m), 3), 4]})
+        kept = [n for n, keep in zip(names, ok, strict=True) if keep]
+        left_in = 0.3 + _NAME_CHAR_IN * max((len(n) for n in kept), default=4)
+        map_in, box_in = max(0.28 * len(m), 1.2), 2.4
+        width_in, height_in = left_in + 8.6, 0.5 + map_in + 0.5 + box_in + 1.1
+        fig, (ax1, ax2) = figure(width_in, height_in, left_in=left_in, right_in=1.6, bottom_in=1.1, top_in=0.5,
+                                 hspace=0.5 / ((map_in + box_in) / 2), nrows=2, ncols=1, sharex=True,
+                                 gridspec_kw={'height_ratios': [map_in, box_in]})
         limit = float(np.nanmax(np.abs(m))) or 1.0
         image = ax1.imshow(m, aspect='auto', cmap='RdBu_r', vmin=-limit, vmax=limit, interpolation='nearest')
         ax1.set_yticks(np.arange(len(m)))
-        ax1.set_yticklabels([n for n, keep in zip(names, ok, strict=True) if keep], fontsize=8)
+        ax1.set_yticklabels(kept, fontsize=8)
         ax1.set_title('Third-octave band level error per bag (dB, predicted - measured)')
-        fig.colorbar(image, ax=[ax1, ax2], label='band level error (dB)', shrink=0.6)
+        bar = fig.add_axes((1.0 - 1.35 / width_in, 1.1 / height_in, 0.2 / width_in,
+                            (height_in - 1.6) / height_in))
+        fig.colorbar(image, cax=bar, label='band level error (dB)')
         columns = [m[:, i][np.isfinite(m[:, i])] for i in range(len(band_names))]
         present = [i for i, c in enumerate(columns) if c.size]
         ax2.boxplot([columns[i] for i in present], positions=x[present], widths=0.6)
@@ -87,5 +108,4 @@ def plot_campaign(rows: Sequence[dict[str, Any]], band_names: Sequence[str], ban
         ax2.set_xticklabels(band_names, rotation=60)
         ax2.set_xlabel('third-octave band, nominal centre (Hz)')
         written.append(_save(fig, out_dir / 'campaign_bands.png'))
-        plt.close(fig)
     return written
