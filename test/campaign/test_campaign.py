@@ -338,6 +338,29 @@ def test_campaign_report_and_plots(tmp_path):
     assert csv_rows[1]['band_25_hz_db'] == '' and csv_rows[1]['band_20_hz_db'] == '1.5'
 
 
+def test_campaign_plots_keep_long_bag_names_inside_the_picture(tmp_path):
+    """The left margin grows with the longest name: nothing is drawn at the picture's left edge, and it is wider."""
+    from matplotlib.image import imread
+
+    from tyre_wave_ros.campaign.plots import plot_campaign
+
+    def draw(name_chars, folder):
+        rows = [{'output': f'{i}'.rjust(name_chars, 'n'), 'error': '', 'overall_level_error_db': 0.5 * i}
+                for i in range(4)]
+        bands = np.tile(np.linspace(-1.0, 1.0, len(BAND_COLUMNS)), (4, 1))
+        folder.mkdir()
+        return {p.name: imread(p) for p in plot_campaign(rows, [c[5:-6] for c in BAND_COLUMNS], bands, folder)}
+
+    short, long = draw(4, tmp_path / 'short'), draw(48, tmp_path / 'long')
+    assert set(long) == {'campaign_level_error.png', 'campaign_bands.png'}
+    for name, image in long.items():
+        assert image.shape[1] > short[name].shape[1], name
+        edge = image[:, :4, :3]
+        assert np.all(edge > 0.99), f'{name}: something drawn at the left edge (a name cut off)'
+        labels = image[:, 4:int(0.3 * image.shape[1]), :3]
+        assert np.any(labels < 0.5), f'{name}: no bag names drawn'
+
+
 @pytest.mark.slow
 def test_multistart_fit_on_the_real_cluster(cluster, tmp_path):
     """``tyre-wave fit --starts`` on the same engine: the fits run on the scheduler's workers."""
@@ -414,10 +437,16 @@ def test_local_cluster_workers_get_the_filter():
             'with engine.dask_client(workers=1, dashboard_address=None) as client:\n'
             '    print("WORKERS", sorted(set(client.run(installed).values())))\n'
             '    print("PLUGINS", QuietHeartbeatAtShutdown.name in client.run_on_scheduler(\n'
-            '        lambda dask_scheduler: list(dask_scheduler.worker_plugins)))\n')
+            '        lambda dask_scheduler: list(dask_scheduler.worker_plugins)))\n'
+            '    warm = client.run(lambda: "tyre_wave_ros.campaign.bags" in __import__("sys").modules)\n'
+            '    print("WARM", sorted(set(warm.values())))\n'
+            '    profiler = client.run(lambda dask_worker: "profile" in dask_worker.periodic_callbacks)\n'
+            '    print("PROFILER", sorted(set(profiler.values())))\n')
     done = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert 'WORKERS [True]' in done.stdout and 'PLUGINS True' in done.stdout, done.stdout
+    assert 'WARM [True]' in done.stdout, done.stdout          # forked from the server that imported the package
+    assert 'PROFILER [False]' in done.stdout, done.stdout     # no dashboard, so no profiler feeding it
 
 
 def test_unreachable_scheduler_is_one_clear_error(monkeypatch):

@@ -29,6 +29,7 @@ import math
 import os
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -333,6 +334,8 @@ def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | 
                 n_workers = len(client.scheduler_info().get('workers', {}))
                 echo(f'campaign: {len(todo)} bags on {n_workers} Dask worker(s) at {client.scheduler.address}; '
                      + dashboard_line(client))
+                if report_plots:
+                    _warm_up_report_plots()
                 _run_tasks(client, todo, rows, out, table, progress, echo)
         except (KeyboardInterrupt, Terminated):
             # Report what is complete, including bags finished on a worker but not yet seen here; then stop.
@@ -352,6 +355,23 @@ def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | 
     result = CampaignResult(table(), reused, time.monotonic() - start, n_workers)
     write_campaign_report(result, out, plots=report_plots)
     return result
+
+
+def _warm_up_report_plots() -> None:
+    """Import and warm up matplotlib for the report in a thread of this process while the workers validate.
+
+    This process mostly waits meanwhile; the report then pays only for its drawing. A
+    failure here is left to the report itself, which imports the same modules again.
+    """
+    def warm() -> None:
+        try:
+            from .plots import warm_up
+
+            warm_up()
+        except Exception:  # noqa: BLE001,S110 - the report's own import gives the error, if any
+            pass
+
+    threading.Thread(target=warm, name='tyre-wave-report-plots', daemon=True).start()
 
 
 def _run_tasks(client: Any, todo: Sequence[BagJob], rows: dict[str, dict[str, Any]], out: Path,

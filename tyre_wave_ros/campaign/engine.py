@@ -167,18 +167,22 @@ WORKER_PRELOAD = ('distributed', 'tyre_wave_ros.campaign.bags')
 
 
 def _fork_server(preload: Sequence[str]) -> None:
-    """Have local workers forked from one server process that imported ``preload`` once (before it starts).
+    """Start the server process that local workers are forked from, importing ``preload`` once (if not running).
 
     Spawned workers each import Dask, numpy and the package anew (the largest
     part of a short campaign); forked from a server that imported them, they
-    start warm.  The server is started by the first cluster of this process
-    and serves the later ones; a module that cannot be imported there is left
-    to the worker (``multiprocessing`` ignores it).
+    start warm.  It is started before this process imports Dask itself, so that
+    the two imports overlap; it serves this process's later clusters too, and
+    a worker restarted after a crash.  A module that cannot be imported there
+    is left to the worker (``multiprocessing`` ignores it).
     """
-    from distributed.utils import get_mp_context
+    import multiprocessing
+    from multiprocessing import forkserver
 
-    context = get_mp_context()     # with multiprocessing-method 'forkserver' (dask_client): that context
-    context.set_forkserver_preload(list(dict.fromkeys([*WORKER_PRELOAD, *preload])))
+    # The context LocalCluster takes with multiprocessing-method 'forkserver' (distributed.utils.get_mp_context):
+    # multiprocessing's one fork server, whose preload counts only when it starts.
+    multiprocessing.get_context('forkserver').set_forkserver_preload(list(dict.fromkeys([*WORKER_PRELOAD, *preload])))
+    forkserver.ensure_running()
 
 
 @contextmanager
@@ -190,7 +194,8 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, *,
     :data:`WORKER_PRELOAD` and ``preload`` once (:func:`_fork_server`); it
     serves its dashboard only with a ``dashboard_address`` (``':8787'``: that
     port, or a free one if it is taken), since starting the dashboard costs
-    more than a short campaign's tasks.
+    more than a short campaign's tasks; the workers' profiler, which only the
+    dashboard shows, runs only then too.
 
     Raises
     ------
@@ -199,6 +204,13 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, *,
         (:func:`probe_scheduler`); the scheduler does not answer within :data:`CONNECT_TIMEOUT_S`, or no
         worker joins it in that time.
     """
+    local = scheduler is None
+    n = workers or cpu_count()
+    if local and not 1 <= n <= max_local_workers():
+        raise EngineError(f'{n} local workers asked for; allowed: 1 to {max_local_workers()} '
+                          f'({MAX_WORKERS_PER_CPU} per CPU, {cpu_count()} CPUs here)')
+    if local and importlib.util.find_spec('distributed') is not None:
+        _fork_server(preload)
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError as exc:      # optional: rosdep has no key for Dask (package.xml)
@@ -224,16 +236,14 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, *,
         finally:
             client.close()
         return
-    n = workers or cpu_count()
-    if not 1 <= n <= max_local_workers():
-        raise EngineError(f'{n} local workers asked for; allowed: 1 to {max_local_workers()} '
-                          f'({MAX_WORKERS_PER_CPU} per CPU, {cpu_count()} CPUs here)')
     import dask
 
-    # Kept while the cluster runs, so that a worker restarted after a crash is forked warm too.
-    with dask.config.set({'distributed.worker.multiprocessing-method': 'forkserver'}):
+    # Kept while the cluster runs, so that a worker restarted after a crash is forked warm too. The workers'
+    # statistical profiler (a stack sample of the task every 10 ms, about 6 % of a validation) only feeds the
+    # dashboard: off without one.
+    with dask.config.set({'distributed.worker.multiprocessing-method': 'forkserver',
+                          'distributed.worker.profile.enabled': dashboard_address is not None}):
         with warnings.catch_warnings():
-            _fork_server(preload)
             # Port 8787 taken (another cluster on this machine): Dask picks a free one, and dashboard_line shows it.
             warnings.filterwarnings('ignore', message='Port .* is already in use', category=UserWarning)
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
