@@ -61,11 +61,9 @@ def _child(conn: Any, parent_end: Any) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent_end.close()
     try:
-        from .plots import figure
+        from .plots import warm_up
 
-        fig, ax = figure(2.0, 2.0)
-        ax.set_title('0')
-        fig.savefig(io.BytesIO(), format='png')      # loads the font manager and the font
+        warm_up()
     except BaseException as exc:  # noqa: BLE001 -- reported to the parent, which draws in-process
         with contextlib.suppress(Exception):
             conn.send(('error', f'{type(exc).__name__}: {exc}'))

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ['DPI', 'DRAWER', 'PLOT_MODULES', 'draw_validation', 'figure', 'plot_data', 'plot_names',
-           'plot_validation']
+           'plot_validation', 'warm_up']
 
 #: Resolution of every PNG, dots per inch.
 DPI = 110
@@ -39,6 +39,20 @@ def figure(width_in: float, height_in: float, left_in: float = 0.85, right_in: f
     fig.subplots_adjust(left=left_in / width_in, right=1.0 - right_in / width_in, bottom=bottom_in / height_in,
                         top=1.0 - top_in / height_in, hspace=hspace)
     return fig, fig.subplots(**subplots)
+
+
+def warm_up() -> None:
+    """Import matplotlib's figure and Agg canvas and load the font manager and the font, drawing nothing.
+
+    What a process's first drawing costs besides the drawing: the plotting child of
+    ``validate`` (:mod:`.plot_worker`) and a campaign's report (in a thread while the
+    workers validate) pay it ahead.
+    """
+    import io
+
+    fig, ax = figure(2.0, 2.0)
+    ax.set_title('0')
+    fig.savefig(io.BytesIO(), format='png')
 
 
 def _write(fig: Any, path: Path) -> Path:

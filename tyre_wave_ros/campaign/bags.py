@@ -365,7 +365,7 @@ def _warm_up_report_plots() -> None:
     """
     def warm() -> None:
         try:
-            from .plots import warm_up
+            from ..bag.plots import warm_up
 
             warm_up()
         except Exception:  # noqa: BLE001,S110 - the report's own import gives the error, if any

@@ -239,8 +239,8 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, *,
     import dask
 
     # Kept while the cluster runs, so that a worker restarted after a crash is forked warm too. The workers'
-    # statistical profiler (a stack sample of the task every 10 ms, about 6 % of a validation) only feeds the
-    # dashboard: off without one.
+    # statistical profiler (a stack sample of the running task every 10 ms, taken while the task waits for the
+    # GIL) only feeds the dashboard: off without one.
     with dask.config.set({'distributed.worker.multiprocessing-method': 'forkserver',
                           'distributed.worker.profile.enabled': dashboard_address is not None}):
         with warnings.catch_warnings():

@@ -18,23 +18,15 @@ import numpy as np
 
 from ..bag.plots import DPI, figure
 
-__all__ = ['plot_campaign', 'warm_up']
+__all__ = ['plot_campaign']
 
 #: Width of one character of the bag names (8 pt tick labels), inches: sizes the left margin.
 _NAME_CHAR_IN = 0.075
 
 
-def warm_up() -> None:
-    """Import matplotlib's figure and Agg canvas and load the font (what the first drawing costs), drawing nothing.
-
-    A campaign calls it in a thread while the workers validate, so that the report's plots
-    cost only their drawing.
-    """
-    import io
-
-    fig, ax = figure(2.0, 2.0)
-    ax.set_title('0')
-    fig.savefig(io.BytesIO(), format='png')
+def _name_margin_in(names: Sequence[str]) -> float:
+    """Return the left margin, inches, that holds the longest of ``names`` as 8 pt tick labels."""
+    return 0.3 + _NAME_CHAR_IN * max((len(n) for n in names), default=4)
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -62,10 +54,9 @@ def plot_campaign(rows: Sequence[dict[str, Any]], band_names: Sequence[str], ban
                       for r in rows], dtype=float)
     failed = np.array([bool(r['error']) for r in rows])
     y = np.arange(len(rows))
-    rows_in = 0.28 * len(rows)
-    left_in = 0.3 + _NAME_CHAR_IN * max((len(n) for n in names), default=4)
-    fig, ax = figure(left_in + 6.0, max(2.5, rows_in + 1.2), left_in=left_in, right_in=0.3, bottom_in=0.6,
-                     top_in=0.4)
+    left_in = _name_margin_in(names)
+    fig, ax = figure(left_in + 6.0, max(2.5, 0.28 * len(rows) + 1.2), left_in=left_in, right_in=0.3,
+                     bottom_in=0.6, top_in=0.4)
     ax.barh(y[~failed], np.nan_to_num(level[~failed]), color='tab:blue')
     for i in y[failed]:
         ax.text(0.0, i, ' failed (see campaign.md)', va='center', color='tab:red', fontsize=8)
@@ -83,7 +74,7 @@ def plot_campaign(rows: Sequence[dict[str, Any]], band_names: Sequence[str], ban
         m = band_db[ok]
         x = np.arange(len(band_names))
         kept = [n for n, keep in zip(names, ok, strict=True) if keep]
-        left_in = 0.3 + _NAME_CHAR_IN * max((len(n) for n in kept), default=4)
+        left_in = _name_margin_in(kept)
         map_in, box_in = max(0.28 * len(m), 1.2), 2.4
         width_in, height_in = left_in + 8.6, 0.5 + map_in + 0.5 + box_in + 1.1
         fig, (ax1, ax2) = figure(width_in, height_in, left_in=left_in, right_in=1.6, bottom_in=1.1, top_in=0.5,
