@@ -52,7 +52,7 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'test'))          # the test helpers: the landed estimator
 
 from ratio import MIN_PAIRS, Comparison, add_ratio_arguments, compare, write_json  # noqa: E402
-from ros_env import reserve_domain, spin_until_stopped  # noqa: E402
+from ros_env import reserve_domain, spin_until_stopped, stop  # noqa: E402
 
 from helpers.streaming_reference import StreamingEstimatorReference  # noqa: E402
 from tyre_wave_ros.signal import StreamingEstimator, WelchSettings, window_values  # noqa: E402
@@ -273,8 +273,7 @@ def bench_node(wheels: int, rate_hz: float, seconds: float, chunk: int, speed: f
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-        proc.send_signal(2)
-        proc.wait(10)
+        stop(proc)
         log.unlink(missing_ok=True)
 
 

@@ -48,6 +48,8 @@ REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 sys.path.insert(0, str(REPO))
 
+from ros_env import stop  # noqa: E402 (bench/, the script's folder)
+
 from tyre_wave_ros.signal import ChunkError, StreamingEstimator, WelchSettings  # noqa: E402
 
 RATE_HZ = 4096.0
@@ -302,12 +304,7 @@ def node(seeds: int, chunks: int) -> dict:
             executor.shutdown()
             ros.destroy_node()
             rclpy.try_shutdown(context=context)
-            proc.send_signal(2)
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            stop(proc)
     return totals
 
 

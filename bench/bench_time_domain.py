@@ -42,7 +42,7 @@ BIN = Path(sys.executable).parent
 sys.path.insert(0, str(REPO))
 
 from ratio import Comparison, add_ratio_arguments, compare, write_json  # noqa: E402
-from ros_env import reserve_domain  # noqa: E402
+from ros_env import reserve_domain, stop  # noqa: E402
 
 from tyre_wave_ros.model.parameters import default_tyre  # noqa: E402
 from tyre_wave_ros.model.time_domain import HubForceFilter  # noqa: E402
@@ -172,8 +172,7 @@ def bench_node(wheels: int, rate_hz: float, seconds: float, chunk: int) -> dict:
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-        proc.send_signal(2)
-        proc.wait(10)
+        stop(proc)
         log.unlink(missing_ok=True)
 
 
