@@ -15,7 +15,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from ..core.outputs import WRITE_ERRORS, Staging, check_outputs, write_failed
+from ..core.outputs import check_outputs, write_staged
 from ..signal.errors import SignalError
 from .arguments import CliError, check_out_folder
 
@@ -262,10 +262,8 @@ def _write_force_outputs(out: Path, f: np.ndarray, s: np.ndarray, forces: dict, 
     ``limits`` (``--uncertainty``): the bands, as columns of ``force_psd.csv`` and ``bands.csv`` and shaded
     in the plot.
     """
-    staging = Staging(out, 'force-psd')
-    try:
-        staging.create()
-        paths = [staging.path / name for name in FORCE_PSD_FILES]
+    def write(folder: Path) -> None:
+        paths = [folder / name for name in FORCE_PSD_FILES]
         with paths[0].open('w', encoding='utf-8') as fh:
             fh.write('frequency_hz,psd_m2_per_hz,' + ','.join(f'{c}_n2_per_hz' for c in components)
                      + ',total_level_db' + (',total_level_lower_db,total_level_upper_db' if limits else '') + '\n')
@@ -279,12 +277,8 @@ def _write_force_outputs(out: Path, f: np.ndarray, s: np.ndarray, forces: dict, 
             _band_csv(rows, fh, limits)
         paths[2].write_text(json.dumps(summary) + '\n', encoding='utf-8')
         _plot_force_psd(paths[3], f, forces, rows, summary, limits)
-        staging.commit(FORCE_PSD_FILES)
-    except WRITE_ERRORS as exc:
-        raise write_failed(exc, out) from None
-    finally:
-        staging.cleanup()
-    return [out / name for name in FORCE_PSD_FILES]
+
+    return write_staged(out, 'force-psd', FORCE_PSD_FILES, write)
 
 
 def _plot_force_psd(path: Path, f: np.ndarray, forces: dict, rows: list, summary: dict,

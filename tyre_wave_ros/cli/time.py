@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.outputs import WRITE_ERRORS, Staging, check_outputs, write_failed
+from ..core.outputs import check_outputs, write_staged
 from .arguments import CliError, check_out_folder
 
 __all__ = ['CLEAT_FILES', 'cleat_displacement_m', 'register']
@@ -145,19 +145,6 @@ def _plot(path: Path, t: np.ndarray, x: np.ndarray, forces: Any, title: str,
     plt.close(fig)
 
 
-def _commit(out: Path, names: tuple[str, ...], write: Any) -> list[Path]:
-    staging = Staging(out, 'time')
-    try:
-        staging.create()
-        write(staging.path)
-        staging.commit(names)
-    except WRITE_ERRORS as exc:
-        raise write_failed(exc, out) from None
-    finally:
-        staging.cleanup()
-    return [out / name for name in names]
-
-
 # ---------------------------------------------------------------------------
 # modes
 # ---------------------------------------------------------------------------
@@ -261,7 +248,7 @@ def _cmd_cleat(args: argparse.Namespace) -> int:
         _plot(folder / CLEAT_FILES[2], t, x, forces, header.lstrip('# '), (f, xs, fsp),
               min(float(t[-1]), CLEAT_LEAD_S + event_s + CLEAT_MIN_TAIL_S))
 
-    for path in _commit(Path(args.out), CLEAT_FILES, write):
+    for path in write_staged(args.out, 'time', CLEAT_FILES, write):
         print(path, file=sys.stderr)
     return 0
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.outputs import WRITE_ERRORS, Staging, check_outputs, write_failed
+from ..core.outputs import check_outputs, write_staged
 from ..model.parameters import TyreParameters
 from .arguments import CliError, check_out_folder
 
@@ -143,22 +143,18 @@ def _cmd_time_response(args: argparse.Namespace) -> int:
         raise CliError(f'no time-domain filter for this tyre: {exc}') from None
     for text in warnings[:20]:
         print(f'tyre-wave time-response: warning: {text}')
-    staging = Staging(args.out, 'time-response')
-    try:
-        staging.create()
-        _write_csv(staging.path / CSV_FILE, results, not is_csv)
+    def write(folder: Path) -> None:
+        _write_csv(folder / CSV_FILE, results, not is_csv)
         if not is_csv:
-            write_force_samples_bag(staging.path / OUTPUT_BAG, results, storage=storage, source=str(source),
+            write_force_samples_bag(folder / OUTPUT_BAG, results, storage=storage, source=str(source),
                                     topic=SAMPLES_PREDICTED_TOPIC)
         if not args.no_plot:
-            _plot(staging.path / PLOT_FILE, results, f'tyre-wave time-response: {source.name}, {tyre.name}')
-        staging.commit(names)
+            _plot(folder / PLOT_FILE, results, f'tyre-wave time-response: {source.name}, {tyre.name}')
+
+    try:
+        write_staged(args.out, 'time-response', names, write)
     except BagError as exc:
         raise CliError(str(exc)) from None
-    except WRITE_ERRORS as exc:
-        raise write_failed(exc, args.out) from None
-    finally:
-        staging.cleanup()
     total = sum(c.displacement_m.size for c, _ in results)
     print(f'{len(results)} chunk(s), {total} samples -> {args.out}/{CSV_FILE}'
           + ('' if is_csv else f', {args.out}/{OUTPUT_BAG}') + ('' if args.no_plot else f', {args.out}/{PLOT_FILE}'))

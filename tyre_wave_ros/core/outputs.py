@@ -24,12 +24,13 @@ import os
 import secrets
 import shutil
 import sqlite3
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
 from .errors import TyreWaveError, short_reason
 
-__all__ = ['WRITE_ERRORS', 'OutputError', 'OutputWriteError', 'Staging', 'check_outputs', 'write_failed']
+__all__ = ['WRITE_ERRORS', 'OutputError', 'OutputWriteError', 'Staging', 'check_outputs', 'write_failed',
+           'write_staged']
 
 #: What a failed write raises: the OS (ENOSPC, EFBIG, EIO, EROFS, EACCES ...) and sqlite3 (a bag's storage).
 WRITE_ERRORS: tuple[type[BaseException], ...] = (OSError, sqlite3.Error)
@@ -170,3 +171,23 @@ class Staging:
         for p in self.created:
             with contextlib.suppress(OSError):
                 p.rmdir()
+
+
+def write_staged(out_dir: str | os.PathLike[str], prefix: str, names: Sequence[str],
+                 write: Callable[[Path], None]) -> list[Path]:
+    """Write ``names`` into ``out_dir`` all together or not at all; return their paths there.
+
+    ``write(folder)`` writes them into a :class:`Staging` folder, which is then committed. A failed
+    write (:data:`WRITE_ERRORS`) is one :class:`OutputWriteError` naming ``out_dir``; any other
+    exception (SIGTERM is one in the CLI) passes through. Either way ``out_dir`` is left as it was.
+    """
+    staging = Staging(out_dir, prefix)
+    try:
+        staging.create()
+        write(staging.path)
+        staging.commit(names)
+    except WRITE_ERRORS as exc:
+        raise write_failed(exc, out_dir) from None
+    finally:
+        staging.cleanup()
+    return [Path(out_dir) / name for name in names]
