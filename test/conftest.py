@@ -37,6 +37,8 @@ if _DOMAIN is not None:
     os.environ.pop('ROS_LOCALHOST_ONLY', None)
     os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='tyre_wave_ros_log_'))
     os.environ.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+# A child that hangs is sent SIGABRT; it then writes every thread's stack to its stderr (helpers/hang.py).
+os.environ['PYTHONFAULTHANDLER'] = '1'
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from helpers.hang import abort_for_stacks
 from helpers.paths import BIN, REPO
 
 NODE = 'tyre_wave_node'
@@ -300,9 +301,9 @@ class NodeProcess:
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-                raise AssertionError(f'node did not stop on SIGINT within {timeout_s} s:\n{self.output()}') from None
+                abort_for_stacks(self.proc)
+                raise AssertionError(f'node did not stop on SIGINT within {timeout_s} s (its stacks at the end):\n'
+                                     f'{self.output()}') from None
         self._log.close()
         return self.proc.returncode
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers.hang import abort_for_stacks
 from helpers.node import NO_SURROGATE, RosClient, SpectrumLink, managed_node, qualified
 from helpers.paths import BIN, DEFAULT_CONFIG, REPO
 
@@ -81,7 +82,9 @@ def wait_exit(proc: LifecycleProcess, timeout_s: float = 15.0) -> int:
     try:
         return proc.proc.wait(timeout_s)
     except subprocess.TimeoutExpired:
-        raise AssertionError(f'the node did not exit after the shutdown transition:\n{proc.output()}') from None
+        abort_for_stacks(proc.proc)
+        raise AssertionError(f'the node did not exit within {timeout_s} s (its stacks at the end):\n'
+                             f'{proc.output()}') from None
 
 
 def test_a_refused_tyre_fails_configure_with_the_reason_and_stays_unconfigured(ros, tmp_path):

@@ -119,7 +119,12 @@ def run_clients(service_name: str, clients: int, calls: int, barrier: Path, time
         for proc, log in zip(procs, logs, strict=True):
             # A client's own worst case: 60 s for discovery, then up to 10 sends per call of timeout_s each;
             # plus a minute for Python and rclpy to start on a loaded machine.
-            out, _ = proc.communicate(timeout=60 + 10 * calls * timeout_s + 60)
+            try:
+                out, _ = proc.communicate(timeout=60 + 10 * calls * timeout_s + 60)
+            except subprocess.TimeoutExpired as exc:
+                abort_for_stacks(proc)
+                raise AssertionError(f'client {proc.pid} did not exit; its stdout: {exc.stdout!r}; its stderr, '
+                                     f'with its stacks at the end: {log.read_text()[-6000:]}') from None
             assert proc.returncode == 0, out + log.read_text()[-2000:]
             results.append(json.loads(out.strip().splitlines()[-1]))
         return results
@@ -135,6 +140,7 @@ if __name__ == '__main__' and sys.argv[1:2] == ['client']:
 
 
 
+from helpers.hang import abort_for_stacks  # noqa: E402
 from helpers.node import RosClient, managed_node  # noqa: E402
 
 pytestmark = pytest.mark.ros
