@@ -144,12 +144,12 @@ def test_displacement_psd_validation_names_the_field(f, s, text):
         displacement_psd_from_msg(SimpleNamespace(frequencies_hz=[1.0, 2.0], psd_m2_per_hz=[1.0, 1.0]), 1)
 
 
-def test_the_tyre_node_and_the_cli_do_not_import_scipy_signal():
-    """scipy.signal costs 1-2 s of start-up; only the estimator and estimate need it."""
+def test_the_nodes_and_the_cli_do_not_import_scipy_signal():
+    """scipy.signal costs 1-2 s of start-up; only offline estimates (welch_psd, coherence) need it."""
     import subprocess
     import sys
 
-    code = ('import sys, tyre_wave_ros.ros.tyre_node, tyre_wave_ros.bag.validate\n'
+    code = ('import sys, tyre_wave_ros.ros.tyre_node, tyre_wave_ros.ros.estimator_node, tyre_wave_ros.bag.validate\n'
             'from tyre_wave_ros.cli.main import build_parser\n'
             'build_parser()\n'
             'print("scipy.signal" in sys.modules)')

@@ -35,6 +35,7 @@ from tyre_wave_ros.signal import (
     welch_psd,
     window_values,
 )
+from tyre_wave_ros.signal.spectral import WINDOWS, detrend
 
 # ISO 8608:2016 Table 1, geometric mean G_d(n0) at n0 = 0.1 cycles/m, in 1e-6 m^3 (typed from the standard).
 ISO8608_TABLE = {'A': 16, 'B': 64, 'C': 256, 'D': 1024, 'E': 4096, 'F': 16384, 'G': 65536, 'H': 262144}
@@ -116,6 +117,33 @@ def test_band_mean_square_of_a_white_psd_is_psd_times_bandwidth():
     assert np.isnan(coarse[0])                           # a band without bins is NaN, not 0
     partial = band_mean_square(np.arange(0.0, 2048.5, 1.0), np.ones(2049), b)
     assert np.isfinite(partial[b.nominal.index('1600')]) and np.isnan(partial[b.nominal.index('2000')])
+
+
+# -- windows and detrending: numpy here, scipy.signal as the independent reference --
+@pytest.mark.parametrize('name', WINDOWS)
+def test_every_window_is_scipys_periodic_window(name):
+    """window_values is computed without scipy.signal; it equals get_window(name, N, fftbins=True) exactly."""
+    import scipy.signal
+
+    for n in (1, 2, 3, 8, 9, 63, 64, 100, 1000, 4096, 4097, 1 << 16):
+        np.testing.assert_array_equal(window_values(name, n), scipy.signal.get_window(name, n, fftbins=True),
+                                      err_msg=f'{name} of {n} samples')
+
+
+@pytest.mark.parametrize('kind', ['constant', 'linear'])
+def test_detrend_removes_what_scipy_removes(kind):
+    """Mean or least-squares line per row, as scipy.signal.detrend; to rounding (1e-14 of the record's scale)."""
+    import scipy.signal
+
+    rng = np.random.default_rng(3)
+    for shape in [(8,), (1000,), (5, 64), (3, 4097)]:
+        n = shape[-1]
+        x = 1e-3 * rng.standard_normal(shape) + 5e-3 * np.arange(n) / n + 2e-3
+        np.testing.assert_allclose(detrend(x, kind), scipy.signal.detrend(x, type=kind, axis=-1), rtol=0,
+                                   atol=1e-14 * float(np.max(np.abs(x))), err_msg=str(shape))
+    line = 4e-3 * np.arange(50) / 50 - 1e-3                     # a line leaves nothing; a constant leaves a line
+    assert np.max(np.abs(detrend(line, 'linear'))) < 1e-17
+    assert np.max(np.abs(detrend(line, 'constant'))) == pytest.approx(2e-3, rel=0.05)
 
 
 # -- scalings --

@@ -51,7 +51,6 @@ from typing import Any
 
 import numpy as np
 import rclpy  # noqa: F401 - the module both nodes run on; tests patch estimator_node.rclpy
-import scipy.signal  # noqa: F401 - at start-up, not at the first estimate (the import is slow)
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult

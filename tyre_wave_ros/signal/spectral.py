@@ -112,14 +112,41 @@ class WelchSettings:
         return self.segment_length + (int(self.averages) - 1) * self.step
 
 
+#: Coefficients ``a_k`` of the cosine-sum windows, ``w_n = sum_k a_k cos(k x_n)``, ``x_n = -pi + 2 pi n / N``
+#: (scipy.signal.windows' values).
+_COSINE_SUMS = {
+    'hann': (0.5, 0.5),
+    'hamming': (0.54, 1.0 - 0.54),      # as scipy writes it: 0.45999999999999996
+    'blackman': (0.42, 0.50, 0.08),
+    'blackmanharris': (0.35875, 0.48829, 0.14128, 0.01168),
+    'nuttall': (0.3635819, 0.4891775, 0.1365995, 0.0106411),
+    'flattop': (0.21557895, 0.41663158, 0.277263158, 0.083578947, 0.006947368),
+}
+
+
 def window_values(name: str, length: int) -> NDArray[np.float64]:
-    """Return the periodic window ``name`` of ``length`` samples (what scipy.signal.welch applies)."""
+    """Return the periodic window ``name`` of ``length`` samples: what ``scipy.signal.get_window`` returns.
+
+    Computed here with numpy as scipy.signal.windows computes it (the symmetric window of ``length + 1``
+    points without its last one), so that the estimator node need not import scipy.signal, which takes
+    longer than the rest of its start-up together; ``test_signal.py`` compares every window with scipy's.
+    """
     if name not in WINDOWS:
         raise SignalError(f'window = {name!r} is not allowed; expected one of {", ".join(WINDOWS)}')
-    import scipy.signal  # here, not at import: scipy.signal is slow to import
-
-    window: NDArray[np.float64] = scipy.signal.get_window(name, int(length), fftbins=True)
-    return window
+    n = int(length)
+    if n < 1:
+        raise SignalError(f'a window needs at least 1 sample, got {length!r}')
+    if name == 'boxcar' or n == 1:
+        return np.ones(n)
+    if name == 'bartlett':
+        i = np.arange(n + 1)
+        full = np.where(i <= n / 2.0, 2.0 * i / n, 2.0 - 2.0 * i / n)
+        return np.asarray(full[:n], dtype=np.float64)
+    x = np.linspace(-np.pi, np.pi, n + 1)
+    full = np.zeros(n + 1)
+    for k, a in enumerate(_COSINE_SUMS[name]):
+        full += a * np.cos(k * x)
+    return np.asarray(full[:n], dtype=np.float64)
 
 
 def detrend(segment: ArrayLike, kind: str) -> NDArray[np.float64]:
@@ -128,10 +155,16 @@ def detrend(segment: ArrayLike, kind: str) -> NDArray[np.float64]:
         return np.asarray(segment, dtype=float)
     if kind not in DETRENDS:
         raise SignalError(f'detrend = {kind!r} is not allowed; expected one of {", ".join(DETRENDS)}')
-    import scipy.signal
-
-    detrended: NDArray[np.float64] = scipy.signal.detrend(np.asarray(segment, dtype=float), type=kind, axis=-1)
-    return detrended
+    x = np.asarray(segment, dtype=float)
+    if kind == 'constant':
+        return np.asarray(x - x.mean(axis=-1, keepdims=True), dtype=np.float64)
+    # The least-squares line a t + b over t = 1/n .. 1 (scipy.signal.detrend's basis), every row at once.
+    n = x.shape[-1]
+    basis = np.ones((n, 2))
+    basis[:, 0] = np.arange(1, n + 1, dtype=float) / n
+    rows = x.reshape(-1, n).T
+    coefficients = np.linalg.lstsq(basis, rows, rcond=None)[0]
+    return np.asarray((rows - basis @ coefficients).T.reshape(x.shape), dtype=np.float64)
 
 
 def _check_rate(sample_rate_hz: float) -> float:

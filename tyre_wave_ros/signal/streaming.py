@@ -133,7 +133,7 @@ class SegmentSpectra:
 
     @property
     def window(self) -> NDArray[np.float64]:
-        """The periodic window of one segment (computed on first use: scipy.signal is slow to import)."""
+        """The periodic window of one segment (computed on first use)."""
         if self._window is None:
             self._window = window_values(self.settings.window, self.segment_length)
         return self._window
