@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from helpers.bag import make_bag, one_line_error, read_topic, run_cli, write_bag
+from helpers.bag import make_bag, one_line_error, read_topic, run_cli, run_cli_here, write_bag
 from tyre_wave_ros.bag.typestore import DISPLACEMENT_SPECTRUM, typestore
 
 INPUT = '/contact_patch/displacement_spectrum'
@@ -44,8 +44,9 @@ def _assert_no_output_bag(out: Path) -> None:
         assert not [p for p in out.iterdir() if 'partial' in p.name]
 
 
-def _validate_fails(bag: Path, out: Path, *extra: str) -> str:
-    result = run_cli('validate', str(bag), '--out', str(out), *extra)
+def _validate_fails(bag: Path, out: Path, *extra: str, process: bool = False) -> str:
+    """Check that ``validate`` refuses ``bag`` in one line naming it (in this process; ``process``: a real one)."""
+    result = (run_cli if process else run_cli_here)('validate', str(bag), '--out', str(out), *extra)
     assert result.returncode == 2, result.stdout + result.stderr
     _assert_no_output_bag(out)
     line = one_line_error(result.stderr)
@@ -54,7 +55,7 @@ def _validate_fails(bag: Path, out: Path, *extra: str) -> str:
 
 
 def test_missing_bag_and_folder_without_metadata(tmp_path):
-    assert 'no such file' in _validate_fails(tmp_path / 'nope', tmp_path / 'o')
+    assert 'no such file' in _validate_fails(tmp_path / 'nope', tmp_path / 'o', process=True)
     (tmp_path / 'empty').mkdir()
     assert 'no metadata.yaml' in _validate_fails(tmp_path / 'empty', tmp_path / 'o')
 
@@ -120,7 +121,7 @@ def _bag_with_bad_message(tmp_path: Path, bad_index: int = 3, count: int = 8) ->
 def test_inconsistent_message_is_skipped_and_counted(tmp_path):
     bag = _bag_with_bad_message(tmp_path)
     out = tmp_path / 'o'
-    result = run_cli('validate', str(bag), '--out', str(out))
+    result = run_cli_here('validate', str(bag), '--out', str(out))
     assert result.returncode == 0, result.stderr
     report = json.loads((out / 'report.json').read_text())
     assert report['counts']['skipped'] == 1 and report['counts']['predicted_only'] == 7
@@ -160,9 +161,9 @@ def test_replay_bad_arguments(tmp_path, good_bags):
 
 
 def test_make_example_bag_refuses_existing_output(tmp_path, good_bags):
-    result = run_cli('make-example-bag', str(good_bags['sqlite3']))
+    result = run_cli_here('make-example-bag', str(good_bags['sqlite3']))
     assert result.returncode == 2 and 'exists already' in one_line_error(result.stderr)
-    result = run_cli('make-example-bag', str(tmp_path / 'x'), '--storage', 'parquet')
+    result = run_cli_here('make-example-bag', str(tmp_path / 'x'), '--storage', 'parquet')
     assert result.returncode == 2 and 'parquet' in one_line_error(result.stderr)
     assert not (tmp_path / 'x').exists()
 

@@ -7,9 +7,12 @@ bag tools against an independent path.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +32,28 @@ def run_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
     code = 'import sys; from tyre_wave_ros.cli.main import main; sys.exit(main(sys.argv[1:]))'
     return subprocess.run([sys.executable, '-c', code, *args], capture_output=True, text=True,
                           cwd=REPO, timeout=timeout, env=dict(os.environ))
+
+
+def run_cli_here(*args: str) -> subprocess.CompletedProcess:
+    """Run ``tyre-wave ARGS`` in this process: the exit code, stdout and stderr that :func:`run_cli` gives.
+
+    For refusals of bad input, which happen in Python before any process-level behaviour matters, without
+    the cost of starting an interpreter.  Warnings are shown as a fresh ``tyre-wave`` process shows them (not
+    raised, as pytest's filters here would).  Signals, a process's own exit and what C code writes to the
+    file descriptor: :func:`run_cli`.
+    """
+    from tyre_wave_ros.cli.main import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with warnings.catch_warnings(), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        warnings.resetwarnings()
+        for category in (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning):
+            warnings.simplefilter('ignore', category)
+        try:
+            rc = main([str(a) for a in args])
+        except SystemExit as exc:          # argparse's refusals
+            rc = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    return subprocess.CompletedProcess(['tyre-wave', *args], rc, out.getvalue(), err.getvalue())
 
 
 def cli(*args: str) -> int:
