@@ -74,19 +74,31 @@ fi
 # pinned wheels in parallel, several times faster than pip from nothing. It is fetched
 # with the base interpreter's pip. Where that is not possible, or with SETUP_INSTALLER=pip, pip does
 # the same work (bootstrapped from the venv's own ensurepip, offline); so it does when uv fails to install.
+# A copy of that install is kept in the user's cache folder, keyed by the pin, for the next fresh clone
+# (pip takes seconds to unpack it; the copy is one self-contained binary, checked by its version line).
 UV_REQUIREMENT=uv==0.13.15
 uv_dir="$venv/.setup/uv"
+uv_cache_root=${XDG_CACHE_HOME:-${HOME:+$HOME/.cache}}
+uv_cache="${uv_cache_root:-/nonexistent}/tyre_wave_ros/${UV_REQUIREMENT/==/-}"
+uv_version_ok() { [ "$("$1/bin/uv" --version 2>/dev/null | cut -d' ' -f1-2)" = "${UV_REQUIREMENT/==/ }" ]; }
 uv=""
 if [ "${SETUP_INSTALLER:-uv}" != pip ]; then
   if [ -x "$uv_dir/bin/uv" ] && [ "$(cat "$uv_dir/.requirement" 2>/dev/null)" = "$UV_REQUIREMENT" ]; then
+    uv="$uv_dir/bin/uv"
+  elif uv_version_ok "$uv_cache" && rm -rf "$uv_dir" && mkdir -p "$uv_dir" \
+       && cp -R "$uv_cache/bin" "$uv_dir/" && uv_version_ok "$uv_dir"; then
+    printf '%s' "$UV_REQUIREMENT" >"$uv_dir/.requirement"
     uv="$uv_dir/bin/uv"
   elif "$base_python" -m pip --version >/dev/null 2>&1 \
        && rm -rf "$uv_dir" \
        && "$base_python" -m pip install --quiet --disable-pip-version-check --no-warn-script-location \
             --target "$uv_dir" "$UV_REQUIREMENT" >"$venv/.setup-uv.log" 2>&1 \
-       && "$uv_dir/bin/uv" --version >/dev/null 2>&1; then
+       && uv_version_ok "$uv_dir"; then
     printf '%s' "$UV_REQUIREMENT" >"$uv_dir/.requirement"
     uv="$uv_dir/bin/uv"
+    # Best effort: a cache that cannot be written is only a slower next set-up.
+    [ -z "$uv_cache_root" ] || { mkdir -p "$uv_cache.partial.$$" && cp -R "$uv_dir/bin" "$uv_cache.partial.$$/" && rm -rf "$uv_cache" \
+        && mv "$uv_cache.partial.$$" "$uv_cache"; } 2>/dev/null || rm -rf "$uv_cache.partial.$$" 2>/dev/null || true
   else
     say "could not install $UV_REQUIREMENT with $base_python -m pip (log: $venv/.setup-uv.log); using pip"
   fi
@@ -126,9 +138,12 @@ if ! current requirements requirements.txt; then
   # Byte-compile in the background on every CPU while the interfaces build (pip would do it one file at a
   # time; and with PYTHONDONTWRITEBYTECODE=1 set, nothing would ever be cached otherwise).
   site_packages=$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
-  # The wheels' own test suites and pip (about a quarter of the modules and of the work) are left out: nothing
-  # here imports them on a hot path.
-  "$py" -m compileall -q -j 0 -x '/(tests|pip)/' "$site_packages" "$root/tyre_wave_ros" >/dev/null 2>&1 &
+  # Left out, as nothing here imports them on a hot path: the wheels' own test suites and pip, and the tools
+  # the node, the CLI and the tests never import or import otherwise (mypy and mypyc run as compiled
+  # extensions, pytest rewrites and caches hypothesis itself, fontTools serves only PDF and SVG output). A module
+  # left out is compiled when first imported, and cached then where bytecode may be written.
+  skip_compile='/(tests|pip)/|/site-packages/(mypy|mypyc|fontTools|pygments|narwhals|docutils|fsspec|apsw|coverage|hypothesis)/'
+  "$py" -m compileall -q -j 0 -x "$skip_compile" "$site_packages" "$root/tyre_wave_ros" >/dev/null 2>&1 &
   compile_pid=$!
   rm -f "$stamps/cmake-paths" "$stamps/interfaces"
   touch_stamp requirements
