@@ -32,5 +32,12 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   DEPENDENCIES std_msgs
 )
 
+# The venv build compiles the generated sources of the two largest targets in one translation unit each
+# (the same code; the build of the pip venv is part of every fresh `make test`).
+if(TYRE_WAVE_INTERFACES_C_ONLY)
+  set_target_properties(${PROJECT_NAME}__rosidl_typesupport_fastrtps_c ${PROJECT_NAME}__rosidl_generator_py
+                        PROPERTIES UNITY_BUILD ON)
+endif()
+
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()
