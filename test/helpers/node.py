@@ -301,9 +301,9 @@ class NodeProcess:
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
-                abort_for_stacks(self.proc)
-                raise AssertionError(f'node did not stop on SIGINT within {timeout_s} s (its stacks at the end):\n'
-                                     f'{self.output()}') from None
+                native = abort_for_stacks(self.proc)
+                raise AssertionError(f'node did not stop on SIGINT within {timeout_s} s (its Python stacks at the '
+                                     f'end):\n{self.output()}\n{native}') from None
         self._log.close()
         return self.proc.returncode
 

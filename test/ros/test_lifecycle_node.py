@@ -82,9 +82,9 @@ def wait_exit(proc: LifecycleProcess, timeout_s: float = 15.0) -> int:
     try:
         return proc.proc.wait(timeout_s)
     except subprocess.TimeoutExpired:
-        abort_for_stacks(proc.proc)
-        raise AssertionError(f'the node did not exit within {timeout_s} s (its stacks at the end):\n'
-                             f'{proc.output()}') from None
+        native = abort_for_stacks(proc.proc)
+        raise AssertionError(f'the node did not exit within {timeout_s} s (its Python stacks at the end):\n'
+                             f'{proc.output()}\n{native}') from None
 
 
 def test_a_refused_tyre_fails_configure_with_the_reason_and_stays_unconfigured(ros, tmp_path):

@@ -122,9 +122,10 @@ def run_clients(service_name: str, clients: int, calls: int, barrier: Path, time
             try:
                 out, _ = proc.communicate(timeout=60 + 10 * calls * timeout_s + 60)
             except subprocess.TimeoutExpired as exc:
-                abort_for_stacks(proc)
+                native = abort_for_stacks(proc)
                 raise AssertionError(f'client {proc.pid} did not exit; its stdout: {exc.stdout!r}; its stderr, '
-                                     f'with its stacks at the end: {log.read_text()[-6000:]}') from None
+                                     f'with its Python stacks at the end: {log.read_text()[-6000:]}\n'
+                                     f'{native[-8000:]}') from None
             assert proc.returncode == 0, out + log.read_text()[-2000:]
             results.append(json.loads(out.strip().splitlines()[-1]))
         return results
