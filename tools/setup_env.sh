@@ -143,14 +143,6 @@ if ! current requirements requirements.txt; then
   # extensions, pytest rewrites and caches hypothesis itself, fontTools serves only PDF and SVG output). A module
   # left out is compiled when first imported, and cached then where bytecode may be written.
   skip_compile='/(tests|pip)/|/site-packages/(mypy|mypyc|fontTools|pygments|narwhals|docutils|fsspec|apsw|coverage|hypothesis)/'
-  # First, and waited for: what the interface build's code generators import (rosidl, lark, empy, setuptools for
-  # the egg), which each of their processes would otherwise compile again while the rest is still queued.
-  generator_modules=()
-  for m in em.py emlib.py lark rosidl_* rpyutils setuptools pkg_resources _distutils_hack; do
-    for p in "$site_packages"/$m; do [ -e "$p" ] && generator_modules+=("$p"); done
-  done
-  [ ${#generator_modules[@]} -eq 0 ] \
-    || "$py" -m compileall -q -j 0 -x "$skip_compile" "${generator_modules[@]}" >/dev/null 2>&1 || true
   "$py" -m compileall -q -j 0 -x "$skip_compile" "$site_packages" "$root/tyre_wave_ros" >/dev/null 2>&1 &
   compile_pid=$!
   rm -f "$stamps/cmake-paths" "$stamps/interfaces"
