@@ -7,6 +7,7 @@ subprocess can serve all the tests of a module.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -119,13 +120,23 @@ class RosClient:
             self._clients[key] = client
         return self._clients[key]
 
-    def call(self, srv_type: type, name: str, request: Any, proc: NodeProcess | None = None) -> Any:
-        """Call service ``name`` and return its response."""
+    def call(self, srv_type: type, name: str, request: Any, proc: NodeProcess | None = None,
+             idempotent: bool = True) -> Any:
+        """Call service ``name`` and return its response.
+
+        An ``idempotent`` request is sent again while unanswered (Fast DDS drops an answer to a client the node
+        has not discovered yet); a lifecycle transition is sent once.
+        """
+        from tyre_wave_ros.ros.service_call import FIRST_RESEND_S, call_until_answered
+
         client = self.client(srv_type, name, proc)
-        future = client.call_async(request)
-        # spin_once, not spin_until_future_complete: in rclpy 7.1 the latter slows down with every call served.
-        self.spin_until(future.done, 20.0, f'an answer from {name}')
-        return future.result()
+        # spin_once inside, not spin_until_future_complete: in rclpy 7.1 the latter slows down with every call.
+        response = call_until_answered(self.executor, client, request, time.monotonic() + 20.0,
+                                       FIRST_RESEND_S if idempotent else math.inf)
+        if response is None:
+            raise AssertionError(f'no answer from {name} within 20 s' + (f'; the node said:\n{proc.output()}'
+                                                                       if proc is not None else ''))
+        return response
 
     def stiffness(self, namespace: str, quantity: str, frequencies_hz: Sequence[float],
                   proc: NodeProcess | None = None) -> Any:
@@ -333,13 +344,14 @@ def call(node: object, client: object, request: object, timeout_s: float = 20.0)
     """Call a service and spin ``node`` (in its own context) until the answer arrives."""
     from rclpy.executors import SingleThreadedExecutor
 
+    from tyre_wave_ros.ros.service_call import call_until_answered
+
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
-        future = client.call_async(request)
-        executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+        response = call_until_answered(executor, client, request, time.monotonic() + timeout_s)
     finally:
         executor.remove_node(node)
         executor.shutdown()
-    assert future.done(), f'no answer from {client.srv_name} within {timeout_s} s'
-    return future.result()
+    assert response is not None, f'no answer from {client.srv_name} within {timeout_s} s'
+    return response

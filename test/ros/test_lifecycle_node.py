@@ -75,7 +75,8 @@ def transition(ros: RosClient, proc: LifecycleProcess, transition_id: int) -> bo
     from lifecycle_msgs.srv import ChangeState
 
     request = ChangeState.Request(transition=Transition(id=transition_id))
-    return bool(ros.call(ChangeState, qualified(proc.namespace, f'{NODE}/change_state'), request).success)
+    response = ros.call(ChangeState, qualified(proc.namespace, f'{NODE}/change_state'), request, idempotent=False)
+    return bool(response.success)
 
 
 def wait_exit(proc: LifecycleProcess, timeout_s: float = 15.0) -> int:

@@ -107,11 +107,12 @@ def _cmd_call_stiffness(args: argparse.Namespace) -> int:
         if not ros.spin_until(client.service_is_ready, time.monotonic() + timeout):
             raise CliError(f'no node offers {service} within {timeout:g} s — is tyre_wave_node running '
                            '(same ROS_DOMAIN_ID, right --namespace)?')
-        future = client.call_async(iface.srv.GetDynamicStiffness.Request(frequencies_hz=f.tolist(),
-                                                                         quantity=args.quantity))
-        if not ros.spin_until(future.done, time.monotonic() + timeout):
+        from ..ros.service_call import call_until_answered
+
+        request = iface.srv.GetDynamicStiffness.Request(frequencies_hz=f.tolist(), quantity=args.quantity)
+        response = call_until_answered(ros.executor, client, request, time.monotonic() + timeout)
+        if response is None:
             raise CliError(f'{service} did not answer within {timeout:g} s')
-        response = future.result()
     if not response.success:
         raise CliError(f'{service}: {response.message}')
     from ..ros.conversions import complex_from_msg
