@@ -70,11 +70,11 @@ def state(ros: RosClient, proc: LifecycleProcess) -> str:
     return ros.call(GetState, qualified(proc.namespace, f'{NODE}/get_state'), GetState.Request()).current_state.label
 
 
-def transition(ros: RosClient, proc: LifecycleProcess, transition_id: int) -> bool:
+def transition(ros: RosClient, proc: LifecycleProcess, transition_id: int = 0, label: str = '') -> bool:
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState
 
-    request = ChangeState.Request(transition=Transition(id=transition_id))
+    request = ChangeState.Request(transition=Transition(id=transition_id, label=label))
     response = ros.call(ChangeState, qualified(proc.namespace, f'{NODE}/change_state'), request, idempotent=False)
     return bool(response.success)
 
@@ -145,6 +145,17 @@ def test_transitions_serve_only_while_active_and_shutdown_exits_0(ros):
         assert state(ros, proc) == 'unconfigured', proc.output()
         assert transition(ros, proc, Transition.TRANSITION_CONFIGURE), proc.output()
         assert state(ros, proc) == 'inactive'
+        # A transition not available now (a second configure, by id or label): before, rclpy's callback raised
+        # RCLError and the process ended with a traceback; now success=false, one warning, the node serves on.
+        assert not transition(ros, proc, Transition.TRANSITION_CONFIGURE)
+        assert not transition(ros, proc, label='configure')
+        assert not transition(ros, proc, label='no_such_transition')
+        assert state(ros, proc) == 'inactive'
+        ros.spin_until(lambda: proc.output().count('is not available in state') == 3, 10.0, 'three warnings')
+        out = proc.output()
+        assert ("change_state: transition id 1 is not available in state 'inactive' (available: cleanup (2), "
+                'activate (3), shutdown (6)); refused, the node stays inactive') in out, out
+        assert "transition 'no_such_transition' is not available" in out and 'Traceback' not in out, out
         answer = ros.stiffness('/lc_good', 'belt_radial_line_input_mobility', FREQUENCIES_HZ)
         assert not answer.success and answer.message == 'inactive'
         _inactive_output_is_nothing(ros, '/lc_good')

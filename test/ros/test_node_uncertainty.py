@@ -232,7 +232,8 @@ def test_the_lifecycle_node_takes_the_file_at_configure(ros, files):
     try:
         def change(transition_id: int) -> bool:
             request = ChangeState.Request(transition=Transition(id=transition_id))
-            return bool(ros.call(ChangeState, qualified(ns, 'tyre_wave_node/change_state'), request).success)
+            name = qualified(ns, 'tyre_wave_node/change_state')
+            return bool(ros.call(ChangeState, name, request, idempotent=False).success)
 
         assert change(Transition.TRANSITION_CONFIGURE) and change(Transition.TRANSITION_ACTIVATE)
         answer = ros.stiffness(ns, QUANTITY, F)

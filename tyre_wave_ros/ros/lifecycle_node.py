@@ -69,12 +69,38 @@ class TyreWaveLifecycleNode(TyreWaveNode, rclpy.lifecycle.Node):
         """
         # TyreWaveNode.__init__ would load and serve at once: here that is the configure transition.
         CommandLineNode.__init__(self, NODE_NAME, command_line, bare_blocks=True, **kwargs)
+        self._guard_change_state()
         self._construction = time.monotonic()
         self._instance = instance_text()      # who started first, if two nodes with one name meet
         self._prepare(command_line)
         self._active = False
         self._serving = False
         self._refusal = ''
+
+    def _guard_change_state(self) -> None:
+        """Answer a transition not available in the current state ``success=false``, with a warning, as rclcpp does.
+
+        rclpy's ``change_state`` callback raises ``RCLError`` for such a transition
+        id (a second ``configure``, two managers racing), which ends the process.
+        """
+        service = self._service_change_state
+        change = service.callback
+
+        def guarded(request: Any, response: Any) -> Any:
+            transition = request.transition
+            available = self._state_machine.available_transitions      # (id, label, start id, start label, ...)
+            if not any((t[1] == transition.label) if transition.label else (t[0] == transition.id)
+                       for t in available):
+                asked = f'{transition.label!r}' if transition.label else f'id {transition.id}'
+                state = self._state_machine.current_state[1]
+                allowed = ', '.join(f'{t[1]} ({t[0]})' for t in available) or 'none'
+                self.get_logger().warning(f'change_state: transition {asked} is not available in state {state!r} '
+                                          f'(available: {allowed}); refused, the node stays {state}')
+                response.success = False
+                return response
+            return change(request, response)
+
+        service.callback = guarded
 
     def executor_threads(self) -> int:
         """Return ``executor_threads`` as the command line gives it (checked at configure; 1 if unusable)."""
