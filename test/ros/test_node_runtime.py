@@ -175,15 +175,16 @@ def test_failing_grid_is_computed_once_and_logged_at_most_once(ros, link, node, 
     def delta(values, key):
         return int(values.get(key, 0)) - int(before.get(key, 0))
 
-    # The first spectrum alone: its grid is computed (and refused) while nothing else waits, then the other 39,
-    # paced, meet the cached refusal, so the node's 10-deep input history never overflows, however slow the
-    # first computation is on a loaded machine (sent all at once, 8 were lost while it ran).
-    link.pub.publish(link.message(GRID, np.full(GRID.size, 1e-4 + 0j)))
-    ros.wait_diagnostics(NS, lambda v: delta(v, 'spectra_rejected') >= 1)
-    for batch in range(8):
-        for _ in range(5 if batch else 4):
+    # The first spectrum alone: its grid is computed (and refused) while nothing else waits; then the other 39
+    # in batches of at most half the node's 10-deep input history, each sent once the node has taken the ones
+    # before, so the history never overflows however slow the node is on a loaded machine (sent all at once,
+    # 8 were lost while the first computation ran; paced at 50/s, 19 were lost by a node slower than that).
+    sent = 0
+    for batch in (1, 4, 5, 5, 5, 5, 5, 5, 5):
+        for _ in range(batch):
             link.pub.publish(link.message(GRID, np.full(GRID.size, 1e-4 + 0j)))
-        ros.spin_for(0.1)
+        sent += batch
+        ros.wait_diagnostics(NS, lambda v, n=sent: delta(v, 'spectra_rejected') + delta(v, 'spectra_lost') >= n)
     for _ in range(20):
         response = ros.stiffness(NS, 'hub_force_per_displacement', GRID, node)
         assert not response.success and 'radial_balance' in response.message, response.message
