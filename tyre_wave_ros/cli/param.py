@@ -32,7 +32,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from .arguments import CliError
@@ -109,17 +109,26 @@ class _Client:
             raise CliError(f'{self.node_name} did not answer {what} within {self.timeout_s:g} s')
         return future.result()
 
+    def _read(self, send: Callable[[], Any], what: str) -> Any:
+        """Return the answer to a reading call, sent again while unanswered (ros/service_call.py says why)."""
+        from ..ros.service_call import resend_until_answered
+
+        answer = resend_until_answered(self.ros.executor, send, time.monotonic() + self.timeout_s)
+        if answer is None:
+            raise CliError(f'{self.node_name} did not answer {what} within {self.timeout_s:g} s')
+        return answer
+
     def names(self) -> list[str]:
-        return sorted(self._wait(self.client.list_parameters(), 'list_parameters').result.names)
+        return sorted(self._read(self.client.list_parameters, 'list_parameters').result.names)
 
     def values(self, names: Sequence[str]) -> dict[str, Any]:
         from rclpy.parameter import parameter_value_to_python
 
-        response = self._wait(self.client.get_parameters(list(names)), 'get_parameters')
+        response = self._read(lambda: self.client.get_parameters(list(names)), 'get_parameters')
         return {n: parameter_value_to_python(v) for n, v in zip(names, response.values, strict=True)}
 
     def descriptors(self, names: Sequence[str]) -> dict[str, Any]:
-        response = self._wait(self.client.describe_parameters(list(names)), 'describe_parameters')
+        response = self._read(lambda: self.client.describe_parameters(list(names)), 'describe_parameters')
         return {d.name: d for d in response.descriptors}
 
     def set_atomically(self, parameters: list[Any]) -> Any:
