@@ -4,7 +4,8 @@ A lost answer is made for real: the first request goes out before any server
 exists (DDS delivers it to no one; the service is volatile), the server
 appears a moment later. Without the resend the call gets no answer; with it,
 the second request is answered.  The logic of the resend (doubling waits,
-first answer wins, the pending requests removed) is checked on a stub client.
+first answer wins, the pending requests removed) is checked on a stub client
+and executor with a clock of their own, so exactly and at no cost in time.
 """
 
 from __future__ import annotations
@@ -16,17 +17,35 @@ from collections.abc import Iterator
 
 import pytest
 
+from tyre_wave_ros.ros import service_call
 from tyre_wave_ros.ros.service_call import call_until_answered
 
 SERVICE = '/service_call_test/get_dynamic_stiffness'
 
 
+class Clock:
+    """A monotonic clock that only the stub executor moves: the resend's timing checked exactly."""
+
+    def __init__(self) -> None:
+        self.now_s = 0.0
+
+    def monotonic(self) -> float:
+        return self.now_s
+
+
+@pytest.fixture()
+def clock(monkeypatch) -> Clock:
+    fake = Clock()
+    monkeypatch.setattr(service_call, 'time', fake)
+    return fake
+
+
 class StubFuture:
-    def __init__(self, sent_at: float, answer_at: float | None, answer: object) -> None:
-        self.sent_at, self.answer_at, self.answer = sent_at, answer_at, answer
+    def __init__(self, clock: Clock, answer_at: float | None, answer: object) -> None:
+        self.clock, self.sent_at, self.answer_at, self.answer = clock, clock.now_s, answer_at, answer
 
     def done(self) -> bool:
-        return self.answer_at is not None and time.monotonic() >= self.answer_at
+        return self.answer_at is not None and self.clock.now_s >= self.answer_at
 
     def result(self) -> object:
         assert self.done()
@@ -36,15 +55,14 @@ class StubFuture:
 class StubClient:
     """Loses the answers to the first ``lost`` requests; answers the others after ``delay_s``."""
 
-    def __init__(self, lost: int, delay_s: float = 0.0) -> None:
-        self.lost, self.delay_s = lost, delay_s
+    def __init__(self, clock: Clock, lost: int, delay_s: float = 0.0) -> None:
+        self.clock, self.lost, self.delay_s = clock, lost, delay_s
         self.futures: list[StubFuture] = []
         self.removed: list[StubFuture] = []
 
     def call_async(self, request: object) -> StubFuture:
-        now = time.monotonic()
-        answer_at = None if len(self.futures) < self.lost else now + self.delay_s
-        self.futures.append(StubFuture(now, answer_at, ('answer', len(self.futures), request)))
+        answer_at = None if len(self.futures) < self.lost else self.clock.now_s + self.delay_s
+        self.futures.append(StubFuture(self.clock, answer_at, ('answer', len(self.futures), request)))
         return self.futures[-1]
 
     def remove_pending_request(self, future: StubFuture) -> None:
@@ -52,37 +70,43 @@ class StubClient:
 
 
 class StubExecutor:
+    """Spinning moves the clock by the time asked (at most 50 ms a step, as the resend loop asks)."""
+
+    def __init__(self, clock: Clock) -> None:
+        self.clock = clock
+        self.steps_s: list[float] = []
+
     def spin_once(self, timeout_sec: float) -> None:
-        time.sleep(timeout_sec)
+        assert 0 < timeout_sec <= 0.05
+        self.steps_s.append(timeout_sec)
+        self.clock.now_s += timeout_sec
 
 
-def test_lost_answers_are_asked_again_with_doubling_waits_and_the_pending_requests_removed():
-    client = StubClient(lost=3)
-    t0 = time.monotonic()
-    answer = call_until_answered(StubExecutor(), client, 'req', t0 + 5.0, first_resend_s=0.1)
+def test_lost_answers_are_asked_again_with_doubling_waits_and_the_pending_requests_removed(clock):
+    client = StubClient(clock, lost=3)
+    answer = call_until_answered(StubExecutor(clock), client, 'req', 5.0, first_resend_s=0.1)
     assert answer == ('answer', 3, 'req')
-    sent = [f.sent_at - t0 for f in client.futures]
-    # Resends after 0.1, 0.2 and 0.4 s: at 0.1, 0.3, 0.7 s (spin steps of at most 50 ms, and a loaded machine).
-    for got, want in zip(sent, (0.0, 0.1, 0.3, 0.7), strict=True):
-        assert want - 1e-3 <= got <= want + 0.15, sent
+    # Resends after 0.1, 0.2 and 0.4 s without an answer: at 0.1, 0.3 and 0.7 s.
+    assert [f.sent_at for f in client.futures] == pytest.approx([0.0, 0.1, 0.3, 0.7], abs=1e-9)
     assert client.removed == client.futures[:3]
 
 
-def test_a_slow_answer_to_the_first_request_wins_over_the_resend():
-    client = StubClient(lost=0, delay_s=0.15)
-    answer = call_until_answered(StubExecutor(), client, 'req', time.monotonic() + 5.0, first_resend_s=0.1)
+def test_a_slow_answer_to_the_first_request_wins_over_the_resend(clock):
+    client = StubClient(clock, lost=0, delay_s=0.15)
+    answer = call_until_answered(StubExecutor(clock), client, 'req', 5.0, first_resend_s=0.1)
     assert answer[1] == 0 and len(client.futures) == 2       # sent again at 0.1 s, the first answer kept
+    assert clock.now_s == pytest.approx(0.15, abs=1e-9)
     assert client.removed == [client.futures[1]]
 
 
-def test_no_answer_by_the_deadline_is_none_and_nothing_stays_pending():
-    client = StubClient(lost=100)
-    t0 = time.monotonic()
-    assert call_until_answered(StubExecutor(), client, 'req', t0 + 0.5, first_resend_s=0.1) is None
-    assert 0.5 <= time.monotonic() - t0 < 1.0
-    assert len(client.futures) == 3 and client.removed == client.futures      # at 0, 0.1 and 0.3 s
+def test_no_answer_by_the_deadline_is_none_and_nothing_stays_pending(clock):
+    client = StubClient(clock, lost=100)
+    assert call_until_answered(StubExecutor(clock), client, 'req', 0.5, first_resend_s=0.1) is None
+    assert clock.now_s == pytest.approx(0.5, abs=1e-9)       # no spin past the deadline
+    assert [f.sent_at for f in client.futures] == pytest.approx([0.0, 0.1, 0.3], abs=1e-9)
+    assert client.removed == client.futures
     with pytest.raises(ValueError, match='first_resend_s must be > 0 s'):
-        call_until_answered(StubExecutor(), client, 'req', t0, first_resend_s=0.0)
+        call_until_answered(StubExecutor(clock), client, 'req', 0.5, first_resend_s=0.0)
 
 
 # ---------------------------------------------------------------------------
