@@ -17,8 +17,8 @@ instead of returning it.  The price is memory: the process keeps the peak of
 its heap (up to that much more than it uses at the moment).  The node, the
 spectrum estimator and the ``tyre-wave`` CLI call it at start; a script using
 the library calls it itself if it wants the same speed.  Dask workers are
-left to Dask's own policy (see :data:`GLIBC_ENVIRONMENT`): the campaign's
-and the fits' tasks do not call it.  It does nothing (and says why) on a C
+left as they start (a campaign's local workers with glibc's defaults, see
+:data:`GLIBC_ENVIRONMENT`): the campaign's and the fits' tasks do not call it.  It does nothing (and says why) on a C
 library other than glibc, when ``TYRE_WAVE_KEEP_FREED_MEMORY=0`` is set, and
 when one of glibc's own malloc variables is set.
 """
@@ -38,8 +38,9 @@ TRIM_THRESHOLD_BYTES = 256 * 1024 * 1024
 ENVIRONMENT_VARIABLE = 'TYRE_WAVE_KEEP_FREED_MEMORY'
 
 #: glibc's own malloc variables: whoever set one of them chose a policy, and it is left alone.  Dask's nanny
-#: starts every worker with ``MALLOC_TRIM_THRESHOLD_=65536`` so that freed memory goes back to the system and
-#: the worker's memory reports stay true (``distributed.nanny.pre-spawn-environ``).
+#: sets ``MALLOC_TRIM_THRESHOLD_=65536`` for the workers it spawns, so that freed memory goes back to the system
+#: and the worker's memory reports stay true (``distributed.nanny.pre-spawn-environ``); a campaign's local
+#: workers are forked from a server process started before that, and run with glibc's defaults.
 GLIBC_ENVIRONMENT = ('MALLOC_TRIM_THRESHOLD_', 'MALLOC_MMAP_THRESHOLD_', 'MALLOC_TOP_PAD_', 'MALLOC_MMAP_MAX_')
 
 _M_TRIM_THRESHOLD = -1    # glibc <malloc.h>
