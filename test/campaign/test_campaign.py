@@ -338,6 +338,30 @@ def test_campaign_report_and_plots(tmp_path):
     assert csv_rows[1]['band_25_hz_db'] == '' and csv_rows[1]['band_20_hz_db'] == '1.5'
 
 
+def test_report_plots_a_cluster_fails_are_drawn_here(tmp_path):
+    """A client whose tasks fail (a lost worker, a closed cluster): the two plots are drawn in this process."""
+    from tyre_wave_ros.campaign.bags import CampaignResult, write_campaign_report
+
+    class LostCluster:
+        submitted = 0
+
+        def submit(self, *args, **kwargs):
+            LostCluster.submitted += 1
+            return object()
+
+        def gather(self, futures):
+            raise OSError('the scheduler is gone')
+
+    rows = [{'bag': '/b/a', 'output': 'a', 'error': '', 'overall_level_error_db': 0.5, 'messages': 3,
+             'compared': 3, 'skipped': 0, 'band_20_hz_db': 0.25},
+            {'bag': '/b/b', 'output': 'b', 'error': 'bag /b/b: bad', 'overall_level_error_db': None}]
+    written = write_campaign_report(CampaignResult(rows, 0, 1.0, 1), tmp_path, client=LostCluster())
+    assert LostCluster.submitted == 2
+    assert {p.name for p in written} >= {'campaign_level_error.png', 'campaign_bands.png'}
+    assert all(p.stat().st_size > 0 for p in written)
+    assert 'campaign_bands.png' in (tmp_path / 'campaign.md').read_text()
+
+
 def test_campaign_plots_keep_long_bag_names_inside_the_picture(tmp_path):
     """The left margin grows with the longest name: nothing is drawn at the picture's left edge, and it is wider."""
     from matplotlib.image import imread
@@ -427,8 +451,10 @@ def test_heartbeat_failure_at_shutdown_is_the_only_record_dropped():
     assert keep_record(record('tyre_wave_ros', HEARTBEAT_FAILURE))
 
 
-def test_local_cluster_workers_get_the_filter():
+def test_local_cluster_workers_get_the_filter(tmp_path):
     """dask_client's own LocalCluster registers the plugin on its workers (and so on restarted ones).
+
+    Its workers start warm, without the profiler, and draw the campaign report's plots.
 
     In a subprocess, as the CLI runs it (a LocalCluster inside pytest leaves a socket for the GC to close).
     """
@@ -441,12 +467,24 @@ def test_local_cluster_workers_get_the_filter():
             '    warm = client.run(lambda: "tyre_wave_ros.campaign.bags" in __import__("sys").modules)\n'
             '    print("WARM", sorted(set(warm.values())))\n'
             '    profiler = client.run(lambda dask_worker: "profile" in dask_worker.periodic_callbacks)\n'
-            '    print("PROFILER", sorted(set(profiler.values())))\n')
+            '    print("PROFILER", sorted(set(profiler.values())))\n'
+            '    import sys\n'
+            '    from pathlib import Path\n'
+            '    from tyre_wave_ros.campaign.bags import CampaignResult, write_campaign_report\n'
+            '    rows = [{"bag": "/b/a", "output": "a", "error": "", "overall_level_error_db": 0.5,\n'
+            '             "messages": 3, "compared": 3, "skipped": 0, "band_20_hz_db": 0.25}]\n'
+            f'    written = write_campaign_report(CampaignResult(rows, 0, 1.0, 1), Path({str(tmp_path)!r}),\n'
+            '                                    client=client)\n'
+            '    print("REPORT", sorted(p.name for p in written), "matplotlib" in sys.modules)\n')
     done = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert 'WORKERS [True]' in done.stdout and 'PLUGINS True' in done.stdout, done.stdout
     assert 'WARM [True]' in done.stdout, done.stdout          # forked from the server that imported the package
     assert 'PROFILER [False]' in done.stdout, done.stdout     # no dashboard, so no profiler feeding it
+    # The report's two plots were drawn on the worker: this process never imported matplotlib.
+    assert ("REPORT ['campaign.csv', 'campaign.md', 'campaign_bands.png', 'campaign_level_error.png'] False"
+            in done.stdout), done.stdout
+    assert (tmp_path / 'campaign_bands.png').stat().st_size > 0
 
 
 def test_unreachable_scheduler_is_one_clear_error(monkeypatch):

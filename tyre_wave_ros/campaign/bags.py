@@ -29,7 +29,6 @@ import math
 import os
 import sys
 import tempfile
-import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -175,13 +174,17 @@ def _worker_name() -> str:
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename.
+
+    Not forced to disk (no ``fsync``): on ext4 (``data=ordered``) forcing one small
+    file flushes every file written before it, i.e. the bag's whole output folder,
+    and every bag waited for its folder to reach the disk.  The rename alone keeps
+    the file whole through anything short of a power failure.
+    """
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
     try:
         with os.fdopen(fd, 'w', encoding='utf-8', newline='') as fh:
             fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -294,7 +297,8 @@ def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | 
 
     A LocalCluster serves a dashboard only with ``dashboard_address`` (``campaign --dashboard``); its
     workers start with validate (and, for jobs with plots, matplotlib's Agg canvas) imported
-    (:func:`.engine.dask_client`), so a task pays for its bag only.
+    (:func:`.engine.dask_client`), so a task pays for its bag only.  The report's plots are drawn on the
+    workers too, before the cluster closes (:func:`write_campaign_report`).
 
     Raises
     ------
@@ -334,9 +338,10 @@ def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | 
                 n_workers = len(client.scheduler_info().get('workers', {}))
                 echo(f'campaign: {len(todo)} bags on {n_workers} Dask worker(s) at {client.scheduler.address}; '
                      + dashboard_line(client))
-                if report_plots:
-                    _warm_up_report_plots()
                 _run_tasks(client, todo, rows, out, table, progress, echo)
+                result = CampaignResult(table(), reused, time.monotonic() - start, n_workers)
+                write_campaign_report(result, out, plots=report_plots, client=client)
+                return result
         except (KeyboardInterrupt, Terminated):
             # Report what is complete, including bags finished on a worker but not yet seen here; then stop.
             for job in todo:
@@ -355,23 +360,6 @@ def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | 
     result = CampaignResult(table(), reused, time.monotonic() - start, n_workers)
     write_campaign_report(result, out, plots=report_plots)
     return result
-
-
-def _warm_up_report_plots() -> None:
-    """Import and warm up matplotlib for the report in a thread of this process while the workers validate.
-
-    This process mostly waits meanwhile; the report then pays only for its drawing. A
-    failure here is left to the report itself, which imports the same modules again.
-    """
-    def warm() -> None:
-        try:
-            from ..bag.plots import warm_up
-
-            warm_up()
-        except Exception:  # noqa: BLE001,S110 - the report's own import gives the error, if any
-            pass
-
-    threading.Thread(target=warm, name='tyre-wave-report-plots', daemon=True).start()
 
 
 def _run_tasks(client: Any, todo: Sequence[BagJob], rows: dict[str, dict[str, Any]], out: Path,
@@ -443,18 +431,38 @@ def band_statistics(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return stats
 
 
-def write_campaign_report(result: CampaignResult, out_dir: Path, plots: bool = True) -> list[Path]:
-    """Write ``campaign.csv``, ``campaign.md`` and (with ``plots``) the campaign PNGs into ``out_dir``."""
+def write_campaign_report(result: CampaignResult, out_dir: Path, plots: bool = True,
+                          client: Any = None) -> list[Path]:
+    """Write ``campaign.csv``, ``campaign.md`` and (with ``plots``) the campaign PNGs into ``out_dir``.
+
+    With a Dask ``client`` the two PNGs are drawn as two tasks on its workers
+    (in parallel, by processes that have drawn plots of bags already), else in
+    this process; a drawing that fails on the cluster is drawn here.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [out_dir / 'campaign.csv', out_dir / 'campaign.md']
     _atomic_write(written[0], _csv(result.rows))
     figures: list[str] = []
     if plots and result.rows:
-        from .plots import plot_campaign
-
-        figures = [p.name for p in plot_campaign(result.rows, BANDS.nominal, _band_matrix(result.rows), out_dir)]
+        figures = [p.name for p in _report_plots(result.rows, out_dir, client)]
     _atomic_write(written[1], _markdown(result, figures))
     return written + [out_dir / f for f in figures]
+
+
+def _report_plots(rows: Sequence[dict[str, Any]], out_dir: Path, client: Any) -> list[Path]:
+    """Draw the campaign's PNGs (:mod:`.plots`) on ``client``'s workers, or here without one or if that fails."""
+    from .plots import plot_bands, plot_level_error
+
+    calls: list[tuple[Callable[..., Path | None], tuple[Any, ...]]] = [
+        (plot_level_error, (list(rows), out_dir)),
+        (plot_bands, (list(rows), list(BANDS.nominal), _band_matrix(rows), out_dir))]
+    if client is not None:
+        try:
+            paths = client.gather([client.submit(fn, *args, pure=False) for fn, args in calls])
+            return [p for p in paths if p is not None]
+        except Exception:  # noqa: BLE001,S110 - a lost worker, a closed cluster: drawn here (an error shows then)
+            pass
+    return [p for fn, args in calls if (p := fn(*args)) is not None]
 
 
 def _markdown(result: CampaignResult, figures: Sequence[str]) -> str:

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..bag.plots import DPI, figure
 
-__all__ = ['plot_campaign']
+__all__ = ['plot_bands', 'plot_campaign', 'plot_level_error']
 
 #: Width of one character of the bag names (8 pt tick labels), inches: sizes the left margin.
 _NAME_CHAR_IN = 0.075
@@ -47,8 +47,16 @@ def plot_campaign(rows: Sequence[dict[str, Any]], band_names: Sequence[str], ban
 
     ``band_db`` has shape ``(len(rows), len(band_names))``: the band level
     errors of each bag in dB, NaN where a bag has none (failed, no bins).
+    The two are :func:`plot_level_error` and :func:`plot_bands`, which a
+    campaign draws as two tasks on its workers.
     """
-    written = []
+    written = [plot_level_error(rows, out_dir)]
+    bands = plot_bands(rows, band_names, band_db, out_dir)
+    return written + ([bands] if bands is not None else [])
+
+
+def plot_level_error(rows: Sequence[dict[str, Any]], out_dir: Path) -> Path:
+    """Write ``campaign_level_error.png``: the overall level error of each bag, failed bags marked."""
     names = [r['output'] for r in rows]
     level = np.array([np.nan if r.get('overall_level_error_db') is None else r['overall_level_error_db']
                       for r in rows], dtype=float)
@@ -67,36 +75,45 @@ def plot_campaign(rows: Sequence[dict[str, Any]], band_names: Sequence[str], ban
     ax.set_xlabel('overall level error, predicted - measured (dB)')
     ax.set_title(f'Level error of total_n per bag ({int((~failed).sum())} validated, {int(failed.sum())} failed)')
     ax.grid(True, axis='x', alpha=0.3)
-    written.append(_save(fig, out_dir / 'campaign_level_error.png'))
+    return _save(fig, out_dir / 'campaign_level_error.png')
 
+
+def plot_bands(rows: Sequence[dict[str, Any]], band_names: Sequence[str], band_db: np.ndarray,
+               out_dir: Path) -> Path | None:
+    """Write ``campaign_bands.png`` (heat map of the bags' band errors and a box plot across them).
+
+    Returns None, drawing nothing, if no bag has a band error.
+    """
+    names = [r['output'] for r in rows]
+    failed = np.array([bool(r['error']) for r in rows], dtype=bool)
     ok = ~failed & np.isfinite(band_db).any(axis=1)
-    if ok.any():
-        m = band_db[ok]
-        x = np.arange(len(band_names))
-        kept = [n for n, keep in zip(names, ok, strict=True) if keep]
-        left_in = _name_margin_in(kept)
-        map_in, box_in = max(0.28 * len(m), 1.2), 2.4
-        width_in, height_in = left_in + 8.6, 0.5 + map_in + 0.5 + box_in + 1.1
-        fig, (ax1, ax2) = figure(width_in, height_in, left_in=left_in, right_in=1.6, bottom_in=1.1, top_in=0.5,
-                                 hspace=0.5 / ((map_in + box_in) / 2), nrows=2, ncols=1, sharex=True,
-                                 gridspec_kw={'height_ratios': [map_in, box_in]})
-        limit = float(np.nanmax(np.abs(m))) or 1.0
-        image = ax1.imshow(m, aspect='auto', cmap='RdBu_r', vmin=-limit, vmax=limit, interpolation='nearest')
-        ax1.set_yticks(np.arange(len(m)))
-        ax1.set_yticklabels(kept, fontsize=8)
-        ax1.set_title('Third-octave band level error per bag (dB, predicted - measured)')
-        bar = fig.add_axes((1.0 - 1.35 / width_in, 1.1 / height_in, 0.2 / width_in,
-                            (height_in - 1.6) / height_in))
-        fig.colorbar(image, cax=bar, label='band level error (dB)')
-        columns = [m[:, i][np.isfinite(m[:, i])] for i in range(len(band_names))]
-        present = [i for i, c in enumerate(columns) if c.size]
-        ax2.boxplot([columns[i] for i in present], positions=x[present], widths=0.6)
-        ax2.axhline(0.0, color='k', lw=0.8)
-        ax2.set_ylabel('band level error (dB)')
-        ax2.set_title(f'Across {len(m)} bags')
-        ax2.grid(True, alpha=0.3)
-        ax2.set_xticks(x)
-        ax2.set_xticklabels(band_names, rotation=60)
-        ax2.set_xlabel('third-octave band, nominal centre (Hz)')
-        written.append(_save(fig, out_dir / 'campaign_bands.png'))
-    return written
+    if not ok.any():
+        return None
+    m = band_db[ok]
+    x = np.arange(len(band_names))
+    kept = [n for n, keep in zip(names, ok, strict=True) if keep]
+    left_in = _name_margin_in(kept)
+    map_in, box_in = max(0.28 * len(m), 1.2), 2.4
+    width_in, height_in = left_in + 8.6, 0.5 + map_in + 0.5 + box_in + 1.1
+    fig, (ax1, ax2) = figure(width_in, height_in, left_in=left_in, right_in=1.6, bottom_in=1.1, top_in=0.5,
+                             hspace=0.5 / ((map_in + box_in) / 2), nrows=2, ncols=1, sharex=True,
+                             gridspec_kw={'height_ratios': [map_in, box_in]})
+    limit = float(np.nanmax(np.abs(m))) or 1.0
+    image = ax1.imshow(m, aspect='auto', cmap='RdBu_r', vmin=-limit, vmax=limit, interpolation='nearest')
+    ax1.set_yticks(np.arange(len(m)))
+    ax1.set_yticklabels(kept, fontsize=8)
+    ax1.set_title('Third-octave band level error per bag (dB, predicted - measured)')
+    bar = fig.add_axes((1.0 - 1.35 / width_in, 1.1 / height_in, 0.2 / width_in,
+                        (height_in - 1.6) / height_in))
+    fig.colorbar(image, cax=bar, label='band level error (dB)')
+    columns = [m[:, i][np.isfinite(m[:, i])] for i in range(len(band_names))]
+    present = [i for i, c in enumerate(columns) if c.size]
+    ax2.boxplot([columns[i] for i in present], positions=x[present], widths=0.6)
+    ax2.axhline(0.0, color='k', lw=0.8)
+    ax2.set_ylabel('band level error (dB)')
+    ax2.set_title(f'Across {len(m)} bags')
+    ax2.grid(True, alpha=0.3)
+    ax2.set_xticks(x)
+    ax2.set_xticklabels(band_names, rotation=60)
+    ax2.set_xlabel('third-octave band, nominal centre (Hz)')
+    return _save(fig, out_dir / 'campaign_bands.png')
