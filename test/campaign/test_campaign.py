@@ -289,6 +289,7 @@ def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
         lines.append(term.stderr.readline())
         assert lines[-1], (lines, term.communicate())
     term.send_signal(signal.SIGTERM)
+    assert 'dashboard: off (--dashboard serves one)' in lines[-1], lines    # a local cluster, none asked for
     _, stderr = term.communicate(timeout=120)
     assert term.returncode == 143 and 'tyre-wave campaign: terminated' in stderr, (lines, stderr)
     assert 'Traceback' not in stderr and 'leaked' not in stderr, stderr

@@ -336,8 +336,11 @@ def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | 
             with dask_client(workers, scheduler, dashboard_address=dashboard_address, preload=preload) as client:
                 check_workers(client, sorted({job.bag for job in todo}), [str(out)])
                 n_workers = len(client.scheduler_info().get('workers', {}))
+                # The campaign's own LocalCluster has a dashboard only when asked for; an existing one is asked.
+                asked = scheduler is not None or dashboard_address is not None
+                dashboard = dashboard_line(client) if asked else 'dashboard: off (--dashboard serves one)'
                 echo(f'campaign: {len(todo)} bags on {n_workers} Dask worker(s) at {client.scheduler.address}; '
-                     + dashboard_line(client))
+                     + dashboard)
                 _run_tasks(client, todo, rows, out, table, progress, echo)
                 result = CampaignResult(table(), reused, time.monotonic() - start, n_workers)
                 write_campaign_report(result, out, plots=report_plots, client=client)
