@@ -126,6 +126,8 @@ def draw_validation(data: dict[str, Any], out_dir: Path, only: Collection[str] |
 
     ``only``: the PNGs of these names (:func:`plot_names`); ``save(figure, path)``: instead of writing the file.
     """
+    from matplotlib.ticker import LogFormatter
+
     _save = save or _write
     written: list[Path] = []
     measured = data['measured']
@@ -144,6 +146,8 @@ def draw_validation(data: dict[str, Any], out_dir: Path, only: Collection[str] |
         if measured:
             ax.semilogx(f[keep], s['measured'][keep], label='measured', lw=1.0, alpha=0.8)
         ax.set_xlabel('frequency (Hz)')
+        # Decades as plain numbers (10, 100, 1000), not as 10^n: no mathtext parser to build in a fresh process.
+        ax.xaxis.set_major_formatter(LogFormatter(labelOnlyBase=True))
         ax.set_ylabel('mean of |F|^2 over messages (dB re 1 N^2)')
         ax.set_title(f'Hub force total_n, {s["count"]} messages ({s["bins"]} bins)')
         ax.grid(True, which='both', alpha=0.3)
