@@ -300,7 +300,7 @@ def _plot_force_psd(path: Path, f: np.ndarray, forces: dict, rows: list, summary
     ax1.set_xlabel('frequency (Hz)')
     ax1.set_ylabel('hub-force PSD (dB re 1 N²/Hz)')
     ax1.set_title(summary['source'], fontsize=9)
-    ax1.legend(fontsize=8)
+    ax1.legend(fontsize=8, loc='best')
     ax1.grid(True, which='both', alpha=0.3)
     names = [r[0] for r in rows]
     levels = [10 * np.log10(r[3]) if np.isfinite(r[3]) and r[3] > 0 else np.nan for r in rows]
@@ -310,7 +310,7 @@ def _plot_force_psd(path: Path, f: np.ndarray, forces: dict, rows: list, summary
         mid = np.asarray(levels, dtype=float)
         ax2.errorbar(range(len(names)), mid, yerr=[mid - lo, hi - mid], fmt='none', ecolor='k', capsize=3,
                      label=f'{100 * summary["uncertainty"]["confidence"]:g} % band')
-        ax2.legend(fontsize=8)
+        ax2.legend(fontsize=8, loc='best')
     ax2.set_xticks(range(len(names)), names, rotation=60, fontsize=8)
     ax2.set_xlabel('third-octave band, nominal centre (Hz)')
     ax2.set_ylabel('band level (dB re 1 N²)')

@@ -128,7 +128,7 @@ def _plot(path: Path, t: np.ndarray, x: np.ndarray, forces: Any, title: str,
             axes[1].plot(t, values, lw=0.7, label=name)
     axes[1].set_xlabel('time (s)')
     axes[1].set_ylabel('hub force (N)')
-    axes[1].legend(fontsize=8)
+    axes[1].legend(fontsize=8, loc='upper right')   # a fixed corner: 'best' tests every sample
     for ax in axes[:2]:
         ax.grid(True, alpha=0.3)
         if t_max_s is not None:
@@ -139,7 +139,7 @@ def _plot(path: Path, t: np.ndarray, x: np.ndarray, forces: Any, title: str,
         axes[2].loglog(f[keep], np.abs(fsp['total'][keep]), label='|F(f)|, N s')
         axes[2].loglog(f[keep], np.abs(xs[keep]) * 1e6, lw=0.8, label='|X(f)| x 1e6, m s')
         axes[2].set_xlabel('frequency (Hz)')
-        axes[2].legend(fontsize=8)
+        axes[2].legend(fontsize=8, loc='best')
         axes[2].grid(True, which='both', alpha=0.3)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -110,7 +110,7 @@ def _plot(path: Path, results: list[tuple[Any, Any]], title: str) -> None:
                     label=name)
     bottom.set_xlabel('time (s)' + (f', stream {frame}' if frame else ''))
     bottom.set_ylabel('hub force (N)')
-    bottom.legend(fontsize=7, ncol=3)
+    bottom.legend(fontsize=7, ncol=3, loc='upper right')   # a fixed corner: 'best' tests every sample
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -192,7 +192,7 @@ def _draw(path: Path, data: FigureData) -> None:
     ax.set_ylabel(data.ylabel)
     ax.set_title(data.title, fontsize=10)
     ax.grid(True, which='both', alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc='best')
     if data.note:
         fig.text(0.01, 0.01, data.note, fontsize=6.5, alpha=0.7)
     fig.tight_layout(rect=(0, 0.03, 1, 1))

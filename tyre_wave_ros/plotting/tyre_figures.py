@@ -58,7 +58,7 @@ def _plot(path: Path, f: np.ndarray, curves: list[tuple[str, np.ndarray, str]], 
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
     ax.grid(True, which='both', alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc='best')
     if notes:
         fig.text(0.01, 0.01, notes, fontsize=7, alpha=0.7)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
