@@ -339,25 +339,33 @@ def test_campaign_report_and_plots(tmp_path):
     assert csv_rows[1]['band_25_hz_db'] == '' and csv_rows[1]['band_20_hz_db'] == '1.5'
 
 
-def test_report_plots_a_cluster_fails_are_drawn_here(tmp_path):
-    """A client whose tasks fail (a lost worker, a closed cluster): the two plots are drawn in this process."""
+@pytest.mark.parametrize('failure', [OSError('the scheduler is gone'), TimeoutError('no worker left')])
+def test_report_plots_a_cluster_fails_are_drawn_here(tmp_path, monkeypatch, failure):
+    """A cluster that fails the plot tasks or never runs them: the plots are drawn here, the tasks cancelled."""
+    from tyre_wave_ros.campaign import bags
     from tyre_wave_ros.campaign.bags import CampaignResult, write_campaign_report
 
+    waited: list[float] = []
+    cancelled: list[object] = []
+
+    class Future:
+        def result(self, timeout=None):
+            waited.append(timeout)
+            raise failure
+
     class LostCluster:
-        submitted = 0
-
         def submit(self, *args, **kwargs):
-            LostCluster.submitted += 1
-            return object()
+            return Future()
 
-        def gather(self, futures):
-            raise OSError('the scheduler is gone')
+        def cancel(self, futures):
+            cancelled.extend(futures)
 
+    monkeypatch.setattr(bags, 'REPORT_PLOTS_TIMEOUT_S', 0.5)
     rows = [{'bag': '/b/a', 'output': 'a', 'error': '', 'overall_level_error_db': 0.5, 'messages': 3,
              'compared': 3, 'skipped': 0, 'band_20_hz_db': 0.25},
             {'bag': '/b/b', 'output': 'b', 'error': 'bag /b/b: bad', 'overall_level_error_db': None}]
     written = write_campaign_report(CampaignResult(rows, 0, 1.0, 1), tmp_path, client=LostCluster())
-    assert LostCluster.submitted == 2
+    assert waited == [0.5] and len(cancelled) == 2       # a bounded wait, then both tasks cancelled
     assert {p.name for p in written} >= {'campaign_level_error.png', 'campaign_bands.png'}
     assert all(p.stat().st_size > 0 for p in written)
     assert 'campaign_bands.png' in (tmp_path / 'campaign.md').read_text()

@@ -61,6 +61,9 @@ COLUMNS = ('bag', 'output', 'messages', 'compared', 'skipped', 'overall_level_er
            'worker', 'seconds', 'error')
 #: Warnings of a bag passed back to the client (the rest are counted).
 MAX_WARNINGS = 5
+#: Seconds the client waits for the report's plots from the cluster (they take about a second) before drawing them
+#: itself: an existing cluster may have no worker left, and Dask would wait for one without end.
+REPORT_PLOTS_TIMEOUT_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -440,7 +443,8 @@ def write_campaign_report(result: CampaignResult, out_dir: Path, plots: bool = T
 
     With a Dask ``client`` the two PNGs are drawn as two tasks on its workers
     (in parallel, by processes that have drawn plots of bags already), else in
-    this process; a drawing that fails on the cluster is drawn here.
+    this process; drawings that fail on the cluster, or do not come back within
+    :data:`REPORT_PLOTS_TIMEOUT_S`, are drawn here.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [out_dir / 'campaign.csv', out_dir / 'campaign.md']
@@ -460,11 +464,16 @@ def _report_plots(rows: Sequence[dict[str, Any]], out_dir: Path, client: Any) ->
         (plot_level_error, (list(rows), out_dir)),
         (plot_bands, (list(rows), list(BANDS.nominal), _band_matrix(rows), out_dir))]
     if client is not None:
+        futures: list[Any] = []
         try:
-            paths = client.gather([client.submit(fn, *args, pure=False) for fn, args in calls])
+            futures = [client.submit(fn, *args, pure=False) for fn, args in calls]
+            paths = [future.result(timeout=REPORT_PLOTS_TIMEOUT_S) for future in futures]
             return [p for p in paths if p is not None]
-        except Exception:  # noqa: BLE001,S110 - a lost worker, a closed cluster: drawn here (an error shows then)
-            pass
+        except Exception:  # noqa: BLE001 - a lost worker, a closed cluster, no worker left: drawn here instead
+            try:
+                client.cancel(futures)
+            except Exception:  # noqa: BLE001,S110 - a closed cluster cannot cancel; nothing is left to stop then
+                pass
     return [p for fn, args in calls if (p := fn(*args)) is not None]
 
 
