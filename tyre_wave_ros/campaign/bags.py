@@ -61,7 +61,7 @@ COLUMNS = ('bag', 'output', 'messages', 'compared', 'skipped', 'overall_level_er
            'worker', 'seconds', 'error')
 #: Warnings of a bag passed back to the client (the rest are counted).
 MAX_WARNINGS = 5
-#: Seconds the client waits for the report's plots from the cluster (they take about a second) before drawing them
+#: Seconds the client waits for the report's plots from the cluster (far more than they take) before drawing them
 #: itself: an existing cluster may have no worker left, and Dask would wait for one without end.
 REPORT_PLOTS_TIMEOUT_S = 60.0
 
