@@ -178,7 +178,7 @@ def test_failing_grid_is_computed_once_and_logged_at_most_once(ros, link, node, 
     # The first spectrum alone: its grid is computed (and refused) while nothing else waits; then the other 39
     # in batches of at most half the node's 10-deep input history, each sent once the node has taken the ones
     # before, so the history never overflows however slow the node is on a loaded machine (sent all at once,
-    # 8 were lost while the first computation ran; paced at 50/s, 19 were lost by a node slower than that).
+    # some were lost while the first computation ran; at a fixed pace, some were lost by a node slower than it).
     sent = 0
     for batch in (1, 4, 5, 5, 5, 5, 5, 5, 5):
         for _ in range(batch):

@@ -45,8 +45,7 @@ def warm_up() -> None:
     """Import matplotlib's figure and Agg canvas and load the font manager and the font, drawing nothing.
 
     What a process's first drawing costs besides the drawing: the plotting child of
-    ``validate`` (:mod:`.plot_worker`) and a campaign's report (in a thread while the
-    workers validate) pay it ahead.
+    ``validate`` (:mod:`.plot_worker`) pays it ahead, while its parent validates.
     """
     import io
 

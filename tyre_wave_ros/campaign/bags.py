@@ -340,8 +340,7 @@ def run_campaign(jobs: Sequence[BagJob], out_dir: str | Path, *, workers: int | 
                 check_workers(client, sorted({job.bag for job in todo}), [str(out)])
                 n_workers = len(client.scheduler_info().get('workers', {}))
                 # The campaign's own LocalCluster has a dashboard only when asked for; an existing one is asked.
-                asked = scheduler is not None or dashboard_address is not None
-                dashboard = dashboard_line(client) if asked else 'dashboard: off (--dashboard serves one)'
+                dashboard = dashboard_line(client, asked=scheduler is not None or dashboard_address is not None)
                 echo(f'campaign: {len(todo)} bags on {n_workers} Dask worker(s) at {client.scheduler.address}; '
                      + dashboard)
                 _run_tasks(client, todo, rows, out, table, progress, echo)
@@ -461,8 +460,8 @@ def _report_plots(rows: Sequence[dict[str, Any]], out_dir: Path, client: Any) ->
     from .plots import plot_bands, plot_level_error
 
     calls: list[tuple[Callable[..., Path | None], tuple[Any, ...]]] = [
-        (plot_level_error, (list(rows), out_dir)),
-        (plot_bands, (list(rows), list(BANDS.nominal), _band_matrix(rows), out_dir))]
+        (plot_level_error, (rows, out_dir)),
+        (plot_bands, (rows, BANDS.nominal, _band_matrix(rows), out_dir))]
     if client is not None:
         futures: list[Any] = []
         try:

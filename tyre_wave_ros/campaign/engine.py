@@ -285,12 +285,16 @@ def _serves(url: str) -> bool:
         return False
 
 
-def dashboard_line(client: Any) -> str:
+def dashboard_line(client: Any, asked: bool = True) -> str:
     """Return ``dashboard: URL`` if the scheduler serves its dashboard there, else why there is none.
 
     The scheduler's HTTP server runs even without a dashboard (``dask scheduler
-    --no-dashboard``, or no bokeh), so the page itself is asked for.
+    --no-dashboard``, or no bokeh), so the page itself is asked for.  ``asked=False``:
+    a LocalCluster of :func:`dask_client` started without ``dashboard_address``, which
+    serves none; nothing is asked then.
     """
+    if not asked:
+        return 'dashboard: off (--dashboard serves one)'
     link = client.dashboard_link
     if 'dashboard' in client.scheduler_info().get('services', {}) and _serves(link):
         return f'dashboard: {link}'

@@ -10,7 +10,8 @@ reads and checks params files and the command line; ``conversions`` and
 ``psd_conversions`` turn messages into arrays and back (pure numpy, no rclpy at
 module level, so the bag code uses them without ROS); ``launch_arguments``
 checks the launch files' arguments; ``service_call`` is the client's side of
-the service (a request sent again when Fast DDS lost its answer).  This package may import ``model``,
-``signal``, ``core`` and ``process``, rclpy and the message packages; never
-``bag``, ``campaign`` or ``cli``.  Importing it imports no rclpy.
+the service (a request sent again when Fast DDS lost its answer).  This
+package may import ``model``, ``signal``, ``core`` and ``process``, rclpy and
+the message packages; never ``bag``, ``campaign`` or ``cli``.  Importing it
+imports no rclpy.
 """
