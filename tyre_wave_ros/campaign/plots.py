@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -78,6 +78,40 @@ def plot_level_error(rows: Sequence[dict[str, Any]], out_dir: Path) -> Path:
     return _save(fig, out_dir / 'campaign_level_error.png')
 
 
+def _box_plot(ax: Any, columns: Sequence[np.ndarray], positions: np.ndarray, width: float) -> None:
+    """Draw box plots of ``columns`` at ``positions`` as ``Axes.boxplot`` does, as four line collections and a line.
+
+    The statistics are matplotlib's own (:func:`matplotlib.cbook.boxplot_stats`: quartiles, whiskers
+    at the last point within 1.5 times the interquartile range, the points beyond as fliers), and so
+    are the styles (``boxplot.*`` of ``rcParams``).  ``Axes.boxplot`` makes seven lines per box,
+    each with its own transforms and draw call, which cost most of the figure.
+    """
+    from matplotlib import cbook, rcParams
+    from matplotlib.collections import LineCollection
+
+    rc = cast(Mapping[str, Any], rcParams)       # looked up by composed names below
+    stats = cbook.boxplot_stats(list(columns), whis=rc['boxplot.whiskers'])
+    half, cap = width / 2.0, width / 4.0
+    boxes, whiskers, caps, medians, fliers = [], [], [], [], []
+    for x, s in zip(positions, stats, strict=True):
+        boxes.append([(x - half, s['q1']), (x + half, s['q1']), (x + half, s['q3']), (x - half, s['q3']),
+                      (x - half, s['q1'])])
+        medians.append([(x - half, s['med']), (x + half, s['med'])])
+        whiskers += [[(x, s['q1']), (x, s['whislo'])], [(x, s['q3']), (x, s['whishi'])]]
+        caps += [[(x - cap, s['whislo']), (x + cap, s['whislo'])], [(x - cap, s['whishi']), (x + cap, s['whishi'])]]
+        fliers += [(x, y) for y in s['fliers']]
+    for segments, part in ((whiskers, 'whiskerprops'), (caps, 'capprops'), (boxes, 'boxprops'),
+                           (medians, 'medianprops')):
+        ax.add_collection(LineCollection(segments, colors=rc[f'boxplot.{part}.color'],
+                                         linewidths=rc[f'boxplot.{part}.linewidth'],
+                                         linestyles=rc[f'boxplot.{part}.linestyle']), autolim=True)
+    if fliers:
+        fx, fy = zip(*fliers, strict=True)
+        ax.plot(fx, fy, linestyle='none', **{key: rc[f'boxplot.flierprops.{key}'] for key in (
+            'marker', 'markersize', 'markerfacecolor', 'markeredgecolor', 'markeredgewidth')})
+    ax.autoscale_view()
+
+
 def plot_bands(rows: Sequence[dict[str, Any]], band_names: Sequence[str], band_db: np.ndarray,
                out_dir: Path) -> Path | None:
     """Write ``campaign_bands.png`` (heat map of the bags' band errors and a box plot across them).
@@ -108,7 +142,8 @@ def plot_bands(rows: Sequence[dict[str, Any]], band_names: Sequence[str], band_d
     fig.colorbar(image, cax=bar, label='band level error (dB)')
     columns = [m[:, i][np.isfinite(m[:, i])] for i in range(len(band_names))]
     present = [i for i, c in enumerate(columns) if c.size]
-    ax2.boxplot([columns[i] for i in present], positions=x[present], widths=0.6)
+    _box_plot(ax2, [columns[i] for i in present], x[present], width=0.6)
+    ax2.set_xlim(-0.5, len(band_names) - 0.5)
     ax2.axhline(0.0, color='k', lw=0.8)
     ax2.set_ylabel('band level error (dB)')
     ax2.set_title(f'Across {len(m)} bags')
