@@ -11,12 +11,18 @@ an emptied output folder:
   same validations, plots included, without Dask; the floor of a campaign on
   one core);
 * ``campaign -w1``: ``tyre-wave campaign BAGS --workers 1 --out DIR``;
-* ``campaign -w2``: the same with ``--workers 2``.
+* ``campaign -w2``: the same with ``--workers 2``;
+* ``loop x2``: two ``loop`` processes at once, each on half of the bags (every
+  other one): what two cores give these validations here without Dask.
 
 Printed (``bench/ratio.py``): ``campaign -w1`` / ``loop`` (target <= 1.2: a
-campaign on one worker costs little more than the loop) and ``campaign -w1`` /
+campaign on one worker costs little more than the loop), ``campaign -w1`` /
 ``campaign -w2``, the speed-up of a second worker (target >= 1.7 on 2 cores;
-ideal 2).  ``--no-plots`` leaves the plots out of all three.
+ideal 2), ``loop`` / ``loop x2``, the same speed-up of two plain processes (the
+ceiling of the campaign's on this machine: two processes on two cores share
+caches, memory and the machine's other jobs), and ``campaign -w2`` / ``loop x2``,
+what Dask and the campaign add on two cores.  ``--no-plots`` leaves the plots
+out of all four.
 """
 
 from __future__ import annotations
@@ -71,12 +77,14 @@ def main() -> None:
                                   ExampleSettings(messages=args.messages, bins=1024, seed=100 + i))
                 for i in range(args.bags)]
         out = root / 'out'
-        commands = {
-            'loop': [sys.executable, '-c', LOOP, str(out), '0' if args.no_plots else '1', *map(str, bags)],
-            'campaign -w1': [*TYRE_WAVE, 'campaign', *map(str, bags), '--workers', '1', '--out', str(out),
-                             '--no-progress', *plots],
-            'campaign -w2': [*TYRE_WAVE, 'campaign', *map(str, bags), '--workers', '2', '--out', str(out),
-                             '--no-progress', *plots],
+        loop = [sys.executable, '-c', LOOP, str(out), '0' if args.no_plots else '1']
+        commands = {                                # each: the processes started together, timed until all end
+            'loop': [[*loop, *map(str, bags)]],
+            'campaign -w1': [[*TYRE_WAVE, 'campaign', *map(str, bags), '--workers', '1', '--out', str(out),
+                              '--no-progress', *plots]],
+            'campaign -w2': [[*TYRE_WAVE, 'campaign', *map(str, bags), '--workers', '2', '--out', str(out),
+                              '--no-progress', *plots]],
+            'loop x2': [[*loop, *map(str, bags[0::2])], [*loop, *map(str, bags[1::2])]],
         }
         times: dict[str, list[float]] = {name: [] for name in commands}
         names = list(commands)
@@ -84,12 +92,11 @@ def main() -> None:
               f'{"off" if args.no_plots else "on"}; {os.cpu_count()} CPUs, load average '
               + ' '.join(f'{x:.1f}' for x in os.getloadavg()), flush=True)
         for k in range(args.pairs + 1):             # round 0: warm-up, not timed
-            order = names[k % 3:] + names[:k % 3]
+            order = names[k % len(names):] + names[:k % len(names)]
             for name in order:
                 shutil.rmtree(out, ignore_errors=True)
                 t0 = time.perf_counter()
-                subprocess.run(commands[name], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               cwd=REPO)
+                _run_together(commands[name])
                 if k:
                     times[name].append(time.perf_counter() - t0)
         shutil.rmtree(out, ignore_errors=True)
@@ -97,10 +104,25 @@ def main() -> None:
                      tuple(times['loop']))
     two = Comparison('campaign, speed-up of 2 workers', 'campaign -w1', 'campaign -w2',
                      tuple(times['campaign -w1']), tuple(times['campaign -w2']))
+    plain = Comparison('two plain processes, speed-up (the ceiling of the campaign\'s here)', 'loop', 'loop x2',
+                       tuple(times['loop']), tuple(times['loop x2']))
+    dask = Comparison('campaign, 2 workers against two plain processes', 'campaign -w2', 'loop x2',
+                      tuple(times['campaign -w2']), tuple(times['loop x2']))
     print(one.line() + ' (target <= 1.2x)')
     print(two.line() + ' (the speed-up: target >= 1.7x, ideal 2 on 2 cores)')
+    print(plain.line())
+    print(dask.line())
     print('load average after: ' + ' '.join(f'{x:.1f}' for x in os.getloadavg()))
-    write_json([one, two], args.json)
+    write_json([one, two, plain, dask], args.json)
+
+
+def _run_together(argvs: list[list[str]]) -> None:
+    """Start the processes of ``argvs`` at once (from the repository root, output discarded); wait for all."""
+    processes = [subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=REPO)
+                 for argv in argvs]
+    for argv, code in [(argv, p.wait()) for argv, p in zip(argvs, processes, strict=True)]:
+        if code:
+            raise subprocess.CalledProcessError(code, argv)
 
 
 if __name__ == '__main__':
