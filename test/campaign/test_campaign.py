@@ -4,8 +4,8 @@ The cluster is real: a ``dask scheduler`` and two ``dask worker`` processes on
 127.0.0.1 (free ports, one thread each, no dashboard), started from this venv
 with their working folder elsewhere (so only absolute paths can work), and
 the default LocalCluster of the CLI.  The bags are small (8-16 messages of 256
-bins); still, the cluster tests are slow-marked: the file took 2-2.5 minutes with
-the 2-core machine heavily shared (load 6-10), most of it starting clusters.
+bins); still, the cluster tests are slow-marked: most of their time is starting
+clusters.
 """
 
 from __future__ import annotations
@@ -52,8 +52,8 @@ def _example(path: Path, seed: int, messages: int = 8) -> Path:
 def _slow_bag(path: Path, offset_hz: float, grids: int = 8, bins: int = 1024) -> Path:
     """Write a bag that takes about half a second to validate and is only 1 MB: ``grids`` spectra, each on its own grid.
 
-    The grids lie above the surrogate's band (3.2-6.4 kHz), so each is a new exact evaluation (0.06 s
-    here) and no other bag of the campaign shares it (``offset_hz`` differs per bag).
+    The grids lie above the surrogate's band (3.2-6.4 kHz), so each is a new exact evaluation and no
+    other bag of the campaign shares it (``offset_hz`` differs per bag).
     """
     store = typestore()
     t = store.types
@@ -111,7 +111,7 @@ def cluster(tmp_path_factory):
         yield address, workers, elsewhere
     finally:
         # Workers first, then the scheduler: a worker terminated together with its scheduler waits for it
-        # (teardown took 31 s under load), one terminated first says goodbye and exits at once.
+        # (up to its connection timeout), one terminated first says goodbye and exits at once.
         for group in (procs[1:], procs[:1]):
             for p in group:
                 if p.poll() is None:
@@ -251,10 +251,10 @@ def test_local_cluster_interrupted_then_resumed(campaign_dir, tmp_path):
 
     The interrupt must land while bags remain. With only small bags the campaign could finish before the
     signal arrived (that once made this test fail), and Dask does not run one worker's tasks in submission
-    order (tried: a bag submitted later finished first). One large bag of 300 spectra took about half a
-    second when written, 0.1-0.2 s once validate got faster. So two slow bags (about half a second each, one
-    thread runs one bag at a time) are among them: whichever result comes first, at least one slow bag is
-    still to do when the signal comes.
+    order (tried: a bag submitted later finished first). A large bag of many spectra on one grid is quick
+    (one transfer, then batched predictions), so two slow bags (:func:`_slow_bag`: a new exact evaluation per
+    spectrum; one thread runs one bag at a time) are among them: whichever result comes first, at least one
+    slow bag is still to do when the signal comes.
     """
     bags = campaign_dir / 'bags'
     out = tmp_path / 'out'

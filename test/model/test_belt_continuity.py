@@ -85,7 +85,7 @@ def test_transfers_continuous_on_fine_grids(name):
     # 1e-3 Hz across the belt cut-on (50-57 Hz: the old jump at 50.6 Hz and the new smooth rise of k_x
     # near 52-56 Hz) and across 107.6-107.8 Hz (the old Table 1 jump), plus 0.05 Hz over 0.5-300 Hz:
     # every hub-force component, the three line mobilities and the foundation stiffness.
-    # (The whole 0.5 Hz - 3 kHz at 0.05 Hz takes ~6 s per tyre on this machine: bench/bench_continuity.py.)
+    # (The whole 0.5 Hz - 3 kHz at 0.05 Hz is too slow for the suite: bench/bench_continuity.py.)
     tyre = TYRES[name]
     for f in (np.arange(50.0, 57.0, 1e-3), np.arange(107.6, 107.8, 1e-3), np.arange(0.5, 300.0, 0.05)):
         hub = hf.hub_force_transfer(tyre, f)

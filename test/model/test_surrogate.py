@@ -271,9 +271,8 @@ def test_a_build_pauses_while_the_node_computes_an_exact_answer(monkeypatch):
 def test_a_build_waits_for_the_exact_work_that_follows_the_change(monkeypatch):
     """A request right after a parameter change is answered alone; steady exact work delays a build only so long.
 
-    Measured with bench/bench_surrogate_node.py (new 1024-frequency grid 5 times a second, spectra at 50/s):
-    the first request after the change took 98-145 ms beside the build's first chunk, 54-92 ms with the
-    build waiting for BUILD_QUIET_S of no exact work.
+    bench/bench_surrogate_node.py measures the delays of requests and spectra during a build: a build that
+    waits for BUILD_QUIET_S of no exact work leaves the first request after the change alone on the CPU.
     """
     import time
 
