@@ -17,11 +17,12 @@ Like the test suite, it reserves a ROS domain of its own (``domain_coordinator``
 with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` before rclpy starts, so it
 neither sees nor disturbs other ROS processes on the machine.
 
-Usage: ``.venv/bin/python bench/bench_node.py [--quick] [--json FILE]``.
-Targets (quiet machine): p50 <= 5 ms and p99 <= 20 ms at 1024 frequencies; a new 1024-grid with
-p50 <= 1 ms, p99 <= 5 ms and at most 2x the repeated grid (the floor of the same run: a cached
-answer, i.e. rclpy and DDS alone); >= 500 spectra/s lossless.  ``--service-only`` runs just the
-1024-frequency service series.
+Usage: ``.venv/bin/python bench/bench_node.py [--quick] [--json FILE]``.  A new grid is compared
+with the repeated grid of the same run (a cached answer: rclpy and DDS alone); every spectrum the
+benchmark misses must be counted by the node.  ``--service-only`` runs just the 1024-frequency
+service series.  ``--floor-ratio [N ...]`` runs only the ratios to a minimal server of the same
+``.srv`` returning a stored answer, at each N (default :data:`FLOOR_RATIO_SIZES`: how the time
+scales with the request), as ``make bench`` does.
 """
 
 from __future__ import annotations
@@ -49,6 +50,8 @@ CONFIG = REPO / 'config' / 'default_tyre.yaml'
 #: Extra node arguments for A/B runs, e.g. BENCH_NODE_ARGS='-p surrogate.enabled:=false'.
 NODE_EXTRA = os.environ.get('BENCH_NODE_ARGS', '').split()
 SIZES = (16, 1024, 8192)
+#: Frequencies of the --floor-ratio requests: time against the floor at each size shows how the node scales.
+FLOOR_RATIO_SIZES = (1024, 8192, 65536)
 BINS = 1024
 
 
@@ -330,7 +333,7 @@ def floor_ratio_main(args: argparse.Namespace) -> int:
     """Run only :func:`bench_floor_ratio` (``--floor-ratio``)."""
     from ratio import write_json
 
-    sizes = tuple(args.floor_ratio) or (1024, 65536)
+    sizes = tuple(args.floor_ratio) or FLOOR_RATIO_SIZES
     load_before = os.getloadavg()[0]
     with contextlib.ExitStack() as stack:
         domain = reserve_domain(stack)
@@ -363,7 +366,8 @@ def main() -> int:
                         help='only the 1024-frequency service series (300 new and 300 repeated grids)')
     parser.add_argument('--floor-ratio', type=int, nargs='*', metavar='N',
                         help='only the ratios to a minimal server of the same .srv at N frequencies (default '
-                             '1024 65536): rounds of --calls calls alternate node (new grid) and floor')
+                             f'{" ".join(map(str, FLOOR_RATIO_SIZES))}): rounds of --calls calls alternate node '
+                             '(new grid) and floor')
     parser.add_argument('--pairs', type=int, default=7, help='alternating round pairs of --floor-ratio (default 7)')
     parser.add_argument('--calls', type=int, default=20, help='calls per round of --floor-ratio (default 20)')
     args = parser.parse_args()
