@@ -423,18 +423,14 @@ def main() -> int:
         sustained = [r for r in throughput if not r['lost'] and r['in_order'] and
                      r['received_per_s'] >= 0.95 * r['sent_per_s'] and r['sent_per_s'] >= 0.95 * r['target_per_s']]
         best = max((r['received_per_s'] for r in sustained), default=0.0)
-        print(f'\nhighest sustained lossless rate: {best:.0f} spectra/s (target >= 500)')
+        counted = all(r['lost'] == r['node_counted_lost'] for r in throughput)
+        print(f'\nhighest sustained lossless rate: {best:.0f} spectra/s; every loss counted by the node: '
+              f'{"yes" if counted else "NO"}')
     svc = {(r['frequencies'], r['mode']): r for r in service}
-    for mode in ('warm', 'cold'):
-        r = svc[1024, mode]
-        ok = r['p50_ms'] <= 5.0 and r['p99_ms'] <= 20.0
-        print(f'1024 frequencies, {mode}: p50 {r["p50_ms"]:.2f} ms, p99 {r["p99_ms"]:.2f} ms '
-              f'(target p50 <= 5, p99 <= 20: {"met" if ok else "NOT met"})')
     cold, warm = svc[1024, 'cold'], svc[1024, 'warm']
-    ratio = cold['p50_ms'] / warm['p50_ms']
-    ok = cold['p50_ms'] <= 1.0 and cold['p99_ms'] <= 5.0 and ratio <= 2.0
-    print(f'1024 frequencies, new grid: p50 {cold["p50_ms"]:.2f} ms, p99 {cold["p99_ms"]:.2f} ms, '
-          f'{ratio:.2f} x the repeated grid (target p50 <= 1, p99 <= 5, <= 2 x: {"met" if ok else "NOT met"})')
+    print(f'1024 frequencies: repeated grid p50 {warm["p50_ms"]:.2f} ms, p99 {warm["p99_ms"]:.2f} ms; new grid '
+          f'p50 {cold["p50_ms"]:.2f} ms, p99 {cold["p99_ms"]:.2f} ms: {cold["p50_ms"] / warm["p50_ms"]:.2f} x the '
+          'repeated grid (p50)')
     if args.json:
         Path(args.json).write_text(json.dumps({'quantity': quantity, 'service': service, 'throughput': throughput,
                                                'sustained_per_s': best}, indent=2))

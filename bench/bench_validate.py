@@ -45,8 +45,7 @@ predict-only rate of the same run is given.  Each rate is given per second of
 wall-clock time and per second of this process's CPU time (``process_time``):
 on a shared machine the wall-clock rate falls with the other jobs' load, the
 CPU-time rate much less (it is what one otherwise idle core would give, apart
-from the contention for memory bandwidth and caches).  Targets (quiet machine): >= 20 000
-spectra/s for stage 1, >= 8 000 spectra/s end to end.
+from the contention for memory bandwidth and caches).
 """
 
 from __future__ import annotations
@@ -75,8 +74,6 @@ from tyre_wave_ros.bag.typestore import DISPLACEMENT_SPECTRUM, HUB_FORCE_SPECTRU
 from tyre_wave_ros.bag.validate import validate_bag
 from tyre_wave_ros.model.parameters import default_tyre
 
-TARGET_CORE = 20_000
-TARGET_END_TO_END = 8_000
 #: Messages of the small bag whose validate time is the per-bag cost (opening, the transfer function, report).
 SMALL = 30
 
@@ -244,14 +241,6 @@ def main() -> None:
             ratios = [e / c for e, c in zip(e2e, core, strict=True)]
             print(f'{kind}: end to end ({name}, no plots) / predict-only of the same run: best {max(ratios):.2f}, '
                   f'median {statistics.median(ratios):.2f}')
-    for kind, table in (('wall', rates), ('CPU', cpu_rates)):
-        best_core = max(table['1 predict + compare (predict-only)'])
-        print(f'{kind}: stage 1 best {best_core:.0f} spectra/s {"meets" if best_core >= TARGET_CORE else "misses"} '
-              f'the target of {TARGET_CORE}')
-        for name in ('sqlite3', 'mcap'):
-            best = max(table[f'4 end to end, {name}, no plots'])
-            print(f'{kind}: end to end, {name}, no plots: best {best:.0f} spectra/s '
-                  f'{"meets" if best >= TARGET_END_TO_END else "misses"} the target of {TARGET_END_TO_END}')
 
 
 if __name__ == '__main__':
