@@ -30,6 +30,7 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.serialization import deserialize_message
 from rclpy.service import Service
 from rclpy.service_introspection import ServiceIntrospectionState
 from rclpy.timer import Timer
@@ -39,7 +40,7 @@ from .qos import NO_SUBSCRIPTION_EVENTS, spectrum_qos
 
 __all__ = ['DIAGNOSTICS_TOPIC', 'MAX_TRACKED_CLIENTS', 'WARNING_THROTTLE_S', 'Counters', 'EstimatorCounters',
            'RequestGaps', 'RequestWatch', 'TyreCounters', 'build_status', 'create_diagnostics_timer',
-           'publish_status']
+           'event_metadata', 'publish_status']
 
 DIAGNOSTICS_TOPIC = '/diagnostics'
 #: Seconds between two warnings about rejected input of one kind (the count is on /diagnostics).
@@ -275,16 +276,44 @@ class RequestWatch:
         node.destroy_subscription(self._events)
 
     def drain(self) -> None:
-        """Take every pending service event and count the gaps of the requests received."""
+        """Take every pending service event and count the gaps of the requests received.
+
+        The events are taken serialised and read by :func:`event_metadata` (a typed take builds a Python
+        message of each, several times the cost, on the service's own path); an event in another encoding
+        is deserialised.
+        """
         lost = 0
         with self._lock:
             while True:
                 with self._events.handle:
-                    taken = self._events.handle.take_message(self._events.msg_type, False)
+                    taken = self._events.handle.take_message(self._events.msg_type, True)
                 if taken is None:
                     break
-                info = taken[0].info
-                if info.event_type == ServiceEventInfo.REQUEST_RECEIVED:
-                    lost += self.gaps.add(bytes(info.client_gid), int(info.sequence_number))
+                event = event_metadata(taken[0])
+                if event is None:
+                    info = deserialize_message(taken[0], self._events.msg_type).info
+                    event = (int(info.event_type), bytes(info.client_gid), int(info.sequence_number))
+                if event[0] == ServiceEventInfo.REQUEST_RECEIVED:
+                    lost += self.gaps.add(event[1], event[2])
         if lost:
             self._on_lost(lost)
+
+
+#: Encapsulation of little-endian classic CDR, the first two bytes of a serialised message (XCDR1, as rmw writes).
+_CDR_LE = b'\x00\x01'
+#: End of the ``ServiceEventInfo`` a service event starts with, in bytes after the 4-byte encapsulation header:
+#: ``uint8 event_type`` at 0, ``builtin_interfaces/Time stamp`` at 4, ``char[16] client_gid`` at 12 and, aligned
+#: to 8, ``int64 sequence_number`` at 32.
+_EVENT_INFO_END = 40
+
+
+def event_metadata(serialized: bytes) -> tuple[int, bytes, int] | None:
+    """Return ``(event_type, client_gid, sequence_number)`` of a serialised service event (``<srv>_Event``).
+
+    Read at the fixed offsets of the ``info`` field (``service_msgs/msg/ServiceEventInfo``) in little-endian
+    classic CDR; None for any other encoding or a message too short, which the caller then deserialises.
+    """
+    if len(serialized) < 4 + _EVENT_INFO_END or serialized[:2] != _CDR_LE:
+        return None
+    data = memoryview(serialized)[4:]
+    return data[0], bytes(data[12:28]), int.from_bytes(data[32:40], 'little', signed=True)
