@@ -457,11 +457,9 @@ def write_campaign_report(result: CampaignResult, out_dir: Path, plots: bool = T
 
 def _report_plots(rows: Sequence[dict[str, Any]], out_dir: Path, client: Any) -> list[Path]:
     """Draw the campaign's PNGs (:mod:`.plots`) on ``client``'s workers, or here without one or if that fails."""
-    from .plots import plot_bands, plot_level_error
+    from .plots import draw, plot_calls
 
-    calls: list[tuple[Callable[..., Path | None], tuple[Any, ...]]] = [
-        (plot_level_error, (rows, out_dir)),
-        (plot_bands, (rows, BANDS.nominal, _band_matrix(rows), out_dir))]
+    calls = plot_calls(rows, BANDS.nominal, _band_matrix(rows), out_dir)
     if client is not None:
         futures: list[Any] = []
         try:
@@ -473,7 +471,7 @@ def _report_plots(rows: Sequence[dict[str, Any]], out_dir: Path, client: Any) ->
                 client.cancel(futures)
             except Exception:  # noqa: BLE001,S110 - a closed cluster cannot cancel; nothing is left to stop then
                 pass
-    return [p for fn, args in calls if (p := fn(*args)) is not None]
+    return draw(calls)
 
 
 def _markdown(result: CampaignResult, figures: Sequence[str]) -> str:

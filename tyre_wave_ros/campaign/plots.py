@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, cast
 
@@ -18,7 +18,7 @@ import numpy as np
 
 from ..bag.plots import DPI, figure
 
-__all__ = ['plot_bands', 'plot_campaign', 'plot_level_error']
+__all__ = ['PlotCall', 'draw', 'plot_bands', 'plot_calls', 'plot_campaign', 'plot_level_error']
 
 #: Width of one character of the bag names (8 pt tick labels), inches: sizes the left margin.
 _NAME_CHAR_IN = 0.075
@@ -41,18 +41,32 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
+#: One drawing: a function of this module and its arguments; it returns the PNG written, or None.
+PlotCall = tuple[Callable[..., Path | None], tuple[Any, ...]]
+
+
+def plot_calls(rows: Sequence[dict[str, Any]], band_names: Sequence[str], band_db: np.ndarray,
+               out_dir: Path) -> list[PlotCall]:
+    """Return the drawings of :func:`plot_campaign`, to run here (:func:`draw`) or one by one elsewhere.
+
+    A campaign runs them as tasks on its workers, side by side.
+    """
+    return [(plot_level_error, (rows, out_dir)), (plot_bands, (rows, band_names, band_db, out_dir))]
+
+
+def draw(calls: Sequence[PlotCall]) -> list[Path]:
+    """Run ``calls`` (:func:`plot_calls`) in this process; return the PNGs written."""
+    return [path for fn, args in calls if (path := fn(*args)) is not None]
+
+
 def plot_campaign(rows: Sequence[dict[str, Any]], band_names: Sequence[str], band_db: np.ndarray,
                   out_dir: Path) -> list[Path]:
     """Write ``campaign_level_error.png`` (per bag) and ``campaign_bands.png`` (heat map and box plot).
 
     ``band_db`` has shape ``(len(rows), len(band_names))``: the band level
     errors of each bag in dB, NaN where a bag has none (failed, no bins).
-    The two are :func:`plot_level_error` and :func:`plot_bands`, which a
-    campaign draws as two tasks on its workers.
     """
-    written = [plot_level_error(rows, out_dir)]
-    bands = plot_bands(rows, band_names, band_db, out_dir)
-    return written + ([bands] if bands is not None else [])
+    return draw(plot_calls(rows, band_names, band_db, out_dir))
 
 
 def plot_level_error(rows: Sequence[dict[str, Any]], out_dir: Path) -> Path:
